@@ -1,0 +1,476 @@
+"""Tests of the star-tracker/gyro MEKF (attitude_ftc.mekf) and its sensor models
+(attitude_ftc.star_gyro). ROS-free. All random streams are seeded.
+
+The Monte Carlo fixture runs 50 seeded 60 s runs at 100 Hz (300k filter steps) of a
+tumbling torque-free body (the paper's inertia) with the default sensors; the
+statistical tests read it. Bounds are the textbook ones (95 % two-sided chi-square on
+the run-averaged NEES, Bar-Shalom et al., *Estimation with Applications to Tracking and
+Navigation*, sec. 5.4.2; 3-sigma = 99.73 % for the bias).
+"""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.integrate import quad_vec
+from scipy.linalg import expm
+from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
+
+from attitude_ftc import star_gyro as sg
+from attitude_ftc.mekf import (Mekf, MekfConfig, discrete_phi, discrete_q, quat_exp,
+                               quat_log, quat_mul)
+
+DT = 0.01
+STAR = sg.StarTrackerConfig()
+GYRO = sg.GyroConfig()
+CFG = MekfConfig.from_sensors(STAR, GYRO)
+SIGMA_ST = STAR.sigma[0]
+P3SIG = chi2.cdf(9.0, 1)                 # 0.9973: the 3-sigma probability
+N_RUNS, T_RUN = 50, 60.0
+
+
+def _skew(w):
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def _perturb(q, rotvec):
+    """q (x) exp(-rotvec): an estimate whose error dtheta (q = q_hat (x) exp(dtheta)) is rotvec."""
+    return (Rotation.from_quat(q) * Rotation.from_rotvec(-np.asarray(rotvec))).as_quat()
+
+
+def _truths(n, duration, seed):
+    rng = np.random.default_rng(seed)
+    q0 = Rotation.random(n, rng).as_quat()
+    w0 = rng.normal(0.0, 0.05, (n, 3))            # rad/s, the paper's |w(0)| scale
+    return sg.Truth.torque_free_batch(q0, w0, duration, DT, substeps=1)
+
+
+def _nees_bounds(dof, runs, p=0.95):
+    lo, hi = chi2.ppf([(1 - p) / 2, (1 + p) / 2], dof * runs) / runs
+    return lo, hi
+
+
+@pytest.fixture(scope='module')
+def mc():
+    """50 seeded runs: prior drawn from P0, default sensors and filter."""
+    rng = np.random.default_rng(2024)
+    truths = _truths(N_RUNS, T_RUN, rng)
+    nees, err, pdiag, Pb_end = [], [], [], []
+    for i, truth in enumerate(truths):
+        b0 = rng.normal(0.0, CFG.p0_bias_sigma, 3)
+        stream = sg.simulate_sensors(truth, STAR, GYRO, seed=1000 + i, initial_bias=b0)
+        q_hat0 = _perturb(truth.q[0], rng.normal(0.0, CFG.p0_att_sigma, 3))
+        rp = sg.replay(Mekf(CFG), stream, q_hat0)
+        assert all(rec.accepted for _, rec in rp.records)
+        nees.append(rp.nees(stream))
+        err.append(rp.errors(stream))
+        pdiag.append(rp.P[:, range(6), range(6)])
+        Pb_end.append(rp.P[-1, 3:, 3:])
+    return dict(nees=np.array(nees), err=np.array(err), pdiag=np.array(pdiag),
+                Pb_end=np.array(Pb_end), t=truths[0].t)
+
+
+# --------------------------------------------------------------------------- statistics
+
+def test_nees_consistency_averaged_over_50_runs(mc, record_property):
+    """Run-averaged 6-state NEES inside the 95 % chi-square bounds for >= 95 % of the
+    100 Hz steps of 0-60 s, and its time average inside them too."""
+    avg = mc['nees'].mean(axis=0)
+    lo, hi = _nees_bounds(6, N_RUNS)
+    inside = (avg >= lo) & (avg <= hi)
+    frac = float(inside.mean())
+    record_property('nees_fraction_inside', frac)
+    print(f'NEES bounds [{lo:.3f}, {hi:.3f}], fraction inside {frac:.4f}, '
+          f'time-mean {avg.mean():.3f}, below {np.mean(avg < lo):.4f}, above {np.mean(avg > hi):.4f}')
+    assert frac >= 0.95
+    assert lo <= avg.mean() <= hi
+
+
+def test_bias_within_3_sigma_by_60s(mc, record_property):
+    """At 60 s every run's 3-D bias error is inside its 3-sigma (99.73 %) covariance
+    ellipsoid, the run-averaged bias NEES is inside the 95 % bounds, and the 3-sigma
+    bound itself is < 0.1 deg/h (the prior was 5 deg/h 1-sigma)."""
+    e = mc['err'][:, -1, 3:]
+    Pb = mc['Pb_end']
+    nees_b = np.einsum('ri,ri->r', e, np.linalg.solve(Pb, e[..., None])[..., 0])
+    z = e / np.sqrt(Pb[:, range(3), range(3)])
+    three_sigma_deg_h = 3 * np.sqrt(Pb[:, range(3), range(3)]).max() / sg.DEG_PER_H
+    print(f'bias at 60 s: max NEES_b {nees_b.max():.3f} (limit {chi2.ppf(P3SIG, 3):.3f}), '
+          f'per-axis |z| <= 3 for {np.mean(np.abs(z) <= 3):.4f}, max |z| {np.abs(z).max():.3f}, '
+          f'max |error| {np.abs(e).max() / sg.DEG_PER_H:.4f} deg/h, '
+          f'3-sigma <= {three_sigma_deg_h:.4f} deg/h')
+    record_property('bias_max_abs_z', float(np.abs(z).max()))
+    assert np.all(nees_b <= chi2.ppf(P3SIG, 3))
+    lo, hi = _nees_bounds(3, N_RUNS)
+    assert lo <= nees_b.mean() <= hi
+    assert three_sigma_deg_h < 0.1
+
+
+def test_attitude_error_beats_star_tracker(mc, record_property):
+    """After 20 s the attitude error std (per axis, pooled over runs and 100 Hz steps) is
+    below the star tracker's own 1-sigma and within 10 % of the filter's own sigma."""
+    k = int(round(20.0 / DT))
+    att = mc['err'][:, k:, :3]
+    std = att.std(axis=(0, 1))
+    pred = np.sqrt(mc['pdiag'][:, k:, :3].mean(axis=(0, 1)))
+    print(f'attitude std {std} rad, predicted {pred}, star tracker {SIGMA_ST:.4g}, '
+          f'ratio {std.max() / SIGMA_ST:.3f}')
+    record_property('attitude_std_over_star', float(std.max() / SIGMA_ST))
+    assert np.all(std < SIGMA_ST)
+    assert np.all(np.abs(std / pred - 1) < 0.10)
+
+
+# --------------------------------------------------------------------------- equations
+
+@pytest.mark.parametrize('w, dt', [((0.0, 0.0, 0.0), 0.01), ((3e-4, -2e-4, 5e-4), 0.01),
+                                   ((0.03, 0.04, -0.05), 0.01), ((0.3, -0.2, 0.5), 0.37),
+                                   ((2.0, 1.0, -3.0), 0.01)])
+def test_phi_is_matrix_exponential(w, dt):
+    F = np.zeros((6, 6))
+    F[:3, :3] = -_skew(w)
+    F[:3, 3:] = -np.eye(3)
+    assert np.allclose(discrete_phi(np.array(w), dt), expm(F * dt), rtol=0, atol=1e-15)
+
+
+def test_q_is_van_loan_integral():
+    """Q equals int_0^dt Phi(s) G Qc G^T Phi(s)^T ds exactly at zero rate, and to
+    O(|w| dt) at the tumbling rates used here."""
+    sv, su, dt = GYRO.sigma_v, GYRO.sigma_u, DT
+    G = np.diag([-1.0, -1, -1, 1, 1, 1])
+    Qc = np.diag([sv ** 2] * 3 + [su ** 2] * 3)
+
+    def integral(w):
+        return quad_vec(lambda s: (lambda p: p @ G @ Qc @ G.T @ p.T)(discrete_phi(w, s)),
+                        0.0, dt, epsabs=1e-30, epsrel=1e-12)[0]
+
+    Q = discrete_q(sv, su, dt)
+    assert np.allclose(integral(np.zeros(3)), Q, rtol=1e-9, atol=0)
+    w = np.array([0.03, 0.04, -0.05])
+    assert np.abs(integral(w) - Q).max() <= 2 * np.linalg.norm(w) * dt * np.abs(Q).max()
+
+
+quat_st = st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(
+    lambda v: np.linalg.norm(v) > 0.1).map(lambda v: np.array(v) / np.linalg.norm(v))
+vec_st = st.lists(st.floats(-3, 3), min_size=3, max_size=3).map(np.array)
+
+
+@settings(max_examples=200, deadline=None)
+@given(quat_st, quat_st, vec_st)
+def test_quaternion_helpers_match_scipy(p, q, v):
+    ref = (Rotation.from_quat(p) * Rotation.from_quat(q)).as_quat()
+    pq = np.array(quat_mul(p, q))
+    assert np.allclose(pq, ref, atol=1e-12) or np.allclose(pq, -ref, atol=1e-12)
+    assert np.allclose(np.array(quat_exp(v)) * np.sign(quat_exp(v)[3] or 1.0),
+                       Rotation.from_rotvec(v).as_quat(canonical=True), atol=1e-12)
+    r = np.array(quat_log(q))
+    assert np.linalg.norm(r) <= math.pi + 1e-12                      # the short way round
+    assert (Rotation.from_rotvec(r).inv() * Rotation.from_quat(q)).magnitude() < 1e-9
+    if np.linalg.norm(r) < math.pi - 1e-6:                           # +-pi n are one rotation
+        assert np.allclose(quat_log(-q), r, atol=1e-9)               # sign-blind
+
+
+def test_propagation_is_exact_for_noise_free_gyro():
+    """Bias-free, noise-free delta-angle gyro: 30 s of propagation only (no star tracker)
+    reproduces the tumbling truth to 1e-10 rad."""
+    truth = _truths(1, 30.0, 7)[0]
+    gyro = sg.GyroConfig(arw_deg_rt_h=0.0, rrw_deg_h_rt_h=0.0, initial_bias_deg_h=(0, 0, 0))
+    stream = sg.simulate_sensors(truth, STAR, gyro, seed=1)
+    f = Mekf(CFG)
+    f.initialize(truth.q[0])
+    for g in stream.gyro:
+        assert f.propagate(g, DT)
+    err = (Rotation.from_quat(f.attitude).inv() * Rotation.from_quat(truth.q[-1])).magnitude()
+    assert err < 1e-10
+
+
+# --------------------------------------------------------------------------- sensors
+
+def test_datasheet_units():
+    assert SIGMA_ST == pytest.approx(9.696e-6, rel=1e-3)               # 2 arcsec
+    assert GYRO.sigma_v == pytest.approx(0.003 * math.pi / 180 / 60)    # deg/sqrt(h)
+    assert GYRO.sigma_u == pytest.approx(0.004 * math.pi / 180 / 3600 / 60)
+    assert GYRO.initial_bias[0] == pytest.approx(3.0 * math.pi / 180 / 3600)
+    assert GYRO.rate_noise_sigma(DT) == pytest.approx(GYRO.sigma_v / math.sqrt(DT), rel=1e-6)
+    assert GYRO.bias_step_sigma(DT) == pytest.approx(GYRO.sigma_u * math.sqrt(DT))
+
+
+def _static_truth(duration):
+    n = int(round(duration / DT))
+    q = np.tile(Rotation.from_euler('xyz', [10, 20, 30], degrees=True).as_quat(), (n + 1, 1))
+    return sg.Truth(DT, q, np.zeros((n + 1, 3)))
+
+
+def _std_ok(x, sigma, n):
+    """Sample std of n N(0, sigma^2) samples within the 99.99 % chi-square interval."""
+    lo, hi = np.sqrt(chi2.ppf([5e-5, 1 - 5e-5], n) / n) * sigma
+    return lo <= x <= hi
+
+
+def test_gyro_noise_statistics():
+    """White noise per sample sqrt(sv^2/dt + su^2 dt/12); bias steps su sqrt(dt); the
+    initial bias is the configured one (600 s at rest, 60k samples per axis)."""
+    stream = sg.simulate_sensors(_static_truth(600.0), STAR, GYRO, seed=3)
+    b = stream.bias
+    assert np.allclose(b[0], GYRO.initial_bias)
+    steps = np.diff(b, axis=0).ravel()
+    assert _std_ok(steps.std(), GYRO.bias_step_sigma(DT), steps.size)
+    white = (stream.gyro - 0.5 * (b[:-1] + b[1:])).ravel()
+    assert _std_ok(white.std(), GYRO.rate_noise_sigma(DT), white.size)
+    assert abs(white.mean()) < 5 * GYRO.rate_noise_sigma(DT) / math.sqrt(white.size)
+    # angle random walk: the integrated white noise after T has std sv sqrt(T)
+    ang = np.cumsum(white.reshape(-1, 3) * DT, axis=0)
+    ang_T = ang[99::100]                                  # every 1 s
+    incr = np.diff(ang_T, axis=0).ravel()
+    assert _std_ok(incr.std(), GYRO.sigma_v * 1.0, incr.size)
+
+
+def test_star_tracker_noise_and_dropouts():
+    star = sg.StarTrackerConfig(sigma_arcsec=(1.0, 2.0, 8.0), dropout_windows=((10.0, 15.0),),
+                                dropout_probability=0.2)
+    truth = _static_truth(600.0)
+    stream = sg.simulate_sensors(truth, star, GYRO, seed=5)
+    t = stream.star_idx * DT
+    assert not np.any((t >= 10.0) & (t < 15.0))
+    assert np.any(np.isclose(t, 15.0))
+    n_total = 6001
+    in_window = 50
+    kept = len(t) / (n_total - in_window)
+    assert abs(kept - 0.8) < 4 * math.sqrt(0.2 * 0.8 / (n_total - in_window))
+    assert len(t) + len(stream.star_dropped_idx) == n_total
+    v = (Rotation.from_quat(truth.q[stream.star_idx]).inv()
+         * Rotation.from_quat(stream.star_q)).as_rotvec()
+    for axis in range(3):
+        assert _std_ok(v[:, axis].std(), star.sigma[axis], len(v))
+
+
+def test_sensor_streams_are_seeded():
+    truth = _truths(1, 5.0, 1)[0]
+    star = sg.StarTrackerConfig(dropout_probability=0.3)
+    a, b = (sg.simulate_sensors(truth, star, GYRO, seed=11) for _ in range(2))
+    c = sg.simulate_sensors(truth, star, GYRO, seed=12)
+    assert np.array_equal(a.gyro, b.gyro) and np.array_equal(a.star_q, b.star_q)
+    assert np.array_equal(a.star_idx, b.star_idx)
+    assert not np.array_equal(a.gyro, c.gyro) and not np.array_equal(a.star_idx, c.star_idx)
+
+
+def test_simulator_rejects_unaligned_clocks():
+    truth = _truths(1, 1.0, 1)[0]
+    with pytest.raises(ValueError):
+        sg.simulate_sensors(truth, sg.StarTrackerConfig(rate_hz=7.0), GYRO)
+    with pytest.raises(ValueError):
+        sg.simulate_sensors(truth, STAR, sg.GyroConfig(rate_hz=50.0))
+
+
+# --------------------------------------------------------------------------- robustness
+
+def _stream(duration, seed, star=STAR):
+    truth = _truths(1, duration, seed)[0]
+    return sg.simulate_sensors(truth, star, GYRO, seed=seed)
+
+
+def _att_nees(rp, stream, k):
+    e = rp.errors(stream)[k, :3]
+    return float(e @ np.linalg.solve(rp.P[k, :3, :3], e))
+
+
+def test_star_tracker_dropout_5s():
+    """20 runs with no star tracker during [30, 35) s: propagate only, covariance grows
+    and is reported (time_since_update, star_tracker_stale), the run-averaged NEES stays
+    inside its 95 % bounds through the gap and 3 s after, and the first fix after it is
+    accepted; the attitude sigma is back within 10 % of its pre-gap value within 3 s."""
+    star = sg.StarTrackerConfig(dropout_windows=((30.0, 35.0),))
+    k0, k1 = int(round(29.9 / DT)), int(round(35.0 / DT))     # last fix before, first after
+    runs = 20
+    nees, recovery, growth = [], [], []
+    for seed, truth in enumerate(_truths(runs, 40.0, 100)):
+        stream = sg.simulate_sensors(truth, star, GYRO, seed=100 + seed)
+        rp = sg.replay(Mekf(CFG), stream, stream.truth.q[0])
+        assert rp.since_update[k1 - 1] == pytest.approx(5.09, abs=1e-6)
+        assert rp.stale[k1 - 1] and not rp.stale[k0 + 49] and rp.stale[k0 + 51]
+        assert not rp.stale[k1]
+        ks = [k for k, _ in rp.records]
+        assert not any(k0 < k < k1 for k in ks)
+        tr = np.trace(rp.P[k0:k1, :3, :3], axis1=1, axis2=2)
+        assert np.all(np.diff(tr) > 0)                       # grows at every step of the gap
+        assert tr[-1] > 2.0 * tr[0]
+        rec = dict(rp.records)[k1]
+        assert rec.accepted and rec.reason == 'ok' and rec.gap == pytest.approx(5.1, abs=1e-6)
+        sig = np.sqrt(rp.P[:, range(3), range(3)])
+        every = int(round(STAR.period / DT))     # compare post-update values (sawtooth)
+        back = np.all(sig[k1::every] < 1.1 * sig[k0], axis=1)
+        recovery.append(np.argmax(back) * STAR.period)
+        assert back.any() and np.all(back[np.argmax(back):])     # and stays back
+        growth.append(tr[-1] / tr[0])
+        nees.append(rp.nees(stream)[k0:k1 + 300])
+    avg = np.mean(nees, axis=0)
+    lo, hi = _nees_bounds(6, runs)
+    print(f'dropout: attitude variance trace grew x{min(growth):.2f}-{max(growth):.2f} over '
+          f'the gap; sigma back within 10 % of pre-gap after {max(recovery):.2f} s at most; '
+          f'averaged NEES in [{lo:.2f}, {hi:.2f}] for {np.mean((avg >= lo) & (avg <= hi)):.3f} '
+          f'of the gap + 3 s')
+    assert max(recovery) <= 3.0
+    assert np.mean((avg >= lo) & (avg <= hi)) >= 0.95
+
+
+def test_quaternion_sign_flip_changes_nothing():
+    """Feeding -q for every other star sample gives the same estimate and NIS."""
+    stream = _stream(20.0, 21)
+    flipped = stream.star_q.copy()
+    flipped[::2] *= -1.0
+    q0 = _perturb(stream.truth.q[0], [0.01, -0.02, 0.005])
+    a = sg.replay(Mekf(CFG), stream, q0)
+    b = sg.replay(Mekf(CFG), stream, q0, star_q=flipped)
+    ang = (Rotation.from_quat(a.q).inv() * Rotation.from_quat(b.q)).magnitude()
+    assert ang.max() < 1e-12
+    assert np.allclose(a.bias, b.bias, rtol=0, atol=1e-18)
+    assert np.allclose(a.P, b.P, rtol=1e-12, atol=0)
+    assert all(rb.accepted for _, rb in b.records)
+    nis_a = np.array([r.nis for _, r in a.records[1:]])
+    nis_b = np.array([r.nis for _, r in b.records[1:]])
+    assert np.allclose(nis_a, nis_b, rtol=1e-6)
+    assert nis_b.max() < 30                          # not mistaken for a 360-deg error
+
+
+def _state(f):
+    return f.attitude, f.bias, f.P, f.stats.accepted
+
+
+def test_non_finite_inputs_are_rejected_and_counted():
+    f = Mekf(CFG)
+    with pytest.raises(ValueError):
+        f.initialize([np.nan, 0, 0, 1])
+    with pytest.raises(ValueError):
+        f.initialize([0, 0, 0, 1], bias0=[np.inf, 0, 0])
+    with pytest.raises(ValueError):
+        f.initialize([0, 0, 0, 0])
+    f.initialize([0, 0, 0, 1])
+    f.update([0, 0, 0, 1])
+    f.propagate([0.01, 0.0, 0.0], DT)
+    before = _state(f)
+    for bad in ([np.nan, 0, 0, 1], [0, 0, np.inf, 1], [0, 0, 0, -np.inf]):
+        rec = f.update(bad)
+        assert not rec.accepted and 'non-finite' in rec.reason
+    assert f.stats.rejected_nonfinite == 3
+    for a, b in zip(before, _state(f)):
+        assert np.array_equal(a, b)
+    for dt in (math.nan, 0.0, -DT, math.inf, 5.0):
+        assert not f.propagate([0.01, 0.0, 0.0], dt)
+    assert f.stats.dt_rejected == 5
+    for a, b in zip(before, _state(f)):
+        assert np.array_equal(a, b)
+    # a non-finite gyro sample is not used: the last valid one is held for the step
+    g = Mekf(CFG)
+    g.initialize([0, 0, 0, 1])
+    g.update([0, 0, 0, 1])
+    g.propagate([0.01, 0.0, 0.0], DT)
+    assert not f.propagate([np.nan, 0.0, 0.0], DT)
+    assert g.propagate([0.01, 0.0, 0.0], DT)
+    assert f.stats.gyro_rejected == 1
+    assert np.array_equal(f.attitude, g.attitude)
+    # ... and the attitude variance is raised for the unknown rate change during the hold
+    hold = (0.5 * CFG.gyro_hold_accel * DT ** 2) ** 2
+    assert np.allclose(f.P - g.P, np.diag([hold] * 3 + [0.0] * 3), rtol=1e-6, atol=1e-24)
+    assert np.array_equal(f.rate, g.rate)
+
+
+def test_nan_bursts_in_a_run_are_rejected_and_the_filter_keeps_tracking():
+    stream = _stream(30.0, 31)
+    star_q = stream.star_q.copy()
+    bad_star = [50, 51, 52, 120, 200]
+    star_q[bad_star] = np.nan
+    stream.gyro[1500:1520] = np.nan                              # 0.2 s gyro outage
+    stream.gyro[2000, 1] = np.inf
+    rp = sg.replay(Mekf(CFG), stream, stream.truth.q[0], star_q=star_q)
+    rejected = [j for j, (_, r) in enumerate(rp.records) if not r.accepted]
+    assert rejected == bad_star
+    assert all('non-finite' in rp.records[j][1].reason for j in rejected)
+    assert np.sum(~rp.gyro_used) == 21
+    assert np.all(np.isfinite(rp.q)) and np.all(np.isfinite(rp.P)) and np.all(np.isfinite(rp.bias))
+    nees = rp.nees(stream)
+    assert nees[-1] <= chi2.ppf(P3SIG, 6)
+    assert np.max(nees[1000:]) <= chi2.ppf(1 - 1e-6, 6)
+
+
+def test_non_unit_quaternion_normalised_or_rejected():
+    f, g = Mekf(CFG), Mekf(CFG)
+    q = Rotation.from_euler('xyz', [5, -3, 40], degrees=True).as_quat()
+    for h in (f, g):
+        h.initialize(q)
+        h.update(q)
+        h.propagate([0.001, 0.0, 0.0], DT)
+    m = _perturb(q, [1e-5, 0, 0])
+    ra, rb = f.update(m), g.update(1.004 * m)
+    assert ra.accepted and rb.accepted and rb.normalised and not ra.normalised
+    assert np.allclose(f.attitude, g.attitude, atol=1e-15) and np.allclose(f.P, g.P, rtol=1e-12)
+    before = _state(g)
+    for bad in (1.5 * m, 0.9 * m, np.zeros(4)):
+        rec = g.update(bad)
+        assert not rec.accepted and 'non-unit' in rec.reason
+    assert g.stats.rejected_norm == 3
+    for a, b in zip(before, _state(g)):
+        assert np.array_equal(a, b)
+
+
+def test_30deg_initial_error_reset_on_first_fix():
+    """Default: the first fix replaces the attitude (P0 says 1 deg, truth is 30 deg)."""
+    stream = _stream(30.0, 41)
+    q0 = _perturb(stream.truth.q[0], np.radians(30.0) * np.array([1.0, 1.0, -1.0]) / math.sqrt(3))
+    rp = sg.replay(Mekf(CFG), stream, q0)
+    assert rp.records[0][1].reason == 'acquired'
+    assert np.linalg.norm(rp.records[0][1].residual) == pytest.approx(np.radians(30), rel=1e-3)
+    assert all(r.reason == 'ok' for _, r in rp.records[1:])
+    e = rp.errors(stream)
+    assert np.all(np.abs(e[0, :3]) < 5 * SIGMA_ST)
+    assert _att_nees(rp, stream, -1) <= chi2.ppf(P3SIG, 3)
+    assert np.max(np.abs(e[1000:, :3])) < SIGMA_ST
+
+
+def test_30deg_initial_error_without_reset_gate_then_reacquire():
+    """Without the first-fix reset and with the 1-deg P0, the gate rejects the 30-deg
+    measurements (NIS ~ 1e3); after reacquire_after of them the lost-lock reset fires
+    and the filter converges."""
+    cfg = MekfConfig.from_sensors(STAR, GYRO, acquire_on_first_fix=False)
+    stream = _stream(30.0, 42)
+    q0 = _perturb(stream.truth.q[0], np.radians([30.0, 0.0, 0.0]))
+    rp = sg.replay(Mekf(cfg), stream, q0)
+    reasons = [r.reason for _, r in rp.records]
+    n = cfg.reacquire_after
+    assert all(x.startswith('gated') for x in reasons[:n - 1])
+    assert reasons[n - 1] == 'reacquired' and all(x == 'ok' for x in reasons[n:])
+    assert min(r.nis for _, r in rp.records[:n]) > 500
+    e = rp.errors(stream)
+    k = rp.records[n - 1][0]
+    assert np.all(np.abs(e[k, :3]) < 5 * SIGMA_ST)
+    assert _att_nees(rp, stream, -1) <= chi2.ppf(P3SIG, 3)
+
+
+def test_30deg_initial_error_honest_prior_converges_by_update():
+    """Without any reset, a prior that admits the error (30 deg 1-sigma) converges through
+    ordinary updates: the rotation-vector residual is exact at 30 deg and K ~ I."""
+    cfg = MekfConfig.from_sensors(STAR, GYRO, acquire_on_first_fix=False, reacquire_after=0)
+    stream = _stream(30.0, 43)
+    q0 = _perturb(stream.truth.q[0], np.radians([0.0, -30.0, 0.0]))
+    P0 = np.diag([np.radians(30.0) ** 2] * 3 + [CFG.p0_bias_sigma ** 2] * 3)
+    rp = sg.replay(Mekf(cfg), stream, q0, P0=P0)
+    assert all(r.reason == 'ok' for _, r in rp.records)
+    e = rp.errors(stream)
+    assert np.all(np.abs(e[0, :3]) < 5 * SIGMA_ST)
+    assert _att_nees(rp, stream, -1) <= chi2.ppf(P3SIG, 3)
+    assert np.max(np.abs(e[1000:, :3])) < SIGMA_ST
+
+
+def test_first_measurement_initialises_and_rate_is_bias_corrected_gyro():
+    f = Mekf(CFG)
+    assert np.all(np.isnan(f.rate))
+    assert f.propagate([0.01, 0.02, 0.03], DT)              # stored for rate only
+    assert not f.initialized
+    q = Rotation.from_euler('z', 30, degrees=True).as_quat()
+    rec = f.update(q)
+    assert f.initialized and rec.accepted and rec.reason == 'acquired'
+    assert np.allclose(f.attitude, q)
+    assert np.allclose(f.P[:3, :3], np.diag(STAR.sigma ** 2))
+    f.initialize(q, bias0=[1e-5, -2e-5, 3e-5])
+    f.propagate([0.01, 0.02, 0.03], DT)
+    assert np.allclose(f.rate, np.array([0.01, 0.02, 0.03]) - [1e-5, -2e-5, 3e-5], atol=1e-18)
+    assert f.time == pytest.approx(DT)
