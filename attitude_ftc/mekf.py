@@ -312,7 +312,8 @@ class Mekf:
         Returns True if the sample was used. A non-finite sample is rejected and the
         last valid one is held for this step (counted in ``stats.gyro_rejected``); a
         non-finite, non-positive or over-long ``dt`` is rejected and nothing changes.
-        Before :meth:`initialize` only the sample is stored (for :attr:`rate`).
+        Before :meth:`initialize` only the sample is stored (for :attr:`rate`); a
+        non-finite sample before any valid one is skipped (returns False, no change).
         """
         dt = float(dt)
         if not (0.0 < dt <= self.config.max_dt):        # false for nan too
@@ -380,7 +381,8 @@ class Mekf:
             return self._reset_to(qm, 'acquired', normalised, gap)
 
         r = quat_log(quat_mul((-self._q[0], -self._q[1], -self._q[2], self._q[3]), qm))
-        r = np.array(r)
+        res = tuple(float(x) for x in r)
+        r = np.array(res)
         P = self._P
         S = P[:3, :3] + self._R
         Sinv = np.linalg.inv(S)
@@ -391,7 +393,7 @@ class Mekf:
             if c.reacquire_after and st.consecutive_gated >= c.reacquire_after:
                 return self._reset_to(qm, 'reacquired', normalised, gap, nis)
             return InnovationRecord(False, f'gated: NIS {nis:.4g} > {self._gate:.4g}',
-                                    nis, self._gate, tuple(r), normalised, gap)
+                                    nis, self._gate, res, normalised, gap)
         K = P[:, :3] @ Sinv                                  # 6x3
         dx = K @ r
         ikh = self._eye6.copy()
@@ -408,7 +410,7 @@ class Mekf:
         P = T @ P @ T.T
         self._P = 0.5 * (P + P.T)
         self._accept(gap)
-        return InnovationRecord(True, 'ok', nis, self._gate, tuple(r), normalised, gap)
+        return InnovationRecord(True, 'ok', nis, self._gate, res, normalised, gap)
 
     def _reset_to(self, qm, reason, normalised, gap, nis=math.nan) -> InnovationRecord:
         """Attitude := measurement, attitude covariance := R, no attitude/bias correlation."""
