@@ -443,6 +443,7 @@ def test_30deg_initial_error_without_reset_gate_then_reacquire():
     k = rp.records[n - 1][0]
     assert np.all(np.abs(e[k, :3]) < 5 * SIGMA_ST)
     assert _att_nees(rp, stream, -1) <= chi2.ppf(P3SIG, 3)
+    assert np.max(np.abs(e[k + 1000:, :3])) < SIGMA_ST
 
 
 def test_30deg_initial_error_honest_prior_converges_by_update():
@@ -474,3 +475,6 @@ def test_first_measurement_initialises_and_rate_is_bias_corrected_gyro():
     f.propagate([0.01, 0.02, 0.03], DT)
     assert np.allclose(f.rate, np.array([0.01, 0.02, 0.03]) - [1e-5, -2e-5, 3e-5], atol=1e-18)
     assert f.time == pytest.approx(DT)
+    status = f.status()
+    assert status['initialized'] and status['propagated'] == 1 and status['accepted'] == 0
+    assert status['time_since_update'] == math.inf and status['star_tracker_stale']
