@@ -1,0 +1,101 @@
+"""Rigid-body attitude plant: Euler's equation (8) and MRP kinematics (2).
+
+    J omega_dot = -omega^* J omega + u + d          (8)
+    sigma_dot   = 1/4 B(sigma) omega                 (2)
+
+:class:`RigidBody` integrates them with a fixed-step classical Runge-Kutta 4 scheme. The
+torque is held constant over each call (zero-order hold, the sampled-data loop), and the
+MRP is switched to its shadow set after every sub-step (|sigma| <= 1), as is usual for
+MRP propagation: the switch changes the representation, not the rotation.
+"""
+import numpy as np
+
+from .mrp import kinematics_t, shadow_t
+from .vec3 import as_tuple, mat_as_tuple, mat_inverse
+
+
+def _check_inertia(inertia):
+    J = np.asarray(inertia, dtype=float).reshape(3, 3)
+    if not np.all(np.isfinite(J)):
+        raise ValueError('inertia must be finite')
+    if not np.allclose(J, J.T, rtol=0.0, atol=1e-9 * max(1.0, float(np.abs(J).max()))):
+        raise ValueError('inertia must be symmetric (J = J^T)')
+    eig = np.linalg.eigvalsh(0.5 * (J + J.T))
+    if eig.min() <= 0.0:
+        raise ValueError('inertia must be positive definite (eigenvalues %s)' % eig)
+    return J
+
+
+class RigidBody:
+    """Rigid body with inertia J (kg m^2, body frame, symmetric positive definite)."""
+
+    def __init__(self, inertia):
+        self.J = _check_inertia(inertia)
+        self.J_t = mat_as_tuple(self.J)
+        self.Jinv_t = mat_inverse(self.J_t)
+
+    # -- derivative ---------------------------------------------------------------
+    def derivative_t(self, sigma, omega, torque):
+        """(sigma_dot, omega_dot) for the total torque ``torque = u + d`` (tuples)."""
+        J = self.J_t
+        Ji = self.Jinv_t
+        w0, w1, w2 = omega
+        h0 = J[0] * w0 + J[1] * w1 + J[2] * w2
+        h1 = J[3] * w0 + J[4] * w1 + J[5] * w2
+        h2 = J[6] * w0 + J[7] * w1 + J[8] * w2
+        r0 = torque[0] - (w1 * h2 - w2 * h1)
+        r1 = torque[1] - (w2 * h0 - w0 * h2)
+        r2 = torque[2] - (w0 * h1 - w1 * h0)
+        wd = (Ji[0] * r0 + Ji[1] * r1 + Ji[2] * r2,
+              Ji[3] * r0 + Ji[4] * r1 + Ji[5] * r2,
+              Ji[6] * r0 + Ji[7] * r1 + Ji[8] * r2)
+        return kinematics_t(sigma, omega), wd
+
+    def derivative(self, sigma, omega, u, d=(0.0, 0.0, 0.0)):
+        """numpy form of Eqs. 2 and 8: returns (sigma_dot, omega_dot)."""
+        tq = tuple(float(a) + float(b) for a, b in zip(u, d))
+        sd, wd = self.derivative_t(as_tuple(sigma), as_tuple(omega), tq)
+        return np.array(sd), np.array(wd)
+
+    # -- integration ----------------------------------------------------------------
+    def step_t(self, sigma, omega, torque, h, substeps=1):
+        """Advance (sigma, omega) by h with the total torque held constant (RK4)."""
+        f = self.derivative_t
+        dt = h / substeps
+        half = 0.5 * dt
+        sixth = dt / 6.0
+        for _ in range(substeps):
+            s1, w1 = f(sigma, omega, torque)
+            sa = (sigma[0] + half * s1[0], sigma[1] + half * s1[1], sigma[2] + half * s1[2])
+            wa = (omega[0] + half * w1[0], omega[1] + half * w1[1], omega[2] + half * w1[2])
+            s2, w2 = f(sa, wa, torque)
+            sa = (sigma[0] + half * s2[0], sigma[1] + half * s2[1], sigma[2] + half * s2[2])
+            wa = (omega[0] + half * w2[0], omega[1] + half * w2[1], omega[2] + half * w2[2])
+            s3, w3 = f(sa, wa, torque)
+            sa = (sigma[0] + dt * s3[0], sigma[1] + dt * s3[1], sigma[2] + dt * s3[2])
+            wa = (omega[0] + dt * w3[0], omega[1] + dt * w3[1], omega[2] + dt * w3[2])
+            s4, w4 = f(sa, wa, torque)
+            sigma = shadow_t((sigma[0] + sixth * (s1[0] + 2.0 * (s2[0] + s3[0]) + s4[0]),
+                              sigma[1] + sixth * (s1[1] + 2.0 * (s2[1] + s3[1]) + s4[1]),
+                              sigma[2] + sixth * (s1[2] + 2.0 * (s2[2] + s3[2]) + s4[2])))
+            omega = (omega[0] + sixth * (w1[0] + 2.0 * (w2[0] + w3[0]) + w4[0]),
+                     omega[1] + sixth * (w1[1] + 2.0 * (w2[1] + w3[1]) + w4[1]),
+                     omega[2] + sixth * (w1[2] + 2.0 * (w2[2] + w3[2]) + w4[2]))
+        return sigma, omega
+
+    def step(self, sigma, omega, u, d=(0.0, 0.0, 0.0), h=0.01, substeps=1):
+        """numpy form of :meth:`step_t`: torque u + d held over h, ``substeps`` RK4 steps."""
+        if substeps < 1:
+            raise ValueError('substeps must be >= 1')
+        tq = tuple(float(a) + float(b) for a, b in zip(u, d))
+        s, w = self.step_t(as_tuple(sigma), as_tuple(omega), tq, float(h), int(substeps))
+        return np.array(s), np.array(w)
+
+    def angular_momentum(self, sigma, omega):
+        """Inertial angular momentum C(sigma)^T J omega (conserved when torque-free)."""
+        from .mrp import C
+        return C(sigma).T @ (self.J @ np.asarray(omega, dtype=float))
+
+    def kinetic_energy(self, omega):
+        w = np.asarray(omega, dtype=float)
+        return 0.5 * w @ self.J @ w

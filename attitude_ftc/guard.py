@@ -1,0 +1,101 @@
+"""Sampled-data stability guard for the finite-time laws.
+
+The paper evaluates Eqs. 35/51 in continuous time. On a digital controller the torque is
+computed every h seconds and held (zero-order hold). Near the target the closed loop is
+linear with gains that grow like mu^2 (rate loop) and mu^4 (attitude loop), so for a given
+h there is a largest mu beyond which the sampled loop diverges, whatever kappa says.
+
+Linearisation at the target (sigma = omega = 0, mu frozen: mu_dot = 0, which is the
+regime once mu is capped; the gyroscopic terms are second order and drop out):
+    u = -A sigma - D omega,
+    A = phi mu^4 K + 1/2 mu^(lambda-4) I,     D = mu^2 (K + phi J / 4),
+    K = (k/2 + 2/t_f) J + 1/2 I,  phi = 2 (lambda/t_f + k).
+Plant sigma_dot = omega / 4, J omega_dot = u, exactly discretised over h with u held
+(the system is nilpotent, so RK4 is exact for it too):
+    x+ = (Phi - Gamma [A D]) x,  Phi = [[I, h/4 I], [0, I]],  Gamma = [[h^2/8 J^-1], [h J^-1]].
+The loop is stable iff the spectral radius rho(mu) of that 6x6 matrix is < 1.
+
+``rho`` falls from about 1 at mu = 1 (slow convergence), reaches a minimum, and rises
+through 1 at ``mu_critical``. The guard's cap is ``(1 - margin) mu_critical`` (default
+margin 0.25: at the cap the mu^2 rate-loop gains could still grow 1.8x and the mu^4
+attitude-loop gains 3.2x before the loop loses stability; rho there is reported). The
+controller never lets mu exceed that cap, so no kappa in (0, 1) can make the sampled loop
+diverge at the target.
+"""
+import math
+
+import numpy as np
+
+
+def closed_loop_matrix(J, lam, k, t_f, h, mu):
+    """The 6x6 discrete closed-loop matrix of the linearised ZOH loop at fixed mu."""
+    J = np.asarray(J, dtype=float).reshape(3, 3)
+    I3 = np.eye(3)
+    phi = 2.0 * (lam / t_f + k)
+    K = (0.5 * k + 2.0 / t_f) * J + 0.5 * I3
+    A = phi * mu ** 4 * K + 0.5 * mu ** (lam - 4.0) * I3
+    D = mu ** 2 * (K + 0.25 * phi * J)
+    Ji = np.linalg.inv(J)
+    Phi = np.block([[I3, 0.25 * h * I3], [np.zeros((3, 3)), I3]])
+    Gam = np.vstack([h * h / 8.0 * Ji, h * Ji])
+    return Phi - Gam @ np.hstack([A, D])
+
+
+def spectral_radius(J, lam, k, t_f, h, mu):
+    """rho of :func:`closed_loop_matrix`."""
+    return float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(J, lam, k, t_f, h, mu)))))
+
+
+def _bisect(fun, lo, hi, tol=1e-6):
+    """Largest x in [lo, hi] with fun(x) True, given fun(lo) True and fun(hi) False."""
+    while hi - lo > tol * lo:
+        mid = math.sqrt(lo * hi)
+        if fun(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+class GuardResult:
+    """mu_critical (rho = 1), mu_cap (what the controller enforces), rho at the cap."""
+
+    __slots__ = ('mu_critical', 'mu_cap', 'rho_cap', 'margin', 'h', 'met_margin')
+
+    def __init__(self, mu_critical, mu_cap, rho_cap, margin, h, met_margin):
+        self.mu_critical = mu_critical
+        self.mu_cap = mu_cap
+        self.rho_cap = rho_cap
+        self.margin = margin
+        self.h = h
+        self.met_margin = met_margin
+
+    def __repr__(self):
+        return ('GuardResult(mu_critical=%.6g, mu_cap=%.6g, rho_cap=%.4f, margin=%g, h=%g)'
+                % (self.mu_critical, self.mu_cap, self.rho_cap, self.margin, self.h))
+
+
+def mu_limit(J, lam, k, t_f, h, margin=0.25, mu_max=1e6):
+    """Sampled-data limit on mu for control period h (s); see the module docstring.
+
+    Returns a :class:`GuardResult`. ``h <= 0`` means continuous time: no limit (inf).
+    """
+    if not h > 0.0:
+        return GuardResult(math.inf, math.inf, 0.0, margin, h, True)
+    if not 0.0 <= margin < 1.0:
+        raise ValueError('guard margin must be in [0, 1)')
+    rho = lambda mu: spectral_radius(J, lam, k, t_f, h, mu)  # noqa: E731
+    # First instability on a geometric grid (about 2 % apart), then bisection.
+    grid = np.geomspace(1.0, mu_max, 700)
+    prev = 1.0
+    for m in grid:
+        if rho(m) >= 1.0:
+            break
+        prev = float(m)
+    else:
+        return GuardResult(math.inf, math.inf, rho(mu_max), margin, h, True)
+    if m == grid[0]:
+        return GuardResult(1.0, 1.0, rho(1.0), margin, h, False)
+    mu_crit = _bisect(lambda x: rho(x) < 1.0, prev, float(m))
+    cap = max(1.0, (1.0 - margin) * mu_crit)
+    return GuardResult(mu_crit, cap, rho(cap), margin, h, rho(cap) < 1.0)

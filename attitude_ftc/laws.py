@@ -1,0 +1,130 @@
+"""Finite-time control laws of the paper, and a PD baseline.
+
+Notation (paper): sigma MRP attitude, omega body rate, J inertia, t_f final time,
+lambda > 0 and k > 0 gains, phi = 2 (lambda / t_f + k) (Eq. 20), mu(t) the gain schedule
+(:mod:`attitude_ftc.schedule`), K = (k/2 + 2/t_f) J + 1/2 I (the gain matrix of Eq. 35).
+
+Regulation (set point sigma = 0, omega = 0):
+    omega_r     = -phi mu^2 sigma                                              (20)
+    omega_e     = omega - omega_r                                              (30)
+    omega_r_dot = -phi (2 mu mu_dot sigma + mu^2 g(sigma) omega)               (36)
+    u = -K mu^2 omega_e - 1/2 mu^(lambda-4) sigma + omega^* J omega + J omega_r_dot  (35)
+With mu_dot = mu^2 / t_f, Eq. 36 is the paper's expression
+-phi mu^2 [(2/t_f) mu sigma + g(sigma) omega]; once mu is capped (Eq. 52) mu_dot = 0,
+and omega_r_dot is the true derivative of the omega_r actually commanded.
+
+Tracking (Eqs. 47-51), derived again from V = mu^lambda ln(1 + ds^T ds) +
+1/2 mu^4 dw_e^T J dw_e (the printed Eq. 51 has two slips: its mu^(lambda-4) term must act
+on delta-sigma, not sigma, and its J omega_r_dot term must be J delta-omega_r_dot of Eq. 50):
+    ds = sigma (x) sigma_d^{-1},  w_d^B = C(ds) omega_d,  dw = omega - w_d^B
+    dw_r     = -phi mu^2 ds                                                    (47)
+    dw_e     = dw - dw_r
+    dw_r_dot = -phi (2 mu mu_dot ds + mu^2 g(ds) dw)                           (50)
+    u = -K mu^2 dw_e - 1/2 mu^(lambda-4) ds + omega^* J omega + J dw_r_dot
+        - J (dw^* C(ds) omega_d) + J C(ds) omega_d_dot                         (51, corrected)
+(using C_dot(ds) = -dw^* C(ds)). With sigma_d = omega_d = omega_d_dot = 0 it reduces to
+Eq. 35 exactly.
+
+Lyapunov function (31): V = mu^lambda ln(1 + s^T s) + 1/2 mu^4 w_e^T J w_e; along the
+closed loop V_dot <= -k mu^2 V + 1/2 mu^2 d_bar^2 (37).
+"""
+import math
+
+from .mrp import dcm_vec_t, kinematics_t, relative_t
+from .vec3 import cross, dot, matvec
+
+
+class LawGains:
+    """Constants of the laws for (J, lambda, k, t_f); tuples for the kernels."""
+
+    __slots__ = ('J', 'K', 'phi', 'lam', 'k', 't_f')
+
+    def __init__(self, J_t, lam, k, t_f):
+        self.J = tuple(J_t)
+        self.lam = float(lam)
+        self.k = float(k)
+        self.t_f = float(t_f)
+        self.phi = 2.0 * (self.lam / self.t_f + self.k)                       # Eq. 20
+        c = 0.5 * self.k + 2.0 / self.t_f
+        K = [c * x for x in self.J]
+        K[0] += 0.5
+        K[4] += 0.5
+        K[8] += 0.5
+        self.K = tuple(K)                                                      # Eq. 35
+
+
+def regulation_torque_t(g, sigma, omega, mu, mu_dot):
+    """Eq. 35 with Eqs. 20 and 36 (tuples in, tuple out)."""
+    phi = g.phi
+    J = g.J
+    K = g.K
+    m2 = mu * mu
+    a = phi * m2
+    we = (omega[0] + a * sigma[0], omega[1] + a * sigma[1], omega[2] + a * sigma[2])
+    sd = kinematics_t(sigma, omega)
+    b = 2.0 * phi * mu * mu_dot
+    wrd = (-(b * sigma[0] + a * sd[0]), -(b * sigma[1] + a * sd[1]), -(b * sigma[2] + a * sd[2]))
+    Jw = matvec(J, omega)
+    gyro = cross(omega, Jw)
+    Kwe = matvec(K, we)
+    Jwrd = matvec(J, wrd)
+    c = 0.5 * mu ** (g.lam - 4.0)
+    return (-m2 * Kwe[0] - c * sigma[0] + gyro[0] + Jwrd[0],
+            -m2 * Kwe[1] - c * sigma[1] + gyro[1] + Jwrd[1],
+            -m2 * Kwe[2] - c * sigma[2] + gyro[2] + Jwrd[2])
+
+
+def tracking_errors_t(sigma, omega, sigma_d, omega_d):
+    """(delta-sigma, delta-omega, omega_d in body axes C(ds) omega_d)."""
+    ds = relative_t(sigma, sigma_d)
+    wdb = dcm_vec_t(ds, omega_d)
+    return ds, (omega[0] - wdb[0], omega[1] - wdb[1], omega[2] - wdb[2]), wdb
+
+
+def tracking_torque_t(g, sigma, omega, sigma_d, omega_d, omega_d_dot, mu, mu_dot):
+    """Eq. 51 (corrected) with Eqs. 47-50. Returns (u, ds, dw)."""
+    phi = g.phi
+    J = g.J
+    ds, dw, wdb = tracking_errors_t(sigma, omega, sigma_d, omega_d)
+    m2 = mu * mu
+    a = phi * m2
+    dwe = (dw[0] + a * ds[0], dw[1] + a * ds[1], dw[2] + a * ds[2])
+    dsd = kinematics_t(ds, dw)
+    b = 2.0 * phi * mu * mu_dot
+    dwrd = (-(b * ds[0] + a * dsd[0]), -(b * ds[1] + a * dsd[1]), -(b * ds[2] + a * dsd[2]))
+    cwdd = dcm_vec_t(ds, omega_d_dot)
+    trans = cross(dw, wdb)
+    # J (dw_r_dot - dw^* C w_d + C w_d_dot) in one product
+    inner = (dwrd[0] - trans[0] + cwdd[0], dwrd[1] - trans[1] + cwdd[1],
+             dwrd[2] - trans[2] + cwdd[2])
+    Jin = matvec(J, inner)
+    gyro = cross(omega, matvec(J, omega))
+    Kwe = matvec(g.K, dwe)
+    c = 0.5 * mu ** (g.lam - 4.0)
+    u = (-m2 * Kwe[0] - c * ds[0] + gyro[0] + Jin[0],
+         -m2 * Kwe[1] - c * ds[1] + gyro[1] + Jin[1],
+         -m2 * Kwe[2] - c * ds[2] + gyro[2] + Jin[2])
+    return u, ds, dw
+
+
+def lyapunov_t(g, ds, dw, mu):
+    """V of Eq. 31 on the (tracking) errors; ds = sigma, dw = omega when regulating."""
+    a = g.phi * mu * mu
+    we = (dw[0] + a * ds[0], dw[1] + a * ds[1], dw[2] + a * ds[2])
+    return (mu ** g.lam * math.log1p(dot(ds, ds))
+            + 0.5 * mu ** 4 * dot(we, matvec(g.J, we)))
+
+
+def pd_torque_t(J, K, P, ds, dw, omega, wdb=None, omega_d_dot=None, sigma_d=None):
+    """MRP PD law (Basilisk MRP_Feedback with Ki = 0, no known torque):
+    u = -K ds - P dw + omega^* J omega (+ J (C w_d_dot - dw^* C w_d) when tracking)."""
+    gyro = cross(omega, matvec(J, omega))
+    u = (-K * ds[0] - P * dw[0] + gyro[0],
+         -K * ds[1] - P * dw[1] + gyro[1],
+         -K * ds[2] - P * dw[2] + gyro[2])
+    if wdb is not None:
+        cwdd = dcm_vec_t(ds, omega_d_dot)
+        trans = cross(dw, wdb)
+        ff = matvec(J, (cwdd[0] - trans[0], cwdd[1] - trans[1], cwdd[2] - trans[2]))
+        u = (u[0] + ff[0], u[1] + ff[1], u[2] + ff[2])
+    return u

@@ -1,0 +1,86 @@
+"""The paper's simulation scenarios (section "Simulation Results", Figs. 1-4).
+
+Common to all: t_f = 30 s; J of Eq. 53; sigma(0) = e tan(pi/4) = e for a rotation of
+pi about e = [1, 1, 1]/sqrt(3) (Eq. 1; |sigma(0)| = 1, on the shadow-set boundary);
+omega(0) = [-0.03, 0.04, -0.05] rad/s; control period h = 0.01 s (100 Hz) for the sampled
+loop. Gains: the paper prints lambda = 8 only for Fig. 2 and never prints k; we use
+lambda = 8 and k = 1 /s everywhere (lambda = 8 is the value that also rejects
+disturbances; k = 1 brings Fig. 1 to machine zero just after 20 s as the paper's plot
+shows, and gives |sigma(t_f)| = 5.9e-12 in Fig. 2 where the paper reports 3.62e-12).
+
+* fig1      regulation, perfect measurements, kappa = 0.995.
+* fig2      as fig1 with the constant disturbance d = [1, 1, 1] N m.
+* fig3      tracking the torque-free tumbling reference of Eq. 54 from the printed
+            sigma_d(0) = -[1, 1, 1]/sqrt(3), omega_d(0) = [0.01, 0.01, 0.01] rad/s.
+            (sigma_d(0) is the shadow set of sigma(0): the initial attitude error is zero,
+            Eq. 5's denominator vanishes there and :func:`mrp.compose_t` handles it.)
+* fig4_fkm  noisy 100 Hz measurements (2 arcsec, 0.002 rad/s), fixed kappa = 0.85.
+* fig4_fft  the same noise, mu capped by the FFT heuristic (256 samples, 10 Hz).
+"""
+import math
+from dataclasses import dataclass, field, replace
+
+from .control import PAPER_INERTIA, ControllerConfig
+from .sensors import PAPER_ATTITUDE_STD, PAPER_RATE_STD
+
+_E = 1.0 / math.sqrt(3.0)
+SIGMA0 = (math.tan(math.pi / 4.0) * _E,) * 3          # Eq. 1 with psi = pi
+OMEGA0 = (-0.03, 0.04, -0.05)
+SIGMA_D0 = (-_E, -_E, -_E)                           # Eq. 54 initial state as printed
+OMEGA_D0 = (0.01, 0.01, 0.01)
+
+
+@dataclass
+class Scenario:
+    name: str
+    description: str
+    controller: ControllerConfig
+    inertia: tuple = PAPER_INERTIA
+    sigma0: tuple = SIGMA0
+    omega0: tuple = OMEGA0
+    disturbance: tuple = (0.0, 0.0, 0.0)         # [N m] constant, body frame
+    reference: tuple = None                      # (sigma_d0, omega_d0) for Eq. 54, or None
+    attitude_std: float = 0.0                    # [rad] per axis, 1-sigma
+    rate_std: float = 0.0                        # [rad/s] per axis, 1-sigma
+    seed: int = 0
+    duration: float = 30.0                       # [s]
+    h: float = 0.01                              # [s] control period
+    substeps: int = 1                            # RK4 steps per control period
+
+    @property
+    def noisy(self):
+        return self.attitude_std > 0.0 or self.rate_std > 0.0
+
+    def replace(self, **changes):
+        return replace(self, **changes)
+
+
+def _ctl(**kw):
+    return ControllerConfig(t_f=30.0, lam=8.0, k=1.0, **kw)
+
+
+SCENARIOS = {
+    'fig1': Scenario('fig1', 'Fig. 1: regulation, perfect measurements, kappa = 0.995',
+                     _ctl(kappa=0.995)),
+    'fig2': Scenario('fig2', 'Fig. 2: regulation with d = [1, 1, 1] N m, lambda = 8',
+                     _ctl(kappa=0.995), disturbance=(1.0, 1.0, 1.0)),
+    'fig3': Scenario('fig3', 'Fig. 3: tracking the torque-free reference of Eq. 54',
+                     _ctl(kappa=0.995, mode='track'), reference=(SIGMA_D0, OMEGA_D0)),
+    'fig4_fkm': Scenario('fig4_fkm', 'Fig. 4 (FKM): noisy measurements, fixed kappa = 0.85',
+                         _ctl(kappa=0.85), attitude_std=PAPER_ATTITUDE_STD,
+                         rate_std=PAPER_RATE_STD),
+    'fig4_fft': Scenario('fig4_fft', 'Fig. 4 (FFT): noisy measurements, FFT mu cap',
+                         _ctl(kappa=0.995, mu_cap='fft'), attitude_std=PAPER_ATTITUDE_STD,
+                         rate_std=PAPER_RATE_STD),
+}
+
+
+def get(name):
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise KeyError('unknown scenario %r; choose from %s' % (name, sorted(SCENARIOS)))
+
+
+__all__ = ['SCENARIOS', 'Scenario', 'get', 'SIGMA0', 'OMEGA0', 'SIGMA_D0', 'OMEGA_D0',
+           'field']
