@@ -29,9 +29,25 @@ Lyapunov function (31): V = mu^lambda ln(1 + s^T s) + 1/2 mu^4 w_e^T J w_e; alon
 closed loop V_dot <= -k mu^2 V + 1/2 mu^2 d_bar^2 (37).
 """
 import math
+from itertools import repeat
+
+import numpy as np
 
 from .mrp import dcm_vec_t, kinematics_t, relative_t
 from .vec3 import cross, dot, matvec
+
+
+def power(x, e):
+    """x ** e, with the same bits for a float and for every element of a numpy array.
+
+    numpy's SIMD ``power`` (AVX-512 builds) can differ from libm's ``pow`` by an ulp, so
+    a batch of runs (:mod:`attitude_ftc.montecarlo`) evaluating ``mu ** (lambda - 4)``
+    with numpy would drift from the single-run float path. Arrays therefore go through
+    ``math.pow`` element by element (what ``float ** float`` calls)."""
+    if isinstance(x, np.ndarray):
+        return np.fromiter(map(math.pow, x.ravel().tolist(), repeat(e)), float,
+                           x.size).reshape(x.shape)
+    return x ** e
 
 
 class LawGains:
@@ -68,7 +84,7 @@ def regulation_torque_t(g, sigma, omega, mu, mu_dot):
     gyro = cross(omega, Jw)
     Kwe = matvec(K, we)
     Jwrd = matvec(J, wrd)
-    c = 0.5 * mu ** (g.lam - 4.0)
+    c = 0.5 * power(mu, g.lam - 4.0)
     return (-m2 * Kwe[0] - c * sigma[0] + gyro[0] + Jwrd[0],
             -m2 * Kwe[1] - c * sigma[1] + gyro[1] + Jwrd[1],
             -m2 * Kwe[2] - c * sigma[2] + gyro[2] + Jwrd[2])
@@ -100,7 +116,7 @@ def tracking_torque_t(g, sigma, omega, sigma_d, omega_d, omega_d_dot, mu, mu_dot
     Jin = matvec(J, inner)
     gyro = cross(omega, matvec(J, omega))
     Kwe = matvec(g.K, dwe)
-    c = 0.5 * mu ** (g.lam - 4.0)
+    c = 0.5 * power(mu, g.lam - 4.0)
     u = (-m2 * Kwe[0] - c * ds[0] + gyro[0] + Jin[0],
          -m2 * Kwe[1] - c * ds[1] + gyro[1] + Jin[1],
          -m2 * Kwe[2] - c * ds[2] + gyro[2] + Jin[2])
