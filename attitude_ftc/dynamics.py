@@ -10,7 +10,7 @@ MRP propagation: the switch changes the representation, not the rotation.
 """
 import numpy as np
 
-from .mrp import kinematics_t, shadow_t
+from .mrp import shadow_t
 from .vec3 import as_tuple, mat_as_tuple, mat_inverse
 
 
@@ -40,6 +40,7 @@ class RigidBody:
         J = self.J_t
         Ji = self.Jinv_t
         w0, w1, w2 = omega
+        s0, s1, s2 = sigma
         h0 = J[0] * w0 + J[1] * w1 + J[2] * w2
         h1 = J[3] * w0 + J[4] * w1 + J[5] * w2
         h2 = J[6] * w0 + J[7] * w1 + J[8] * w2
@@ -49,7 +50,13 @@ class RigidBody:
         wd = (Ji[0] * r0 + Ji[1] * r1 + Ji[2] * r2,
               Ji[3] * r0 + Ji[4] * r1 + Ji[5] * r2,
               Ji[6] * r0 + Ji[7] * r1 + Ji[8] * r2)
-        return kinematics_t(sigma, omega), wd
+        # mrp.kinematics_t inlined (the same operations in the same order: same bits)
+        ss = s0 * s0 + s1 * s1 + s2 * s2
+        sw = s0 * w0 + s1 * w1 + s2 * w2
+        a = 0.25 * (1.0 - ss)
+        return (a * w0 + 0.5 * ((s1 * w2 - s2 * w1) + s0 * sw),
+                a * w1 + 0.5 * ((s2 * w0 - s0 * w2) + s1 * sw),
+                a * w2 + 0.5 * ((s0 * w1 - s1 * w0) + s2 * sw)), wd
 
     def derivative(self, sigma, omega, u, d=(0.0, 0.0, 0.0)):
         """numpy form of Eqs. 2 and 8: returns (sigma_dot, omega_dot)."""
