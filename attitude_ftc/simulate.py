@@ -25,7 +25,7 @@ import numpy as np
 from . import scenarios as scen_mod
 from .control import FiniteTimeController
 from .dynamics import RigidBody
-from .laws import lyapunov_t, regulation_torque_t, tracking_torque_t
+from .laws import lyapunov_t, regulation_torque_t, tracking_errors_t, tracking_torque_t
 from .mrp import from_quat_t, to_quat_t
 from .reference import TorqueFreeReference
 from .sensors import NoiseModel, apply_noise_t
@@ -147,11 +147,11 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, record=True):
     omega = as_tuple(scn.omega0)
     d = as_tuple(scn.disturbance)
     z = noise.block(n + 1) if noise is not None else None
-    shape = (n + 1, 3)
-    S, W, U, DS, DW = (np.empty(shape) for _ in range(5))
-    MU = np.empty(n + 1)
-    V = np.empty(n + 1)
-    SD = np.empty(shape) if ref is not None else None
+    # Samples are appended to lists and turned into arrays once at the end (a numpy row
+    # assignment per quantity and step cost more than the loop's arithmetic).
+    S, W, U, MU, V = [], [], [], [], []
+    DS, DW, SD = ([], [], []) if ref is not None else (None, None, None)
+    update, step = ctl.update_t, body.step_t
     cap_time = None
     cap_reason = ''
     for i in range(n + 1):
@@ -164,29 +164,29 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, record=True):
         if ref is not None:
             sd, wd, wdd = ref.state_t(t)
             r = (wire_t(sd), wd, wdd)
-            SD[i] = sd
+            SD.append(sd)
+            ds, dw, _ = tracking_errors_t(sigma, omega, sd, wd)
+            DS.append(ds)
+            DW.append(dw)
         else:
             r = None
-        out = ctl.update_t(t, sm, wm, r)
+        out = update(t, sm, wm, r)
         u = out.u
         if cap_time is None and out.mu_capped:
             cap_time, cap_reason = out.tau, out.cap_reason
-        S[i] = sigma
-        W[i] = omega
-        U[i] = u
-        MU[i] = out.mu
-        V[i] = out.V
-        if ref is not None:
-            from .laws import tracking_errors_t
-            ds, dw, _ = tracking_errors_t(sigma, omega, sd, wd)
-            DS[i] = ds
-            DW[i] = dw
-        else:
-            DS[i] = sigma
-            DW[i] = omega
+        S.append(sigma)
+        W.append(omega)
+        U.append(u)
+        MU.append(out.mu)
+        V.append(out.V)
         if i < n:
-            sigma, omega = body.step_t(sigma, omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]),
-                                       h, scn.substeps)
+            sigma, omega = step(sigma, omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]), h,
+                                scn.substeps)
+    S, W, U, MU, V = (np.array(x, dtype=float) for x in (S, W, U, MU, V))
+    if ref is not None:
+        DS, DW, SD = (np.array(x, dtype=float) for x in (DS, DW, SD))
+    else:
+        DS, DW = S.copy(), W.copy()
     t = np.arange(n + 1) * h
     return Result(scn, 'sampled %g Hz%s' % (1.0 / h, ', guard' if guard else ''), t, S, W,
                   U, MU, V, DS, DW, SD, cap_time, cap_reason, ctl.fft_time,
