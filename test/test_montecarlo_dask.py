@@ -1,0 +1,27 @@
+"""The Monte Carlo campaign on Dask: a LocalCluster started here (loopback only), reached
+through a Client and through its scheduler address (what a real cluster needs), gives
+exactly the local results for the same seeds."""
+import distributed        # dask[distributed]: requirements.txt, installed by scripts/bootstrap
+import numpy as np
+import pytest
+
+from attitude_ftc import montecarlo as mc
+from attitude_ftc import scenarios as S
+
+
+@pytest.mark.slow
+def test_dask_campaign_equals_local_run():
+    camp = mc.Campaign(S.get('fig4_fft').replace(duration=13.0), 6, seed=21)
+    local = mc.run_campaign(camp, workers=1, batch_size=6)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host='127.0.0.1', dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        via_client = mc.run_campaign(camp, engine='dask', client=client, batch_size=2)
+        via_address = mc.run_campaign(camp, engine='dask',
+                                      scheduler=cluster.scheduler_address, batch_size=4)
+        assert len(client.scheduler_info()['workers']) == 2
+    for res in (via_client, via_address):
+        assert res.engine == 'dask'
+        for key in local.stats:
+            assert np.array_equal(res.stats[key], local.stats[key], equal_nan=True), key
+    assert np.isfinite(local.stats['fft_time']).all()
