@@ -99,9 +99,15 @@ def tracking_errors_t(sigma, omega, sigma_d, omega_d):
 
 def tracking_torque_t(g, sigma, omega, sigma_d, omega_d, omega_d_dot, mu, mu_dot):
     """Eq. 51 (corrected) with Eqs. 47-50. Returns (u, ds, dw)."""
+    ds, dw, wdb = tracking_errors_t(sigma, omega, sigma_d, omega_d)
+    return (tracking_torque_from_errors_t(g, ds, dw, omega, wdb, omega_d_dot, mu, mu_dot),
+            ds, dw)
+
+
+def tracking_torque_from_errors_t(g, ds, dw, omega, wdb, omega_d_dot, mu, mu_dot):
+    """Eq. 51 (corrected) given ds, dw, omega and w_d^B = C(ds) omega_d."""
     phi = g.phi
     J = g.J
-    ds, dw, wdb = tracking_errors_t(sigma, omega, sigma_d, omega_d)
     m2 = mu * mu
     a = phi * m2
     dwe = (dw[0] + a * ds[0], dw[1] + a * ds[1], dw[2] + a * ds[2])
@@ -116,11 +122,10 @@ def tracking_torque_t(g, sigma, omega, sigma_d, omega_d, omega_d_dot, mu, mu_dot
     Jin = matvec(J, inner)
     gyro = cross(omega, matvec(J, omega))
     Kwe = matvec(g.K, dwe)
-    c = 0.5 * power(mu, g.lam - 4.0)
-    u = (-m2 * Kwe[0] - c * ds[0] + gyro[0] + Jin[0],
-         -m2 * Kwe[1] - c * ds[1] + gyro[1] + Jin[1],
-         -m2 * Kwe[2] - c * ds[2] + gyro[2] + Jin[2])
-    return u, ds, dw
+    c = 0.5 * mu ** (g.lam - 4.0)
+    return (-m2 * Kwe[0] - c * ds[0] + gyro[0] + Jin[0],
+            -m2 * Kwe[1] - c * ds[1] + gyro[1] + Jin[1],
+            -m2 * Kwe[2] - c * ds[2] + gyro[2] + Jin[2])
 
 
 def lyapunov_t(g, ds, dw, mu):

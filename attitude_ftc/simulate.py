@@ -193,7 +193,7 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, record=True):
                   ctl.guard_result, None)
 
 
-def simulate_continuous(scn, rtol=1e-12, atol=1e-300):
+def simulate_continuous(scn, rtol=1e-12, atol=1e-20, method='DOP853'):
     """The law inside an adaptive integrator (the paper's continuous-time figures)."""
     from scipy.integrate import solve_ivp
     if scn.noisy:
@@ -208,32 +208,56 @@ def simulate_continuous(scn, rtol=1e-12, atol=1e-300):
     tracking = scn.reference is not None and cfg.mode == 'track'
     zero = (0.0, 0.0, 0.0)
 
+    # Tracking is integrated in error coordinates (delta-sigma, delta-omega, sigma_d,
+    # omega_d) with the exact error dynamics of Eqs. 48-49, so the integrator's relative
+    # tolerance applies to the vanishing errors themselves rather than to O(1) attitudes
+    # and rates whose difference would drown in their round-off. The plant state is
+    # recovered as sigma = ds (x) sigma_d, omega = dw + C(ds) omega_d.
+    from .laws import tracking_torque_from_errors_t
+    from .mrp import compose_t, dcm_vec_t, kinematics_t
+    from .vec3 import cross
+
     def torque(t, x):
+        """(u, ds, dw, mu, extras); for tracking x = (ds, dw, sigma_d, omega_d)."""
         mu, mu_dot, _ = sch.evaluate(t)
-        s = (x[0], x[1], x[2])
-        w = (x[3], x[4], x[5])
         if tracking:
+            ds = (x[0], x[1], x[2])
+            dw = (x[3], x[4], x[5])
             sd = (x[6], x[7], x[8])
             wd = (x[9], x[10], x[11])
             wdd = body.derivative_t(sd, wd, zero)[1]
-            u, ds, dw = tracking_torque_t(g, s, w, sd, wd, wdd, mu, mu_dot)
-        else:
-            u = regulation_torque_t(g, s, w, mu, mu_dot)
-            ds, dw = s, w
-        return u, ds, dw, mu
+            wdb = dcm_vec_t(ds, wd)
+            w = (dw[0] + wdb[0], dw[1] + wdb[1], dw[2] + wdb[2])
+            u = tracking_torque_from_errors_t(g, ds, dw, w, wdb, wdd, mu, mu_dot)
+            return u, ds, dw, mu, (w, wdb, wdd)
+        ds = (x[0], x[1], x[2])
+        dw = (x[3], x[4], x[5])
+        return regulation_torque_t(g, ds, dw, mu, mu_dot), ds, dw, mu, None
 
     def f(t, x):
-        u = torque(t, x)[0]
-        sd, wd = body.derivative_t((x[0], x[1], x[2]), (x[3], x[4], x[5]),
-                                   (u[0] + d[0], u[1] + d[1], u[2] + d[2]))
+        u, s, w, _, ex = torque(t, x)
         if tracking:
+            # Eq. 48/49: ds_dot = g(ds) dw,
+            # dw_dot = J^-1(-w^* J w + u + d) + dw^* C(ds) w_d - C(ds) w_d_dot
+            w_abs, wdb, wdd = ex
+            wdot = body.derivative_t(s, w_abs, (u[0] + d[0], u[1] + d[1], u[2] + d[2]))[1]
+            tr = cross(w, wdb)
+            cwdd = dcm_vec_t(s, wdd)
+            dwdot = (wdot[0] + tr[0] - cwdd[0], wdot[1] + tr[1] - cwdd[1],
+                     wdot[2] + tr[2] - cwdd[2])
             rs, rw = body.derivative_t((x[6], x[7], x[8]), (x[9], x[10], x[11]), zero)
-            return (*sd, *wd, *rs, *rw)
+            return (*kinematics_t(s, w), *dwdot, *rs, *rw)
+        sd, wd = body.derivative_t(s, w, (u[0] + d[0], u[1] + d[1], u[2] + d[2]))
         return (*sd, *wd)
 
-    x0 = list(as_tuple(scn.sigma0)) + list(as_tuple(scn.omega0))
     if tracking:
-        x0 += list(as_tuple(scn.reference[0])) + list(as_tuple(scn.reference[1]))
+        from .laws import tracking_errors_t
+        ds0, dw0, _ = tracking_errors_t(as_tuple(scn.sigma0), as_tuple(scn.omega0),
+                                        as_tuple(scn.reference[0]), as_tuple(scn.reference[1]))
+        x0 = (list(ds0) + list(dw0) + list(as_tuple(scn.reference[0]))
+              + list(as_tuple(scn.reference[1])))
+    else:
+        x0 = list(as_tuple(scn.sigma0)) + list(as_tuple(scn.omega0))
     n = int(round(scn.duration / scn.h))
     t_out = np.arange(n + 1) * scn.h
     t_cap = sch.t_kappa
@@ -242,25 +266,34 @@ def simulate_continuous(scn, rtol=1e-12, atol=1e-300):
     nfev = 0
     for a, b in zip(breaks[:-1], breaks[1:]):
         sel = (t_out >= a - 1e-12) & (t_out <= b + 1e-12)
-        sol = solve_ivp(f, (a, b), x0, method='DOP853', rtol=rtol, atol=atol,
+        sol = solve_ivp(f, (a, b), x0, method=method, rtol=rtol, atol=atol,
                         t_eval=t_out[sel])
         if not sol.success:
             raise RuntimeError('integration failed: %s' % sol.message)
         X[sel] = sol.y.T
         x0 = sol.y[:, -1] if sol.t[-1] == b else solve_ivp(
-            f, (a, b), x0, method='DOP853', rtol=rtol, atol=atol).y[:, -1]
+            f, (a, b), x0, method=method, rtol=rtol, atol=atol).y[:, -1]
         nfev += sol.nfev
     U = np.empty((n + 1, 3))
     DS = np.empty((n + 1, 3))
     DW = np.empty((n + 1, 3))
     MU = np.empty(n + 1)
     V = np.empty(n + 1)
+    W = np.empty((n + 1, 3))
     for i, t in enumerate(t_out):
-        u, ds, dw, mu = torque(t, X[i])
+        u, ds, dw, mu, ex = torque(t, X[i])
+        W[i] = ex[0] if tracking else dw
         U[i], DS[i], DW[i], MU[i] = u, ds, dw, mu
         V[i] = lyapunov_t(g, ds, dw, mu)
-    res = Result(scn, 'continuous (DOP853, rtol %g)' % rtol, t_out, X[:, :3], X[:, 3:6], U,
-                 MU, V, DS, DW, X[:, 6:9] if tracking else None,
+    if tracking:
+        from .mrp import shadow_t
+        S = np.array([shadow_t(compose_t(tuple(X[i, :3]), tuple(X[i, 6:9])))
+                      for i in range(n + 1)])
+        SD = np.array([shadow_t(tuple(X[i, 6:9])) for i in range(n + 1)])
+    else:
+        S, SD = X[:, :3], None
+    res = Result(scn, 'continuous (%s, rtol %g)' % (method, rtol), t_out, S, W, U,
+                 MU, V, DS, DW, SD,
                  t_cap if t_cap < scn.duration else None, 'kappa', None, None)
     res.nfev = nfev
     return res
