@@ -61,6 +61,7 @@ class Result:
         self.fft_time = fft_time
         self.guard = guard
         self.saturated = saturated
+        self.diverged = None
 
     def norms(self):
         return (np.linalg.norm(self.dsigma, axis=1), np.linalg.norm(self.domega, axis=1),
@@ -154,6 +155,7 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, record=True):
     update, step = ctl.update_t, body.step_t
     cap_time = None
     cap_reason = ''
+    diverged = None
     for i in range(n + 1):
         t = i * h
         sm = wire_t(sigma)                            # estimator decodes the truth
@@ -182,15 +184,26 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, record=True):
         if i < n:
             sigma, omega = step(sigma, omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]), h,
                                 scn.substeps)
+            if not all(map(math.isfinite, sigma + omega)):
+                diverged = t + h      # e.g. no guard at 100 Hz: the rest is undefined
+                break
+    if diverged is not None:
+        nan3 = (math.nan,) * 3
+        for lst, fill in ((S, nan3), (W, nan3), (U, nan3), (MU, math.nan), (V, math.nan),
+                          (DS, nan3), (DW, nan3), (SD, nan3)):
+            if lst is not None:
+                lst.extend([fill] * (n + 1 - len(lst)))
     S, W, U, MU, V = (np.array(x, dtype=float) for x in (S, W, U, MU, V))
     if ref is not None:
         DS, DW, SD = (np.array(x, dtype=float) for x in (DS, DW, SD))
     else:
         DS, DW = S.copy(), W.copy()
     t = np.arange(n + 1) * h
-    return Result(scn, 'sampled %g Hz%s' % (1.0 / h, ', guard' if guard else ''), t, S, W,
-                  U, MU, V, DS, DW, SD, cap_time, cap_reason, ctl.fft_time,
-                  ctl.guard_result, None)
+    res = Result(scn, 'sampled %g Hz%s' % (1.0 / h, ', guard' if guard else ''), t, S, W,
+                 U, MU, V, DS, DW, SD, cap_time, cap_reason, ctl.fft_time,
+                 ctl.guard_result, None)
+    res.diverged = diverged        # time at which the state became non-finite, or None
+    return res
 
 
 def simulate_continuous(scn, rtol=1e-12, atol=1e-20, method='DOP853'):

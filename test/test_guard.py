@@ -1,0 +1,106 @@
+"""Sampled-data guard: the 100 Hz loop's mu limit, checked by brute force."""
+import math
+
+import numpy as np
+import pytest
+
+from attitude_ftc import guard, scenarios
+from attitude_ftc.control import PAPER_INERTIA, ControllerConfig, FiniteTimeController
+from attitude_ftc.dynamics import RigidBody
+from attitude_ftc.simulate import simulate
+
+J = np.array(PAPER_INERTIA)
+H = 0.01
+
+
+def sampled_map(ctl, body, x, t=0.0):
+    u = ctl.update_t(t, tuple(x[:3]), tuple(x[3:])).u
+    s, w = body.step_t(tuple(x[:3]), tuple(x[3:]), u, H, 1)
+    return np.r_[s, w]
+
+
+def frozen_controller(mu, lam=8.0, k=1.0):
+    """A controller whose mu is fixed at ``mu`` (kappa cap reached, mu_dot = 0)."""
+    cfg = ControllerConfig(lam=lam, k=k, kappa=1.0 - 1.0 / mu, guard=False, control_period=H)
+    ctl = FiniteTimeController(cfg)
+    ctl.arm(-1000.0)
+    return ctl
+
+
+@pytest.mark.parametrize('mu', [2.0, 8.0, 12.0])
+def test_linearisation_matches_jacobian_of_the_real_sampled_loop(mu):
+    body = RigidBody(J)
+    ctl = frozen_controller(mu)
+    eps = 1e-7
+    M = np.empty((6, 6))
+    for j in range(6):
+        dx = np.zeros(6)
+        dx[j] = eps
+        M[:, j] = (sampled_map(ctl, body, dx) - sampled_map(ctl, body, -dx)) / (2 * eps)
+    np.testing.assert_allclose(M, guard.closed_loop_matrix(J, 8.0, 1.0, 30.0, H, mu),
+                               rtol=1e-5, atol=1e-6)
+
+
+def brute_force_mu_critical(lam, k):
+    """Largest mu for which the nonlinear 100 Hz loop, started 1e-6 off the target,
+    contracts over 20 s (bisection on simulation outcomes only)."""
+    body = RigidBody(J)
+
+    def stable(mu):
+        ctl = frozen_controller(mu, lam, k)
+        x = np.array([1e-6, -2e-6, 1.5e-6, 1e-6, 1e-6, -1e-6])
+        n0 = np.linalg.norm(x)
+        for i in range(2000):
+            x = sampled_map(ctl, body, x, i * H)
+            if not np.all(np.isfinite(x)) or np.linalg.norm(x) > 1e3 * n0:
+                return False
+        return np.linalg.norm(x) < n0
+
+    lo, hi = 2.0, 40.0
+    assert stable(lo) and not stable(hi)
+    while hi / lo > 1.002:
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
+@pytest.mark.parametrize('lam,k', [(8.0, 1.0), (2.0, 0.5)])
+def test_guard_limit_agrees_with_brute_force_within_5_percent(lam, k):
+    g = guard.mu_limit(J, lam, k, 30.0, H)
+    mu_bf = brute_force_mu_critical(lam, k)
+    assert g.mu_critical == pytest.approx(mu_bf, rel=0.05)
+    assert g.mu_cap == pytest.approx(0.75 * g.mu_critical)
+    assert g.rho_cap < 1.0 and g.met_margin
+
+
+def test_guard_scales_with_sample_period():
+    a = guard.mu_limit(J, 8.0, 1.0, 30.0, 0.01).mu_critical
+    b = guard.mu_limit(J, 8.0, 1.0, 30.0, 0.001).mu_critical
+    # rate-loop gains grow like mu^2: ten times faster sampling allows ~sqrt(10) more mu
+    assert b / a == pytest.approx(math.sqrt(10.0), rel=0.1)
+    assert math.isinf(guard.mu_limit(J, 8.0, 1.0, 30.0, 0.0).mu_cap)
+
+
+def test_paper_kappa_diverges_at_100hz_without_guard_and_converges_with_it():
+    scn = scenarios.get('fig1')
+    bad = simulate(scn, guard=False)
+    ns, nw, nu = bad.norms()
+    assert not np.all(np.isfinite(nu)) or nu[-1] > 1e3 or ns.max() > 1.0 + 1e-12 \
+        or nw[-1] > 1.0
+    good = simulate(scn, guard=True)
+    ns, nw, nu = good.norms()
+    assert np.all(np.isfinite(nu)) and ns[-1] < 1e-14 and nw[-1] < 1e-14
+    assert good.cap_reason == 'guard'
+    assert good.mu.max() == pytest.approx(good.guard.mu_cap)
+    assert good.guard.mu_cap < 1.0 / (1.0 - 0.995)
+
+
+@pytest.mark.parametrize('kappa', [0.5, 0.9, 0.95, 0.99, 0.995, 0.9999])
+def test_no_kappa_makes_the_guarded_100hz_loop_diverge(kappa):
+    scn = scenarios.get('fig1')
+    scn = scn.replace(controller=scn.controller.replace(kappa=kappa), duration=40.0)
+    r = simulate(scn, guard=True)
+    ns, nw, nu = r.norms()
+    assert np.all(np.isfinite(nu))
+    assert ns[-1] < 1e-6 and nw[-1] < 1e-6
+    assert np.all(ns[r.t > 15.0] < 1e-3)
