@@ -454,35 +454,49 @@ def run_campaign(campaign, workers=1, batch_size=None, engine='local', scheduler
     ``scheduler`` (its address, e.g. 'tcp://10.0.0.5:8786'), else a LocalCluster of
     ``workers`` single-threaded worker processes started and closed here. Results do
     not depend on engine, workers or batch_size."""
-    campaign.validate()
+    return run_campaigns([campaign], workers, batch_size, engine, scheduler, client)[0]
+
+
+def run_campaigns(campaigns, workers=1, batch_size=None, engine='local', scheduler=None,
+                  client=None):
+    """Several campaigns (e.g. the points of a parameter sweep) as one pool of batches;
+    returns one :class:`CampaignResult` per campaign (``wall`` is the whole pool's)."""
+    campaigns = [c.validate() for c in campaigns]
     if engine not in ('local', 'dask'):
         raise ValueError("engine must be 'local' or 'dask'")
     workers = int(workers)
     if workers < 1:
         raise ValueError('workers must be >= 1')
-    bs = int(batch_size) if batch_size else _default_batch(campaign.runs, workers)
-    if bs < 1:
+    if batch_size is not None and int(batch_size) < 1:
         raise ValueError('batch_size must be >= 1')
-    chunks = _chunks(campaign.runs, bs)
+    sizes = [int(batch_size) if batch_size else _default_batch(c.runs, workers)
+             for c in campaigns]
+    tasks = [(k, a, b) for k, (c, bs) in enumerate(zip(campaigns, sizes))
+             for a, b in _chunks(c.runs, bs)]
+    args = ([campaigns[k] for k, _, _ in tasks], [a for _, a, _ in tasks],
+            [b for _, _, b in tasks])
     t_start = time.perf_counter()
     if engine == 'dask':
-        parts = _run_dask(campaign, chunks, workers, scheduler, client)
-    elif workers == 1 or len(chunks) == 1:
-        parts = [run_chunk(campaign, a, b) for a, b in chunks]
+        parts = _run_dask(args, workers, scheduler, client)
+    elif workers == 1 or len(tasks) == 1:
+        parts = list(map(run_chunk, *args))
     else:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
         ctx = multiprocessing.get_context('spawn')
-        with ProcessPoolExecutor(min(workers, len(chunks)), mp_context=ctx) as pool:
-            parts = list(pool.map(run_chunk, [campaign] * len(chunks),
-                                  [a for a, _ in chunks], [b for _, b in chunks]))
+        with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx) as pool:
+            parts = list(pool.map(run_chunk, *args))
     wall = time.perf_counter() - t_start
-    parts.sort(key=lambda p: p[0])
-    stats = {k: np.concatenate([p[1][k] for p in parts]) for k in parts[0][1]}
-    return CampaignResult(campaign, stats, wall, engine, workers, bs)
+    out = []
+    for k, (c, bs) in enumerate(zip(campaigns, sizes)):
+        mine = sorted((p for (kk, _, _), p in zip(tasks, parts) if kk == k),
+                      key=lambda p: p[0])
+        stats = {key: np.concatenate([p[1][key] for p in mine]) for key in mine[0][1]}
+        out.append(CampaignResult(c, stats, wall, engine, workers, bs))
+    return out
 
 
-def _run_dask(campaign, chunks, workers, scheduler, client):
+def _run_dask(args, workers, scheduler, client):
     from dask.distributed import Client, LocalCluster
     own = []
     try:
@@ -496,9 +510,7 @@ def _run_dask(campaign, chunks, workers, scheduler, client):
                 own.append(cluster)
                 client = Client(cluster)
             own.insert(0, client)
-        futs = client.map(run_chunk, [campaign] * len(chunks), [a for a, _ in chunks],
-                          [b for _, b in chunks], pure=False)
-        return client.gather(futs)
+        return client.gather(client.map(run_chunk, *args, pure=False))
     finally:
         for obj in own:
             obj.close()

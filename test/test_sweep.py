@@ -1,0 +1,36 @@
+"""Parameter sweep example: grid order, CSV and heat-map PNG, rows from the campaigns."""
+import csv
+
+import numpy as np
+
+from attitude_ftc import montecarlo as mc
+from attitude_ftc import scenarios as S
+from attitude_ftc import sweep
+
+
+def test_grid_campaigns_order_and_common_draws():
+    camps = sweep.grid_campaigns(S.get('fig4_fkm'), [20.0, 30.0], [1.0], [0.8, 0.9], 3, 7,
+                                 mc.Dispersion(), (1e-4, 1e-3), duration_factor=0.5)
+    got = [(c.scenario.controller.t_f, c.scenario.controller.kappa, c.scenario.duration)
+           for c in camps]
+    assert got == [(20.0, 0.8, 10.0), (20.0, 0.9, 10.0), (30.0, 0.8, 15.0), (30.0, 0.9, 15.0)]
+    # common random numbers: run i has the same dispersion at every grid point
+    assert camps[0].run_scenario(2).omega0 == camps[3].run_scenario(2).omega0
+    assert camps[0].run_scenario(2).seed == camps[3].run_scenario(2).seed
+
+
+def test_sweep_command_writes_csv_and_png(tmp_path, capsys):
+    assert sweep.main(['--t-f', '2', '--k', '1,2', '--kappa', '0.8', '--runs', '2',
+                       '--workers', '1', '--seed', '3', '--out', str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert '2 grid points x 2 runs' in out
+    rows = list(csv.DictReader(open(tmp_path / 'sweep_fig4_fkm.csv')))
+    assert [(float(r['k']), float(r['kappa'])) for r in rows] == [(1.0, 0.8), (2.0, 0.8)]
+    png = (tmp_path / 'sweep_fig4_fkm.png').read_bytes()
+    assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 10000
+    # a row is the campaign's own statistics
+    camp = sweep.grid_campaigns(S.get('fig4_fkm'), [2.0], [2.0], [0.8], 2, 3,
+                                mc.Dispersion(), (1e-4, 1e-3))[0]
+    res = mc.run_campaign(camp)
+    assert float(rows[1]['peak_torque_p50']) == float(
+        '%.10g' % np.percentile(res.stats['peak_torque'], 50))
