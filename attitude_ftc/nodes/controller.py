@@ -1,0 +1,328 @@
+"""``controller``: the finite-time attitude controller (core FiniteTimeController).
+
+Subscribes estimate/attitude + estimate/angular_velocity (paired by stamp) and, in
+'track' mode, reference/attitude + reference/angular_velocity +
+reference/angular_acceleration; publishes cmd/torque (Vector3Stamped, N m, body frame)
+stamped with the estimate's stamp t_i: the plant holds it over [t_i, t_i + h).
+
+The maneuver clock (mu(t), t = 0 .. t_f) starts at the stamp of the first estimate.
+It re-arms (t = 0 at the next estimate, from the current state) on ``~/start``
+(std_srvs/Trigger) and on any accepted change of t_f, lambda, k or kappa.
+
+lockstep = true: one torque per estimate, immediately; in 'track' mode the controller
+waits until the reference of the same stamp has arrived too. A repeated estimate stamp
+gets the same torque again, older stamps are ignored. lockstep = false: the newest
+reference is used with each estimate, and an estimate older than stale_timeout (node
+clock) is not acted on. In both modes a watchdog publishes zero torque once if no
+estimate arrived for stale_timeout (node clock) and reports it in the status.
+
+Status: ``~/status`` (std_msgs/String, one JSON object per control update; keys in
+docs/ROS.md) and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz wall time).
+"""
+import json
+import math
+
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.node import Node
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from ..control import ControllerConfig, FiniteTimeController
+from . import qos
+from .conversions import (grid_seconds, msg_to_vec, ns_to_sec, ns_to_stamp, period_ns,
+                          quat_msg_to_sigma, vec_to_msg)
+from .defaults import DEFAULTS
+from .diagnostics import OK, WARN, publish_periodically
+from .entry import run
+from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
+                     lockstep_spec)
+from .sync import REFERENCE_TOPICS, STATE_TOPICS, subscribe_synced
+
+_D = DEFAULTS['controller']
+
+MODES = ('regulate', 'track', 'pd')
+MU_CAPS = ('kappa', 'fft')
+# Parameters whose change re-arms the maneuver (t = 0 at the next estimate): the gains,
+# and what the sampled-data guard / FFT detector are built from (a new controller).
+REARM = frozenset(('t_f', 'lambda', 'k', 'kappa', 'inertia', 'guard', 'guard_margin',
+                   'fft_window', 'fft_split_hz'))
+# Parameters the running controller reads at every sample: applied without re-arming.
+LIVE = frozenset(('mode', 'mu_cap', 'torque_limit', 'pd_K', 'pd_P'))
+# ROS parameter -> ControllerConfig field (all others have the same name).
+FIELD = {'lambda': 'lam'}
+NOT_CONFIG = frozenset(('stale_timeout', 'lockstep'))
+
+SPECS = [
+    Spec('t_f', _D['t_f'], 'Prescribed convergence time t_f (s) of Eq. 10; > 0',
+         range=(0.0, INF)),
+    Spec('lambda', _D['lambda'],
+         'Exponent lambda of the Lyapunov function (Eq. 13), dimensionless, > 0; lambda = 8 '
+         'gives complete disturbance rejection', range=(0.0, INF)),
+    Spec('k', _D['k'], 'Convergence gain k (1/s) of Eq. 18, > 0', range=(0.0, INF)),
+    Spec('kappa', _D['kappa'],
+         'Gain cap of Eq. 52: mu stops growing at t = kappa t_f, i.e. mu <= 1/(1 - kappa); '
+         'in (0, 1)', range=(0.0, 1.0)),
+    inertia_spec(_D['inertia'], 'the controller assumes'),
+    Spec('mode', _D['mode'],
+         'Control law: regulate (Eq. 35, to sigma = 0), track (Eq. 51, follows the '
+         'reference topics), pd (PD baseline with pd_K, pd_P)', choices=MODES),
+    Spec('mu_cap', _D['mu_cap'],
+         'How mu is capped: kappa (Eq. 52 only) or fft (also frozen when the FFT of '
+         '|omega| shows noise dominating, Fig. 4)', choices=MU_CAPS),
+    Spec('fft_window', _D['fft_window'],
+         'FFT heuristic: window length (samples of |omega|)', range=(8, 65536)),
+    Spec('fft_split_hz', _D['fft_split_hz'],
+         'FFT heuristic: frequency (Hz) separating signal (below) from noise (above); '
+         'below the Nyquist frequency 1/(2 control_period)', range=(0.0, INF)),
+    control_period_spec(_D['control_period'], 'the sample time the FFT heuristic and the '
+                        'sampled-data guard assume'),
+    Spec('guard', _D['guard'],
+         'Cap mu at the sampled-data stability limit of the control period'),
+    Spec('guard_margin', _D['guard_margin'],
+         'Guard: fractional margin below the critical mu (dimensionless), in [0, 1)',
+         range=(0.0, 1.0)),
+    Spec('torque_limit', _D['torque_limit'],
+         'Saturation of |u| (N m, on the vector norm); 0 = no limit', range=(0.0, INF)),
+    Spec('pd_K', _D['pd_K'], 'PD mode: attitude gain K (N m per unit MRP)',
+         range=(0.0, INF)),
+    Spec('pd_P', _D['pd_P'], 'PD mode: rate gain P (N m s/rad)', range=(0.0, INF)),
+    Spec('stale_timeout', _D['stale_timeout'],
+         'An estimate older than this (s, node clock) is stale: zero torque, reported '
+         'in the status; 0 disables', range=(0.0, INF)),
+    lockstep_spec(_D['lockstep'], 'true: one torque per estimate (track mode: per estimate '
+                  '+ reference of the same stamp); false: newest reference, stale '
+                  'estimates dropped'),
+]
+
+
+def make_config(v):
+    """ControllerConfig of the ROS parameter values; raises ValueError if invalid."""
+    kwargs = {FIELD.get(n, n): val for n, val in v.items() if n not in NOT_CONFIG}
+    cfg = ControllerConfig(**kwargs)
+    cfg.validate()
+    return cfg
+
+
+def _json_safe(v):
+    """JSON has no inf/nan: non-finite numbers become null."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_safe(x) for x in v]
+    return v
+
+
+def _norm(v):
+    return math.sqrt(sum(float(x) * float(x) for x in v))
+
+
+class Controller(Node):
+    """kwargs go to rclpy.node.Node (context, parameter_overrides, cli_args, ...)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('controller', **kwargs)
+        self._params = ParamGlue(self, SPECS, make_config, self._apply)
+        v = self._params.values
+        self.config = make_config(v)
+        self._ctrl = FiniteTimeController(self.config)
+        self._lockstep = v['lockstep']
+        self._h = v['control_period']
+        self._h_ns = period_ns(self._h)
+        self._arm_pending = 'first estimate'
+        self._armed_ns = None           # stamp (ns) of the current maneuver's t = 0
+        self.armed_at = None            # the same in seconds
+        self.last_output = None
+        self.counters = {'updates': 0, 'repeated': 0, 'out_of_order': 0, 'stale': 0,
+                         'bad_input': 0, 'rearms': 0, 'no_reference': 0,
+                         'watchdog_zero': 0}
+        self._last_ns = None
+        self._last_torque = None
+        self._last_rx = None            # node-clock ns of the last estimate
+        self._stale = False
+        self._est_pending = {}          # lockstep track: ns -> (sigma, omega)
+        self._ref_by_ns = {}            # lockstep track: ns -> reference
+        self._ref_latest = None
+
+        self._pub_u = self.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
+        self._pub_status = self.create_publisher(String, '~/status', qos.MONITOR)
+        subscribe_synced(self, 'estimate', STATE_TOPICS, self._on_estimate, qos.LOOP)
+        subscribe_synced(self, 'reference', REFERENCE_TOPICS, self._on_reference, qos.LOOP)
+        self.create_service(Trigger, '~/start', self._on_start)
+        self.create_timer(0.05, self._watchdog)
+        publish_periodically(self, self._diagnostics)
+
+    # -- parameters ---------------------------------------------------------------------
+    def _apply(self, v, changed):
+        if not (changed - NOT_CONFIG):
+            return
+        self.config = make_config(v)
+        names = ', '.join(sorted(changed))
+        if changed & REARM:
+            self._ctrl = FiniteTimeController(self.config)
+            self._arm_pending = 'parameters ' + names
+            self.get_logger().info('parameters changed (%s): the maneuver re-arms from the '
+                                   'current state at the next estimate' % names)
+        else:                           # read at every sample: no re-arm
+            self._ctrl.config = self.config
+            self.get_logger().info('parameters changed (%s)' % names)
+
+    def _on_start(self, request, response):
+        self._arm_pending = '~/start'
+        response.success = True
+        response.message = 'maneuver re-armed: t = 0 at the next estimate'
+        return response
+
+    # -- inputs -----------------------------------------------------------------------
+    def _on_reference(self, ns, parts):
+        try:
+            ref = (quat_msg_to_sigma(parts[0].quaternion), msg_to_vec(parts[1].vector),
+                   msg_to_vec(parts[2].vector))
+        except ValueError:
+            self.counters['bad_input'] += 1
+            return
+        self._ref_latest = ref
+        if self._lockstep and self.config.mode == 'track':
+            self._ref_by_ns[ns] = ref
+            self._prune(self._ref_by_ns)
+            est = self._est_pending.pop(ns, None)
+            if est is not None:
+                self._compute(ns, est[0], est[1], ref)
+
+    @staticmethod
+    def _prune(d, keep=8):
+        while len(d) > keep:
+            del d[min(d)]
+
+    def _on_estimate(self, ns, parts):
+        self._last_rx = self.get_clock().now().nanoseconds
+        self._stale = False
+        if self._last_ns is not None:
+            if ns == self._last_ns:     # the same sample again: the same torque again
+                self.counters['repeated'] += 1
+                if self._last_torque is not None:
+                    self._pub_u.publish(self._last_torque)
+                return
+            if ns < self._last_ns:
+                self.counters['out_of_order'] += 1
+                return
+        if not self._lockstep and self._params.values['stale_timeout'] > 0.0:
+            age = self._last_rx - ns
+            if age > self._params.values['stale_timeout'] * 1e9:
+                self.counters['stale'] += 1
+                return
+        try:
+            sigma = quat_msg_to_sigma(parts[0].quaternion)
+            omega = msg_to_vec(parts[1].vector)
+        except ValueError:
+            self.counters['bad_input'] += 1
+            return
+        if self.config.mode != 'track':
+            self._compute(ns, sigma, omega, None)
+        elif self._lockstep:
+            ref = self._ref_by_ns.get(ns)
+            if ref is None:             # wait for the reference of this stamp
+                self._est_pending[ns] = (sigma, omega)
+                self._prune(self._est_pending)
+                return
+            self._compute(ns, sigma, omega, ref)
+        elif self._ref_latest is None:
+            self.counters['no_reference'] += 1
+        else:
+            self._compute(ns, sigma, omega, self._ref_latest)
+
+    # -- control ------------------------------------------------------------------------
+    def _compute(self, ns, sigma, omega, ref):
+        self._last_ns = ns
+        for old in [s for s in self._ref_by_ns if s < ns]:
+            del self._ref_by_ns[old]
+        for old in [s for s in self._est_pending if s <= ns]:
+            del self._est_pending[old]
+        if self._arm_pending:
+            # The core's maneuver time is t - t0; it is given the time since arming,
+            # from integer ns (precise even with wall-clock stamps), and armed at 0.
+            self._ctrl.arm(0.0)
+            self._armed_ns = ns
+            self.armed_at = ns_to_sec(ns)
+            self.counters['rearms'] += 1
+            self.get_logger().info('maneuver armed at t=%.3f s (%s)' % (
+                self.armed_at, self._arm_pending))
+            self._arm_pending = None
+        t = grid_seconds(ns - self._armed_ns, self._h_ns, self._h)
+        out = self._ctrl.update_t(t, sigma, omega, ref)
+        msg = Vector3Stamped()
+        msg.header.stamp = ns_to_stamp(ns)
+        msg.header.frame_id = 'body'
+        vec_to_msg(out.u, msg.vector)
+        self._last_torque = msg
+        self.last_output = out
+        self.counters['updates'] += 1
+        self._pub_u.publish(msg)
+        self._publish_status(ns_to_sec(ns), out)
+
+    def status(self, t=None, out=None):
+        """The status dict (also published as JSON on ~/status)."""
+        out = out if out is not None else self.last_output
+        d = {'t': t, 'armed_at': self.armed_at, 'stale': self._stale,
+             'mode': self.config.mode, 'mu_cap': self.config.mu_cap}
+        if out is not None:
+            d.update({
+                'maneuver_time': float(out.tau),
+                'mu': float(out.mu), 'mu_dot': float(out.mu_dot), 't_go': float(out.t_go),
+                'V': float(out.V), 'mu_capped': bool(out.mu_capped),
+                'cap_reason': out.cap_reason, 'mu_limit': float(out.mu_limit),
+                'u': [float(x) for x in out.u], 'u_norm': _norm(out.u),
+                'saturated': bool(out.saturated), 'valid': bool(out.valid),
+                'delta_sigma_norm': _norm(out.delta_sigma),
+                'delta_omega_norm': _norm(out.delta_omega),
+            })
+        core = self._ctrl.status()
+        d['fft_time'] = core['fft_time']
+        d['guard_mu_cap'] = core['guard_mu_cap']
+        d['kappa_mu_cap'] = core['kappa_mu_cap']
+        d['counters'] = dict(self.counters, saturated=core['saturated'],
+                             invalid=core['invalid'])
+        return d
+
+    def _publish_status(self, t, out):
+        if self._pub_status.get_subscription_count() == 0:
+            return
+        self._pub_status.publish(String(data=json.dumps(_json_safe(self.status(t, out)),
+                                                        allow_nan=False)))
+
+    def _watchdog(self):
+        timeout = self._params.values['stale_timeout']
+        if timeout <= 0.0 or self._last_rx is None or self._stale:
+            return
+        now = self.get_clock().now().nanoseconds
+        if now - self._last_rx <= timeout * 1e9:
+            return
+        self._stale = True
+        self.counters['watchdog_zero'] += 1
+        msg = Vector3Stamped()
+        msg.header.stamp = ns_to_stamp(now)
+        msg.header.frame_id = 'body'
+        self._pub_u.publish(msg)
+        self.get_logger().warning('no estimate for %.3g s: zero torque published' % timeout,
+                                  throttle_duration_sec=5.0)
+
+    def _diagnostics(self):
+        st = self.status(ns_to_sec(self._last_ns) if self._last_ns is not None else None)
+        values = {k: v for k, v in st.items() if k not in ('counters', 'u')}
+        values.update(st['counters'])
+        if self._stale:
+            return WARN, 'stale estimate: zero torque', values
+        if self.last_output is None:
+            return OK, 'waiting for estimates', values
+        return OK, ('mu capped (%s)' % st['cap_reason'] if st.get('mu_capped')
+                    else 'mu growing'), values
+
+
+def main(args=None):
+    return run([Controller], args)
+
+
+if __name__ == '__main__':
+    import sys
+    sys.exit(main())

@@ -1,0 +1,85 @@
+"""Message <-> core conversions and stamp arithmetic.
+
+Frames and units (see docs/ROS.md): attitudes are geometry_msgs/Quaternion (x, y, z, w)
+of the body frame with respect to the inertial frame; angular velocities, angular
+accelerations and torques are body-frame components in rad/s, rad/s^2 and N m. Stamps
+are the time of the state a message carries, as integer nanoseconds.
+"""
+import math
+
+from builtin_interfaces.msg import Time as TimeMsg
+
+from ..mrp import from_quat_t, to_quat_t
+
+NS_PER_S = 1_000_000_000
+
+
+def stamp_ns(stamp):
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def ns_to_stamp(ns):
+    msg = TimeMsg()
+    msg.sec, msg.nanosec = divmod(int(ns), NS_PER_S)
+    return msg
+
+
+def ns_to_sec(ns):
+    """Integer nanoseconds -> float seconds (the time the core is given)."""
+    return ns / NS_PER_S
+
+
+def sec_to_ns(t):
+    """Float seconds -> nearest integer nanoseconds."""
+    return int(round(t * NS_PER_S))
+
+
+def period_ns(period_s):
+    """A control period in integer nanoseconds (> 0)."""
+    ns = sec_to_ns(period_s)
+    if ns <= 0:
+        raise ValueError('period must be at least 1 ns')
+    return ns
+
+
+def sigma_to_quat_msg(sigma, msg):
+    """Fill a geometry_msgs/Quaternion from an MRP (the core's to_quat_t kernel, the
+    same conversion the headless simulator applies: ``simulate.wire_t``)."""
+    q = to_quat_t((float(sigma[0]), float(sigma[1]), float(sigma[2])))
+    msg.x, msg.y, msg.z, msg.w = q
+    return msg
+
+
+def quat_msg_to_sigma(msg):
+    """MRP tuple (|sigma| <= 1) of a geometry_msgs/Quaternion (normalised first);
+    ValueError if it is not finite or zero."""
+    return from_quat_t((msg.x, msg.y, msg.z, msg.w))
+
+
+def wire(sigma):
+    """An MRP after one trip through geometry_msgs/Quaternion."""
+    return from_quat_t(to_quat_t((float(sigma[0]), float(sigma[1]), float(sigma[2]))))
+
+
+def grid_seconds(delta_ns, h_ns, h):
+    """Seconds of an integer-ns time difference for the core. On the control grid
+    (a multiple of the period h_ns) this is i * h, exactly the float the headless
+    simulator uses for sample i; off the grid (real-time jitter) delta_ns / 1e9."""
+    i, rest = divmod(delta_ns, h_ns)
+    if rest == 0:
+        return i * h
+    return delta_ns / NS_PER_S
+
+
+def vec_to_msg(v, msg):
+    msg.x, msg.y, msg.z = float(v[0]), float(v[1]), float(v[2])
+    return msg
+
+
+def msg_to_vec(msg):
+    """(x, y, z) floats of a geometry_msgs/Vector3; ValueError if any is not finite."""
+    v = (msg.x, msg.y, msg.z)
+    if not all(math.isfinite(c) for c in v):
+        raise ValueError('vector must be finite, got %r' % (v,))
+    return v

@@ -1,0 +1,84 @@
+"""Process entry points: rclpy.init / spin / try_shutdown around one or more nodes.
+
+Start-up errors (a params file that cannot be parsed, a parameter of the wrong type or
+out of range, a configuration the core rejects) are reported as one line on stderr,
+without a traceback, and the process exits with status 2. Ctrl-C (SIGINT/SIGTERM, via
+rclpy's signal handlers) ends the process quietly with status 0.
+"""
+import os
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.task import Future
+
+from .params import StartupError
+
+EXIT_BAD_PARAMS = 2
+
+
+def make_executor(context=None):
+    """rclpy's EventsExecutor (several times cheaper per lockstep step than the
+    SingleThreadedExecutor), unless ATTITUDE_FTC_EXECUTOR=single."""
+    if os.environ.get('ATTITUDE_FTC_EXECUTOR', 'events') != 'single':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=context)
+        except ImportError:  # pragma: no cover - older rclpy
+            pass
+    return SingleThreadedExecutor(context=context)
+
+
+def spin(executor, future=None, period=1.0):
+    """Spin until ``future`` completes (never, if None) or the context shuts down.
+
+    Always with a finite timeout: with the rclpy 7.1.6 wheels, EventsExecutor.spin() and
+    spin_until_future_complete() without a timeout busy-wait in C++ without ever
+    dispatching a callback (and ignore SIGINT); bounded waits work."""
+    future = future if future is not None else Future()
+    while executor.context.ok() and not future.done():
+        executor.spin_until_future_complete(future, timeout_sec=period)
+
+
+def _fail(prog, what, exc):
+    text = str(exc).strip().splitlines()
+    print('%s: %s: %s' % (prog, what, text[0] if text else type(exc).__name__),
+          file=sys.stderr)
+    return EXIT_BAD_PARAMS
+
+
+def run(factories, args=None, prog=None, until=None):
+    """Create ``factories`` (callables returning nodes) in one process and spin them on
+    one executor. ``until(nodes)`` may return a Future: the process then exits when it
+    completes (e.g. the plant's ``done`` in ``sim``). Returns the exit status."""
+    prog = prog or os.path.basename(sys.argv[0] or 'attitude_ftc')
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # rcl argument / params-file parse errors
+        return _fail(prog, 'cannot start (bad --ros-args or params file?)', exc)
+    nodes = []
+    executor = None
+    status = 0
+    try:
+        for factory in factories:
+            nodes.append(factory())
+        executor = make_executor()
+        for node in nodes:
+            executor.add_node(node)
+        future = until(nodes) if until is not None else None
+        spin(executor, future)
+    except StartupError as exc:
+        status = _fail(prog, 'invalid parameters', exc)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+        if executor is not None:
+            executor.shutdown()
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status

@@ -1,0 +1,210 @@
+"""Parameter declaration and validation shared by the nodes.
+
+Every node lists its parameters as :class:`Spec` rows. :class:`ParamGlue` declares them
+with a ``ParameterDescriptor`` (description with units, FloatingPointRange /
+IntegerRange where a range exists, the allowed choices in ``additional_constraints``),
+checks the start-up values, and installs the two callbacks:
+
+* ``add_on_set_parameters_callback``: validation only, no side effects. The whole
+  request (one parameter for ``set_parameters``, all of them for
+  ``set_parameters_atomically``) is merged into a copy of the current values, each value
+  is checked (finite, length, choice), and the node's ``build`` function constructs the
+  candidate core object (e.g. a ``ControllerConfig``, then ``validate()``): any
+  ``ValueError`` rejects the request with its message as the reason. Parameters the node
+  does not own (``use_sim_time``, ...) are never rejected here.
+* ``add_post_set_parameters_callback``: the node's ``apply(values, changed)``.
+
+Type mismatches (a string for a double, an integer for a double) and range violations
+are rejected by rclpy itself before the callback, with its standard reasons
+("Wrong parameter type, expected 'Type.DOUBLE' ...", "Parameter kappa out of range ...").
+"""
+import math
+from dataclasses import dataclass
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+from rclpy.parameter import Parameter
+
+INF = math.inf
+
+
+class StartupError(Exception):
+    """Bad parameters at start-up: reported as one line, the process exits non-zero."""
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One parameter: name, default (its Python type fixes the ROS type), description
+    (with units), inclusive range (lo, hi) or None, allowed string choices, exact array
+    length, and whether it is read-only."""
+
+    name: str
+    default: object
+    description: str
+    range: tuple = None
+    choices: tuple = ()
+    length: int = None
+    read_only: bool = False
+
+    @property
+    def type(self):
+        d = self.default
+        if isinstance(d, bool):
+            return ParameterType.PARAMETER_BOOL
+        if isinstance(d, int):
+            return ParameterType.PARAMETER_INTEGER
+        if isinstance(d, float):
+            return ParameterType.PARAMETER_DOUBLE
+        if isinstance(d, str):
+            return ParameterType.PARAMETER_STRING
+        if isinstance(d, (tuple, list)) and all(isinstance(x, float) for x in d):
+            return ParameterType.PARAMETER_DOUBLE_ARRAY
+        raise TypeError('unsupported default for %s: %r' % (self.name, d))
+
+    def constraints(self):
+        """Human text of what is allowed (shown by ``ros2 param describe``)."""
+        t = self.type
+        parts = []
+        if self.choices:
+            parts.append('one of: ' + ', '.join(self.choices))
+        if t == ParameterType.PARAMETER_DOUBLE:
+            parts.append('finite double')
+        if t == ParameterType.PARAMETER_DOUBLE_ARRAY:
+            parts.append('%d finite doubles' % self.length if self.length else 'finite doubles')
+        if self.range is not None:
+            lo, hi = self.range
+            parts.append('in [%s, %s]' % (lo, hi))
+        return '; '.join(parts)
+
+    def descriptor(self, extra=''):
+        d = ParameterDescriptor(name=self.name, type=self.type, description=self.description,
+                                read_only=self.read_only)
+        text = self.constraints()
+        if extra:
+            text = (text + '; ' if text else '') + extra
+        d.additional_constraints = text
+        if self.range is not None:
+            lo, hi = self.range
+            if d.type == ParameterType.PARAMETER_DOUBLE:
+                d.floating_point_range = [FloatingPointRange(
+                    from_value=float(lo), to_value=float(hi), step=0.0)]
+            elif d.type == ParameterType.PARAMETER_INTEGER:
+                d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
+        return d
+
+    def normalize(self, value):
+        """A plain Python value (rclpy hands out array.array for arrays)."""
+        if self.type == ParameterType.PARAMETER_DOUBLE_ARRAY:
+            return tuple(float(x) for x in value)
+        return value
+
+    def check(self, value):
+        """Reason why ``value`` is not allowed (beyond rclpy's type/range checks), or ''."""
+        t = self.type
+        if t == ParameterType.PARAMETER_DOUBLE:
+            if not math.isfinite(value):
+                return '%s must be a finite double, got %r' % (self.name, value)
+        elif t == ParameterType.PARAMETER_DOUBLE_ARRAY:
+            if self.length is not None and len(value) != self.length:
+                return '%s must have exactly %d elements, got %d' % (
+                    self.name, self.length, len(value))
+            if not all(math.isfinite(x) for x in value):
+                return '%s must contain finite doubles only, got %r' % (self.name, list(value))
+        elif self.choices and value not in self.choices:
+            return '%s must be one of %s, got %r' % (self.name, ', '.join(self.choices), value)
+        if self.range is not None and t in (ParameterType.PARAMETER_DOUBLE,
+                                            ParameterType.PARAMETER_INTEGER):
+            lo, hi = self.range
+            if not lo <= value <= hi:
+                return '%s must be in [%s, %s], got %r' % (self.name, lo, hi, value)
+        return ''
+
+
+def _type_name(t):
+    return Parameter.Type(t).name.lower()
+
+
+class ParamGlue:
+    """Declares ``specs`` on ``node``; validates with ``build(values)`` (raise ValueError
+    to reject) and applies with ``apply(values, changed_names)``.
+
+    ``values`` is a dict name -> plain value of the node's own parameters. Raises
+    :class:`StartupError` when the start-up values (defaults + overrides from the
+    command line / params file) are not valid.
+    """
+
+    def __init__(self, node, specs, build, apply, extra_constraints=None):
+        self.node = node
+        self.specs = {s.name: s for s in specs}
+        self._build = build
+        self._apply = apply
+        extra = extra_constraints or {}
+        for s in specs:
+            try:
+                node.declare_parameter(s.name, s.default, s.descriptor(extra.get(s.name, '')))
+            except Exception as exc:  # type mismatch / out of range in the overrides
+                raise StartupError('parameter %r: %s (expected %s%s)' % (
+                    s.name, exc, _type_name(s.type),
+                    ', ' + s.constraints() if s.constraints() else '')) from None
+        self.values = {n: s.normalize(node.get_parameter(n).value)
+                       for n, s in self.specs.items()}
+        reason = self.check(self.values)
+        if reason:
+            raise StartupError(reason)
+        node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._post_set)
+
+    def check(self, values):
+        """'' if ``values`` is valid, else the reason."""
+        for n, v in values.items():
+            reason = self.specs[n].check(v)
+            if reason:
+                return reason
+        try:
+            self._build(values)
+        except ValueError as exc:
+            return str(exc)
+        return ''
+
+    def _owned(self, params):
+        return [p for p in params if p.name in self.specs]
+
+    def _on_set(self, params):
+        owned = self._owned(params)
+        if not owned:
+            return SetParametersResult(successful=True)
+        candidate = dict(self.values)
+        for p in owned:
+            candidate[p.name] = self.specs[p.name].normalize(p.value)
+        reason = self.check(candidate)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, params):
+        owned = self._owned(params)
+        if not owned:
+            return
+        changed = set()
+        for p in owned:
+            self.values[p.name] = self.specs[p.name].normalize(p.value)
+            changed.add(p.name)
+        self._apply(dict(self.values), changed)
+
+
+# -- rows several nodes share -------------------------------------------------------------
+
+def inertia_spec(default, whose):
+    return Spec('inertia', default,
+                'Inertia tensor J %s (kg m^2, body frame), 9 doubles row-major; symmetric '
+                'positive definite' % whose, length=9)
+
+
+def control_period_spec(default, role):
+    return Spec('control_period', default,
+                'Control period h (s): %s. Start-up only' % role, range=(1e-6, 3600.0),
+                read_only=True)
+
+
+def lockstep_spec(default, role):
+    return Spec('lockstep', default, '%s. Start-up only' % role, read_only=True)

@@ -1,0 +1,270 @@
+"""``plant``: the rigid spacecraft (Eqs. 2 and 8), integrated by the core's RigidBody.
+
+Publishes truth/attitude (QuaternionStamped, body w.r.t. inertial) and
+truth/angular_velocity (Vector3Stamped, rad/s, body), stamped with the time of the state;
+subscribes cmd/torque (Vector3Stamped, N m, body).
+
+lockstep = true (sim time): the plant owns time. It publishes /clock and the initial
+state at t = 0; then, each time cmd/torque stamped with the current state time t_i
+arrives, it holds that torque over [t_i, t_i + h) (zero-order hold, ``substeps`` RK4
+steps), publishes /clock = t_i + h and the new state. A torque with any other stamp is
+counted (``stale_torques``) and ignored. If no matching torque arrives within
+``torque_timeout`` seconds of wall time, the plant counts a timeout, logs a warning and
+publishes the current state again (all nodes de-duplicate by stamp), so a missing node
+never hangs the loop silently.
+
+lockstep = false (real time): a timer on the node clock advances the state every
+control period with the latest torque received (zero torque, counted, if that torque is
+older than ``torque_timeout``).
+"""
+import os
+import time
+
+import numpy as np
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from ..dynamics import RigidBody
+from . import qos
+from .conversions import (msg_to_vec, ns_to_stamp, period_ns, sigma_to_quat_msg, stamp_ns,
+                          vec_to_msg, wire)
+from .defaults import DEFAULTS
+from .diagnostics import OK, WARN, publish_periodically
+from .entry import run
+from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
+                     lockstep_spec)
+
+_D = DEFAULTS['plant']
+
+SPECS = [
+    inertia_spec(_D['inertia'], 'of the body'),
+    Spec('sigma0', _D['sigma0'],
+         'Initial attitude of the body w.r.t. the inertial frame as an MRP '
+         '(sigma = e tan(psi/4), dimensionless; |sigma0| > 1 is mapped to its shadow set). '
+         'Start-up only', length=3, read_only=True),
+    Spec('omega0', _D['omega0'],
+         'Initial body angular velocity (rad/s, body frame). Start-up only',
+         length=3, read_only=True),
+    Spec('disturbance', _D['disturbance'],
+         'Constant external disturbance torque d (N m, body frame)', length=3),
+    Spec('substeps', _D['substeps'],
+         'RK4 integration sub-steps per control period', range=(1, 100000)),
+    control_period_spec(_D['control_period'], 'each torque is held over [t_i, t_i + h)'),
+    lockstep_spec(_D['lockstep'],
+                  'true: the plant owns time (publishes /clock, advances one period per '
+                  'cmd/torque stamped with the current state time; run every node with '
+                  'use_sim_time); false: real-time timer'),
+    Spec('torque_timeout', _D['torque_timeout'],
+         'Wall-clock time (s) to wait for cmd/torque: in lockstep the state is then '
+         'published again and a timeout counted; in real time an older torque is '
+         'replaced by zero', range=(1e-3, INF)),
+    Spec('duration', _D['duration'],
+         'Simulated time (s) after which the plant stops advancing (0 = run forever)',
+         range=(0.0, INF)),
+    Spec('record_path', '',
+         'If not empty: write the truth trajectory (t, sigma, omega, u) to this .npz '
+         'file when the plant stops (duration reached) or shuts down'),
+]
+
+
+def _build(v):
+    RigidBody(v['inertia'])
+    period_ns(v['control_period'])
+    return v
+
+
+class Plant(Node):
+    """The rigid body node. kwargs go to rclpy.node.Node (context, parameter_overrides,
+    cli_args, namespace, ...)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('plant', **kwargs)
+        self._params = ParamGlue(self, SPECS, _build, self._apply)
+        v = self._params.values
+        self._body = RigidBody(v['inertia'])
+        self._d = v['disturbance']
+        self._h = float(v['control_period'])
+        self._h_ns = period_ns(self._h)
+        self._lockstep = bool(v['lockstep'])
+        # The state is what the plant publishes: sigma0 after one quaternion round trip
+        # (shadow set, |sigma| <= 1), as in the headless simulator.
+        self.sigma = wire(v['sigma0'])
+        self.omega = tuple(v['omega0'])
+        self.k = 0                      # steps taken
+        self.t0_ns = 0 if self._lockstep else None
+        self.done = Future()
+        self.counters = {'steps': 0, 'torque_timeouts': 0, 'stale_torques': 0,
+                         'bad_torques': 0, 'republished': 0}
+        self._history = []              # (ns, sigma, omega) per state; u per step
+        self._u_history = []
+        self._u = (0.0, 0.0, 0.0)
+        self._u_rx = None               # monotonic time of the last torque (real time)
+        self._last_pub = None           # monotonic time of the last state publication
+
+        self._pub_att = self.create_publisher(QuaternionStamped, 'truth/attitude', qos.LOOP)
+        self._pub_rate = self.create_publisher(Vector3Stamped, 'truth/angular_velocity',
+                                               qos.LOOP)
+        self._pub_clock = (self.create_publisher(ClockMsg, '/clock', qos.CLOCK)
+                           if self._lockstep else None)
+        self.create_subscription(Vector3Stamped, 'cmd/torque', self._on_torque, qos.LOOP)
+        publish_periodically(self, self._diagnostics)
+        if self._lockstep:
+            self.create_timer(min(0.05, v['torque_timeout'] / 4.0), self._watchdog,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self._publish_state()
+        else:
+            self.create_timer(self._h, self._on_tick)
+
+    # -- parameters ---------------------------------------------------------------------
+    def _apply(self, v, changed):
+        if 'inertia' in changed:
+            self._body = RigidBody(v['inertia'])
+        self._d = v['disturbance']
+        if self._done_reached() and not self.done.done():
+            self._finish()
+
+    # -- time ---------------------------------------------------------------------------
+    @property
+    def now_ns(self):
+        """Time of the current state (integer ns)."""
+        return (self.t0_ns or 0) + self.k * self._h_ns
+
+    def _done_reached(self):
+        duration = self._params.values['duration']
+        return duration > 0.0 and self.k * self._h >= duration - 0.5 * self._h
+
+    # -- loop -----------------------------------------------------------------------
+    def _on_torque(self, msg):
+        if self.done.done():
+            return
+        try:
+            u = msg_to_vec(msg.vector)
+        except ValueError:
+            self.counters['bad_torques'] += 1
+            self.get_logger().warning('ignoring a non-finite cmd/torque',
+                                      throttle_duration_sec=5.0)
+            return
+        if not self._lockstep:
+            self._u = u
+            self._u_rx = time.monotonic()
+            return
+        if stamp_ns(msg.header.stamp) != self.now_ns:
+            self.counters['stale_torques'] += 1
+            return
+        self._step(u)
+
+    def _on_tick(self):
+        """Real-time mode: one control period per timer tick."""
+        if self.done.done():
+            return
+        if self.t0_ns is None:          # first tick: t = 0 of the plant is now
+            self.t0_ns = self.get_clock().now().nanoseconds
+            self._publish_state()
+            return
+        u = self._u
+        if self._u_rx is None or \
+                time.monotonic() - self._u_rx > self._params.values['torque_timeout']:
+            self.counters['torque_timeouts'] += 1
+            u = (0.0, 0.0, 0.0)
+        self._step(u)
+
+    def _step(self, u):
+        v = self._params.values
+        self._u_history.append(u)
+        d = self._d
+        self.sigma, self.omega = self._body.step_t(
+            self.sigma, self.omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]), self._h,
+            v['substeps'])
+        self.k += 1
+        self.counters['steps'] = self.k
+        self._publish_state()
+        if self._done_reached():
+            self._finish()
+
+    def _publish_state(self):
+        ns = self.now_ns
+        stamp = ns_to_stamp(ns)
+        if self._pub_clock is not None:
+            c = ClockMsg()
+            c.clock = stamp
+            self._pub_clock.publish(c)
+        att = QuaternionStamped()
+        att.header.stamp = stamp
+        att.header.frame_id = 'inertial'
+        sigma_to_quat_msg(self.sigma, att.quaternion)
+        rate = Vector3Stamped()
+        rate.header.stamp = stamp
+        rate.header.frame_id = 'body'
+        vec_to_msg(self.omega, rate.vector)
+        if len(self._history) == self.k:
+            self._history.append((ns, self.sigma, self.omega))
+        self._pub_att.publish(att)
+        self._pub_rate.publish(rate)
+        self._last_pub = time.monotonic()
+
+    def _watchdog(self):
+        """Lockstep: no torque for the current state within torque_timeout -> count,
+        warn, publish the state again."""
+        if self.done.done() or self._last_pub is None:
+            return
+        if time.monotonic() - self._last_pub < self._params.values['torque_timeout']:
+            return
+        self.counters['torque_timeouts'] += 1
+        self.counters['republished'] += 1
+        self.get_logger().warning(
+            'no cmd/torque stamped t=%.3f s within %.3g s (timeouts: %d); publishing the '
+            'state again' % (self.now_ns * 1e-9, self._params.values['torque_timeout'],
+                             self.counters['torque_timeouts']),
+            throttle_duration_sec=5.0)
+        self._publish_state()
+
+    def _finish(self):
+        self.get_logger().info('duration reached at t=%.3f s after %d steps' % (
+            self.now_ns * 1e-9, self.k))
+        self._write_record()
+        self.done.set_result(self.now_ns)
+
+    # -- output -------------------------------------------------------------------------
+    def trajectory(self):
+        """dict of numpy arrays: t (N+1,), sigma (N+1, 3), omega (N+1, 3) of the states
+        published, u (N, 3) of the torques held over each period."""
+        t = np.array([h[0] for h in self._history], dtype=np.int64)
+        return {
+            't_ns': t,
+            't': t / 1e9,
+            'sigma': np.array([h[1] for h in self._history], dtype=float).reshape(-1, 3),
+            'omega': np.array([h[2] for h in self._history], dtype=float).reshape(-1, 3),
+            'u': np.array(self._u_history, dtype=float).reshape(-1, 3),
+        }
+
+    def _write_record(self):
+        path = self._params.values['record_path']
+        if not path:
+            return
+        data = self.trajectory()
+        data.update({k: np.int64(c) for k, c in self.counters.items()})
+        tmp = path + '.tmp.npz'
+        np.savez(tmp, **data)
+        os.replace(tmp, path)
+
+    def _diagnostics(self):
+        values = dict(self.counters, t='%.6f' % (self.now_ns * 1e-9), done=self.done.done())
+        level = WARN if self.counters['torque_timeouts'] else OK
+        return level, 'done' if self.done.done() else 'stepping', values
+
+    def close(self):
+        """Called once before the node is destroyed: write the record if not yet done."""
+        if not self.done.done():
+            self._write_record()
+
+
+def main(args=None):
+    return run([Plant], args)
+
+
+if __name__ == '__main__':
+    import sys
+    sys.exit(main())
