@@ -1,0 +1,57 @@
+# Fig. 4 (blue): noisy star tracker / gyro at 100 Hz, mu capped at the fixed kappa = 0.85 (FKM)
+# Generated from attitude_ftc.scenarios.SCENARIOS['fig4_fkm'] by
+#   python -m attitude_ftc.nodes.defaults config
+# Load with:  ros2 run attitude_ftc sim --ros-args --params-file <this file>
+# or pass it to each of plant, estimator, controller, reference.
+# Lockstep sim time (plant publishes /clock); units in docs/ROS.md.
+/plant:
+  ros__parameters:
+    control_period: 0.01
+    disturbance: [0.0, 0.0, 0.0]
+    duration: 30.0
+    inertia: [95.0, -0.69, 0.18, -0.69, 190.0, 0.12, 0.18, 0.12, 142.5]
+    lockstep: true
+    omega0: [-0.03, 0.04, -0.05]
+    sigma0: [0.5773502691896257, 0.5773502691896257, 0.5773502691896257]
+    substeps: 1
+    torque_timeout: 0.5
+    use_sim_time: true
+/estimator:
+  ros__parameters:
+    attitude_noise_std: 9.7e-06
+    lockstep: true
+    mode: noise
+    rate_hz: 100.0
+    rate_noise_std: 0.002
+    seed: 0
+    use_sim_time: true
+/controller:
+  ros__parameters:
+    control_period: 0.01
+    fft_split_hz: 10.0
+    fft_window: 256
+    guard: true
+    guard_margin: 0.25
+    inertia: [95.0, -0.69, 0.18, -0.69, 190.0, 0.12, 0.18, 0.12, 142.5]
+    k: 1.0
+    kappa: 0.85
+    lambda: 8.0
+    lockstep: true
+    mode: regulate
+    mu_cap: kappa
+    pd_K: 30.0
+    pd_P: 75.5
+    stale_timeout: 0.5
+    t_f: 30.0
+    torque_limit: 0.0
+    use_sim_time: true
+/reference:
+  ros__parameters:
+    control_period: 0.01
+    hold: true
+    inertia: [95.0, -0.69, 0.18, -0.69, 190.0, 0.12, 0.18, 0.12, 142.5]
+    lockstep: true
+    omega_d0: [0.0, 0.0, 0.0]
+    sigma_d0: [0.0, 0.0, 0.0]
+    substeps: 1
+    use_sim_time: true
