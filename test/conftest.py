@@ -1,0 +1,304 @@
+"""Shared fixtures. ROS isolation comes first: before anything imports rclpy, every test
+run gets a private DDS domain (derived from the pid, 1..200, unless ROS_DOMAIN_ID is
+already set) and discovery restricted to this machine's loopback.
+
+ROS fixtures:
+* ``ros_context``   -- a fresh rclpy Context per test, always shut down afterwards.
+* ``ros_install``   -- session-wide ``colcon build`` of the package into a temp
+  workspace; ``.env`` is the environment colcon's setup script would give
+  (PYTHONPATH -> install site-packages, AMENT_PREFIX_PATH), without the source tree.
+* ``ros_processes`` -- starts installed executables, and stops (SIGINT, then SIGKILL)
+  every one of them when the test ends, passed or failed.
+"""
+import os
+
+if not os.environ.get('ROS_DOMAIN_ID'):
+    os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 200)
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+EXECUTABLES = ('plant', 'estimator', 'controller', 'reference', 'sim')
+
+
+class RosSession:
+    """rclpy objects of one test: contexts, executors and nodes, all torn down by
+    :meth:`close` (executors shut down, nodes destroyed, contexts shut down)."""
+
+    def __init__(self):
+        self.contexts = []
+        self.executors = []
+        self.nodes = []
+
+    def context(self, args=None):
+        """A fresh, initialised Context; ``args`` are command-line style arguments after
+        the program name, e.g. ['--ros-args', '--params-file', path]."""
+        import rclpy
+        from rclpy.context import Context
+        ctx = Context()
+        rclpy.init(args=['test'] + list(args or []), context=ctx)
+        self.contexts.append(ctx)
+        return ctx
+
+    def executor(self, ctx):
+        from attitude_ftc.nodes.entry import make_executor
+        ex = make_executor(ctx)
+        self.executors.append(ex)
+        return ex
+
+    def add(self, executor, node):
+        self.nodes.append(node)
+        executor.add_node(node)
+        return node
+
+    def spin_until(self, executor, done, timeout=120.0):
+        """Spin until ``done()`` is true (a guard against hangs, not a timing check)."""
+        deadline = time.monotonic() + timeout
+        while not done():
+            if time.monotonic() > deadline:
+                raise AssertionError('gave up waiting after %.0f s' % timeout)
+            executor.spin_once(timeout_sec=0.05)
+
+    def wait(self, executor, future, timeout=120.0):
+        executor.spin_until_future_complete(future, timeout_sec=timeout)
+        if not future.done():
+            raise AssertionError('gave up waiting after %.0f s' % timeout)
+        return future.result()
+
+    def close(self):
+        import rclpy
+        for ex in self.executors:
+            ex.shutdown()
+        for node in self.nodes:
+            node.destroy_node()
+        for ctx in self.contexts:
+            rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture
+def ros():
+    session = RosSession()
+    try:
+        yield session
+    finally:
+        session.close()
+
+
+@pytest.fixture
+def ros_context(ros):
+    """One initialised Context, shut down after the test."""
+    return ros.context()
+
+
+class ParamClient:
+    """The rcl_interfaces services ``ros2 param`` uses, on a target node."""
+
+    def __init__(self, ros, executor, ctx, target):
+        from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,
+                                        SetParameters, SetParametersAtomically)
+        from rclpy.node import Node
+        self.ros = ros
+        self.executor = executor
+        self.target = target
+        self.node = ros.add(executor, Node('param_client_%d' % len(ros.nodes), context=ctx))
+        self.types = {'describe_parameters': DescribeParameters,
+                      'get_parameters': GetParameters, 'list_parameters': ListParameters,
+                      'set_parameters': SetParameters,
+                      'set_parameters_atomically': SetParametersAtomically}
+        self.clients = {n: self.node.create_client(t, '%s/%s' % (target, n))
+                        for n, t in self.types.items()}
+
+    def call(self, service, **fields):
+        client = self.clients[service]
+        deadline = time.monotonic() + 60.0
+        while not client.service_is_ready():
+            if time.monotonic() > deadline:
+                raise AssertionError('service %s/%s not available' % (self.target, service))
+            self.executor.spin_once(timeout_sec=0.05)
+        req = self.types[service].Request(**fields)
+        return self.ros.wait(self.executor, client.call_async(req), timeout=60.0)
+
+    def list(self):
+        return list(self.call('list_parameters').result.names)
+
+    def get(self, names):
+        """{name: python value} through get_parameters."""
+        from rclpy.parameter import parameter_value_to_python
+        res = self.call('get_parameters', names=list(names))
+        return {n: _plain(parameter_value_to_python(v)) for n, v in zip(names, res.values)}
+
+    def describe(self, names):
+        return {d.name: d for d in self.call('describe_parameters',
+                                             names=list(names)).descriptors}
+
+    def set(self, **values):
+        """set_parameters, one result per parameter."""
+        return list(self.call('set_parameters', parameters=_msgs(values)).results)
+
+    def set_atomically(self, **values):
+        return self.call('set_parameters_atomically', parameters=_msgs(values)).result
+
+    def dump(self):
+        """The YAML document ``ros2 param dump <target>`` writes."""
+        import yaml
+        names = sorted(self.list())
+        values = self.get(names)
+        params = {}
+        for name in names:          # dotted names nest, as ros2param's dump does
+            d = params
+            parts = name.split('.')
+            for part in parts[:-1]:
+                d = d.setdefault(part, {})
+            d[parts[-1]] = values[name]
+        return yaml.dump({self.target: {'ros__parameters': params}}, default_flow_style=False)
+
+
+def _plain(v):
+    if isinstance(v, (list, tuple)) or type(v).__name__ == 'array':
+        return [x for x in v]
+    return v
+
+
+def _msgs(values):
+    from rclpy.parameter import Parameter
+    return [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+
+
+@pytest.fixture
+def param_client(ros):
+    """param_client(executor, ctx, '/controller') -> ParamClient."""
+    return lambda executor, ctx, target: ParamClient(ros, executor, ctx, target)
+
+
+class Install:
+    """A colcon install space of attitude_ftc."""
+
+    def __init__(self, root):
+        self.root = Path(root)
+        self.prefix = self.root / 'install' / 'attitude_ftc'
+        self.lib = self.prefix / 'lib' / 'attitude_ftc'
+        self.share = self.prefix / 'share' / 'attitude_ftc'
+        self.site = self.prefix / 'lib' / ('python%d.%d' % sys.version_info[:2]) / \
+            'site-packages'
+        env = dict(os.environ)
+        # What `. install/setup.bash` does (hook/pythonpath.dsv, ament_prefix_path.dsv),
+        # minus the source tree that scripts/bootstrap puts on PYTHONPATH.
+        old = [p for p in env.get('PYTHONPATH', '').split(os.pathsep)
+               if p and Path(p).resolve() != REPO]
+        env['PYTHONPATH'] = os.pathsep.join([str(self.site)] + old)
+        env['AMENT_PREFIX_PATH'] = os.pathsep.join(
+            [str(self.prefix)] + [p for p in env.get('AMENT_PREFIX_PATH', '').split(
+                os.pathsep) if p])
+        env['PYTHONUNBUFFERED'] = '1'
+        env['RCUTILS_COLORIZED_OUTPUT'] = '0'
+        self.env = env
+
+    def exe(self, name):
+        return str(self.lib / name)
+
+    def config(self, name):
+        return str(self.share / 'config' / (name + '.yaml'))
+
+
+def colcon_build(root):
+    """colcon build of the repo into ``root``/{build,install,log}; returns the result."""
+    root = Path(root)
+    colcon = str(Path(sys.executable).with_name('colcon'))
+    cmd = [colcon, '--log-base', str(root / 'log'), 'build',
+           '--base-paths', str(REPO),
+           '--build-base', str(root / 'build'),
+           '--install-base', str(root / 'install'),
+           '--event-handlers', 'console_direct-', 'desktop_notification-']
+    env = dict(os.environ)
+    env.pop('COLCON_DEFAULTS_FILE', None)
+    return subprocess.run(cmd, cwd=str(root), env=env, capture_output=True, text=True,
+                          timeout=600)
+
+
+@pytest.fixture(scope='session')
+def ros_install(tmp_path_factory):
+    root = tmp_path_factory.mktemp('colcon_ws')
+    result = colcon_build(root)
+    if result.returncode != 0:
+        pytest.fail('colcon build failed:\n%s\n%s' % (result.stdout[-4000:],
+                                                     result.stderr[-4000:]))
+    inst = Install(root)
+    inst.build_output = result.stdout + result.stderr
+    return inst
+
+
+class Processes:
+    """Installed executables started by one test; all stopped at the end."""
+
+    def __init__(self, install, log_dir):
+        self.install = install
+        self.log_dir = Path(log_dir)
+        self.procs = []
+
+    def start(self, exe, *args, name=None):
+        name = name or exe
+        out = open(self.log_dir / (name + '.log'), 'w')
+        p = subprocess.Popen([self.install.exe(exe)] + list(args), env=self.install.env,
+                             stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        p.log_path = self.log_dir / (name + '.log')
+        p.log_file = out
+        p.name = name
+        self.procs.append(p)
+        return p
+
+    def log(self, p):
+        if not p.log_file.closed:
+            p.log_file.flush()
+        return p.log_path.read_text()
+
+    def stop(self, p, timeout=10.0):
+        """SIGINT (rclpy shuts down cleanly), then SIGKILL. Returns the exit status."""
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout)
+        p.log_file.close()
+        return p.returncode
+
+    def stop_all(self):
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 10.0
+        for p in self.procs:
+            try:
+                p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+            if not p.log_file.closed:
+                p.log_file.close()
+
+    def logs(self):
+        out = []
+        for p in self.procs:
+            if not p.log_file.closed:
+                p.log_file.flush()
+            out.append('--- %s (rc=%s) ---\n%s' % (p.name, p.poll(),
+                                                    p.log_path.read_text()[-3000:]))
+        return '\n'.join(out)
+
+
+@pytest.fixture
+def ros_processes(ros_install, tmp_path):
+    procs = Processes(ros_install, tmp_path)
+    try:
+        yield procs
+    finally:
+        procs.stop_all()

@@ -1,0 +1,104 @@
+"""config/*.yaml carry the scenarios of attitude_ftc.scenarios (the paper's values) and
+load into the ``sim`` process and into each separate node unchanged."""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from attitude_ftc.nodes import defaults
+from attitude_ftc.nodes.sim import NODE_CLASSES
+from attitude_ftc.scenarios import SCENARIOS
+
+pytestmark = pytest.mark.ros
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+
+
+def _load(name):
+    return yaml.safe_load((CONFIG / (name + '.yaml')).read_text())
+
+
+def _plain(v):
+    return list(v) if isinstance(v, tuple) else v
+
+
+def test_every_scenario_has_a_config_file():
+    assert sorted(s for s, _ in defaults.CONFIG_FILES.values()) == sorted(SCENARIOS)
+    assert sorted(p.stem for p in CONFIG.glob('*.yaml')) == sorted(defaults.CONFIG_FILES)
+
+
+@pytest.mark.parametrize('name', sorted(defaults.CONFIG_FILES))
+def test_config_equals_scenario(name):
+    """yaml == scenarios: every value the core scenario defines, and nothing else."""
+    scen = SCENARIOS[defaults.CONFIG_FILES[name][0]]
+    data = _load(name)
+    assert sorted(data) == ['/controller', '/estimator', '/plant', '/reference']
+    want = defaults.scenario_params(scen)
+    for node, params in want.items():
+        got = data['/' + node]['ros__parameters']
+        assert got == {k: _plain(v) for k, v in params.items()}, node
+    # the generated text is up to date (python -m attitude_ftc.nodes.defaults config)
+    assert (CONFIG / (name + '.yaml')).read_text() == defaults.params_file_text(name)
+
+
+@pytest.mark.parametrize('name', sorted(defaults.CONFIG_FILES))
+def test_config_carries_the_papers_values(name):
+    """Independent of the scenario module: the numbers printed in the paper."""
+    data = _load(name)
+    plant = data['/plant']['ros__parameters']
+    ctl = data['/controller']['ros__parameters']
+    J = [95.0, -0.69, 0.18, -0.69, 190.0, 0.12, 0.18, 0.12, 142.5]      # Eq. 53
+    assert plant['inertia'] == J and ctl['inertia'] == J
+    e = np.ones(3) / math.sqrt(3.0)                                    # psi = pi about e
+    np.testing.assert_allclose(plant['sigma0'], e * math.tan(math.pi / 4.0), rtol=1e-15)
+    assert plant['omega0'] == [-0.03, 0.04, -0.05]
+    assert ctl['t_f'] == 30.0
+    assert plant['control_period'] == 0.01 and ctl['control_period'] == 0.01
+    for node in ('/plant', '/estimator', '/controller', '/reference'):
+        p = data[node]['ros__parameters']
+        assert p['use_sim_time'] is True and p['lockstep'] is True
+    est = data['/estimator']['ros__parameters']
+    if name.startswith('fig4'):
+        assert est['attitude_noise_std'] == 9.7e-6 and est['rate_noise_std'] == 0.002
+        assert est['rate_hz'] == 100.0
+        if name.endswith('fkm'):
+            assert ctl['kappa'] == 0.85 and ctl['mu_cap'] == 'kappa'
+        else:
+            assert ctl['mu_cap'] == 'fft'
+            assert ctl['fft_window'] == 256 and ctl['fft_split_hz'] == 10.0
+    else:
+        assert est['attitude_noise_std'] == 0.0 and est['rate_noise_std'] == 0.0
+        assert ctl['kappa'] == 0.995
+    if name == 'fig2_disturbance':
+        assert plant['disturbance'] == [1.0, 1.0, 1.0] and ctl['lambda'] == 8.0
+    else:
+        assert plant['disturbance'] == [0.0, 0.0, 0.0]
+    ref = data['/reference']['ros__parameters']
+    if name == 'fig3_tracking':
+        assert ctl['mode'] == 'track' and ref['hold'] is False
+        np.testing.assert_allclose(ref['sigma_d0'], -e, rtol=1e-15)
+        assert ref['omega_d0'] == [0.01, 0.01, 0.01]
+    else:
+        assert ctl['mode'] == 'regulate'
+
+
+@pytest.mark.parametrize('name', sorted(defaults.CONFIG_FILES))
+def test_config_loads_into_sim_and_separate_nodes(ros, name):
+    """`sim --ros-args --params-file` (all nodes, one context) and each node on its own
+    (its own context, as a separate process would) read every value of the file."""
+    path = str(CONFIG / (name + '.yaml'))
+    data = _load(name)
+    ctx = ros.context(['--ros-args', '--params-file', path])
+    ex = ros.executor(ctx)
+    together = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
+    for cls, node_in_sim in zip(NODE_CLASSES, together):
+        ctx1 = ros.context(['--ros-args', '--params-file', path])
+        alone = ros.add(ros.executor(ctx1), cls(context=ctx1))
+        for node in (node_in_sim, alone):
+            want = data['/' + node.get_name()]['ros__parameters']
+            for key, value in want.items():
+                got = node.get_parameter(key).value
+                assert _plain(list(got) if not isinstance(got, (bool, int, float, str))
+                              else got) == value, (node.get_name(), key)

@@ -1,0 +1,151 @@
+"""The closed loop in one process (all four nodes on one executor, as ``sim`` runs them):
+lockstep equals the headless sampled simulation, timing semantics, real-time mode,
+missing nodes, namespaces."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+from rclpy.node import Node
+
+from attitude_ftc.nodes import defaults, qos
+from attitude_ftc.nodes.conversions import stamp_ns
+from attitude_ftc.nodes.estimator import Estimator
+from attitude_ftc.nodes.plant import Plant
+from attitude_ftc.nodes.sim import NODE_CLASSES
+from attitude_ftc.scenarios import SCENARIOS
+from attitude_ftc.simulate import simulate
+
+pytestmark = pytest.mark.ros
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+FILE = {scen: name for name, (scen, _) in defaults.CONFIG_FILES.items()}
+
+
+def run_loop(ros, scenario, *args):
+    """All four nodes of ``scenario``'s params file on one executor, until the plant's
+    duration; returns the nodes (plant, estimator, controller, reference)."""
+    path = str(CONFIG / (FILE[scenario] + '.yaml'))
+    ctx = ros.context(['--ros-args', '--params-file', path] + list(args))
+    ex = ros.executor(ctx)
+    nodes = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
+    ros.wait(ex, nodes[0].done, timeout=600.0)
+    return nodes
+
+
+def rel_err(a, b):
+    """max |a - b| / max |b| over a whole signal."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    assert a.shape == b.shape, (a.shape, b.shape)
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+def compare_with_headless(traj, scenario):
+    res = simulate(SCENARIOS[scenario], sampled=True)
+    n = len(traj['t'])
+    assert len(res.t) == n
+    np.testing.assert_allclose(traj['t'], res.t, rtol=0, atol=1e-12)
+    errs = {'sigma': rel_err(traj['sigma'], res.sigma),
+            'omega': rel_err(traj['omega'], res.omega),
+            'u': rel_err(traj['u'], np.asarray(res.u)[:len(traj['u'])])}
+    return res, errs
+
+
+@pytest.mark.parametrize('scenario', ['fig1', 'fig3', 'fig4_fft'])
+def test_lockstep_equals_headless_sampled_simulation(ros, scenario):
+    plant, est, ctl, ref = run_loop(ros, scenario)
+    traj = plant.trajectory()
+    res, errs = compare_with_headless(traj, scenario)
+    print('%s: relative difference to headless %r' % (scenario, errs))
+    for key, err in errs.items():
+        assert err <= 1e-9, (key, err)
+    n = plant.k
+    assert ctl.counters['updates'] == n and est.counters['estimates'] >= n
+    assert plant.counters['torque_timeouts'] == 0
+    assert plant.counters['stale_torques'] == 0
+    if scenario == 'fig3':
+        assert ref.counters['published'] >= n
+
+
+def test_lockstep_timing_semantics(ros):
+    """One estimate per truth sample with the truth stamp; the torque computed from the
+    estimate stamped t_i carries t_i and is what the plant holds over [t_i, t_i + h)."""
+    path = str(CONFIG / 'fig1_regulation.yaml')
+    ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'duration:=0.5'])
+    ex = ros.executor(ctx)
+    probe = ros.add(ex, Node('probe', context=ctx))
+    seen = {'truth': [], 'estimate': [], 'torque': []}
+    probe.create_subscription(QuaternionStamped, 'truth/attitude',
+                              lambda m: seen['truth'].append(stamp_ns(m.header.stamp)),
+                              qos.RECORD)
+    probe.create_subscription(QuaternionStamped, 'estimate/attitude',
+                              lambda m: seen['estimate'].append(stamp_ns(m.header.stamp)),
+                              qos.RECORD)
+    probe.create_subscription(
+        Vector3Stamped, 'cmd/torque',
+        lambda m: seen['torque'].append((stamp_ns(m.header.stamp),
+                                         (m.vector.x, m.vector.y, m.vector.z))), qos.RECORD)
+    plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
+    ros.wait(ex, plant.done)
+    ros.spin_until(ex, lambda: len(seen['torque']) >= plant.k and
+                   len(seen['truth']) >= plant.k + 1 and
+                   len(seen['estimate']) >= plant.k + 1)
+    h_ns = 10_000_000
+    assert seen['truth'] == [i * h_ns for i in range(plant.k + 1)]
+    assert seen['estimate'] == seen['truth']
+    assert [s for s, _ in seen['torque']] == seen['truth'][:-1]
+    traj = plant.trajectory()
+    np.testing.assert_array_equal(traj['u'], np.array([u for _, u in seen['torque']]))
+    assert ctl.armed_at == 0.0
+    assert plant.k == 50
+
+
+def test_missing_controller_is_a_counted_timeout_not_a_hang(ros):
+    ctx = ros.context(['--ros-args', '-p', 'use_sim_time:=true', '-p',
+                       'torque_timeout:=0.05'])
+    ex = ros.executor(ctx)
+    plant = ros.add(ex, Plant(context=ctx))
+    est = ros.add(ex, Estimator(context=ctx))
+    ros.spin_until(ex, lambda: plant.counters['torque_timeouts'] >= 3 and
+                   est.counters['repeated'] >= 2)
+    assert plant.k == 0
+    assert est.counters['estimates'] == 1      # the same sample is not measured twice
+
+
+def test_realtime_mode(ros):
+    """Wall-clock timers: the plant steps every control period with the latest torque,
+    the estimator publishes at rate_hz, the controller answers each estimate."""
+    path = str(CONFIG / 'fig1_regulation.yaml')
+    ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'lockstep:=false',
+                       '-p', 'use_sim_time:=false'])
+    ex = ros.executor(ctx)
+    plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
+    ros.spin_until(ex, lambda: plant.k >= 100 and ctl.counters['updates'] >= 50)
+    traj = plant.trajectory()
+    assert np.all(np.diff(traj['t_ns']) == 10_000_000)
+    assert np.any(np.abs(traj['u']) > 0.0)
+    assert est.counters['estimates'] > 0
+    assert ctl.armed_at is not None
+    assert ctl.counters['out_of_order'] == 0
+
+
+def test_namespace_moves_the_whole_loop(ros, tmp_path):
+    """Relative topic names: `-r __ns:=/sat1` moves every loop topic (the params file
+    then names the nodes /sat1/plant, ... as `ros2 param dump` would)."""
+    data = yaml.safe_load((CONFIG / 'fig1_regulation.yaml').read_text())
+    path = tmp_path / 'sat1.yaml'
+    path.write_text(yaml.safe_dump({'/sat1' + k: v for k, v in data.items()}))
+    ctx = ros.context(['--ros-args', '--params-file', str(path), '-r', '__ns:=/sat1',
+                       '-p', 'duration:=0.2'])
+    ex = ros.executor(ctx)
+    plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
+    ros.wait(ex, plant.done)
+    assert plant.k == 20 and ctl.counters['updates'] == 20
+    assert plant.get_parameter('use_sim_time').value is True
+    topics = {n for n, _ in plant.get_topic_names_and_types()}
+    for t in ('truth/attitude', 'truth/angular_velocity', 'estimate/attitude',
+              'estimate/angular_velocity', 'cmd/torque', 'reference/attitude',
+              'controller/status'):
+        assert '/sat1/' + t in topics, t
+    assert '/clock' in topics
