@@ -132,8 +132,13 @@ def _reference(scn):
                                scn.substeps)
 
 
-def simulate_sampled(scn, seed=None, guard=True, controller=None, record=True):
-    """Sampled-data loop at h = scn.h; see the module docstring."""
+def simulate_sampled(scn, seed=None, guard=True, controller=None, record=True,
+                     estimator=None):
+    """Sampled-data loop at h = scn.h; see the module docstring.
+
+    ``estimator``: None for the scenario's own noise model (or perfect measurements), or
+    an object with ``estimate_t(t, sigma, omega)`` from :mod:`attitude_ftc.estimators`
+    (e.g. the MEKF), fed the decoded truth every sample."""
     cfg = scn.controller.replace(control_period=scn.h, guard=guard)
     ctl = controller or FiniteTimeController(cfg)
     body = RigidBody(scn.inertia)
@@ -160,7 +165,9 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, record=True):
         t = i * h
         sm = wire_t(sigma)                            # estimator decodes the truth
         wm = omega
-        if noise is not None:
+        if estimator is not None:
+            sm, wm = estimator.estimate_t(t, sm, wm)
+        elif noise is not None:
             sm, wm = apply_noise_t(sm, wm, z[i], noise.attitude_std, noise.rate_std)
         sm = wire_t(sm)                               # controller decodes the estimate
         if ref is not None:
