@@ -398,16 +398,12 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False):
     return res
 
 
-def _diverged_stats(n_runs=1):
-    nan = np.full(n_runs, np.nan)
-    return dict({k: nan.copy() for k in METRICS}, cap_code=np.zeros(n_runs, np.int64),
-                met=np.zeros(n_runs, bool), diverged=np.ones(n_runs, bool))
-
-
 def result_stats(res, tolerance=(1e-4, 1e-3)):
     """The statistics of :func:`simulate_batch` for one :class:`simulate.Result`
-    (length-1 arrays), by the same arithmetic."""
-    ns, nw, nu = res.norms()
+    (length-1 arrays), by the same arithmetic. A diverged run (non-finite state, which
+    simulate_sampled reports as NaN samples) has NaN statistics."""
+    with np.errstate(all='ignore'):
+        ns, nw, nu = res.norms()
     n = res.t.size - 1
     code = CAP_REASONS.index(res.cap_reason) if res.cap_time is not None else 0
     one = lambda x: np.array([np.nan if x is None else float(x)])  # noqa: E731
@@ -419,11 +415,7 @@ def single_run_stats(scn, guard=True, tolerance=(1e-4, 1e-3)):
     """Statistics of one run through :func:`simulate.simulate_sampled` (the reference
     the batch is tested against); a run whose state goes non-finite is 'diverged'."""
     from .simulate import simulate_sampled
-    try:
-        res = simulate_sampled(scn, guard=guard)
-    except ValueError:                       # non-finite state: wire_t refuses it
-        return _diverged_stats()
-    return result_stats(res, tolerance)
+    return result_stats(simulate_sampled(scn, guard=guard), tolerance)
 
 
 # ---------------------------------------------------------------------------------

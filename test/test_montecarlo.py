@@ -74,7 +74,7 @@ def test_diverged_runs_are_flagged_like_single_runs():
     assert b.diverged.all() and not b.met.any()
     for scn in scns:
         single = mc.single_run_stats(scn, guard=False)
-        assert single['diverged'][0]
+        assert single['diverged'][0] and np.isnan(single['terminal_sigma'][0])
     for key, v in b.stats().items():
         assert np.array_equal(v, np.concatenate(
             [mc.single_run_stats(s, guard=False)[key] for s in scns]), equal_nan=True)
