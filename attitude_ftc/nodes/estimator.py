@@ -11,10 +11,12 @@ sample). With both at 0 the measurement is perfect. Either way the truth quatern
 decoded to an MRP, estimated, and encoded again, exactly as the headless simulator does.
 
 Other estimators plug in with :func:`register_backend`: a factory taking the node's
-parameter dict and returning an object with ``estimate(t, sigma, omega) -> (sigma_est,
-omega_est)`` (called once per truth sample, t in s), plus the extra :class:`~.params.Spec`
-rows it needs (declared by the node for every registered backend). A 'mekf' backend
-(MEKF issue) is meant to register itself this way.
+parameter dict and returning an object with ``estimate_t(t, sigma, omega) -> (sigma_est,
+omega_est)`` (tuples; called once per truth sample; t in s since the first sample, on
+the grid of period 1/rate_hz: i * h as in the headless simulator), plus the extra
+:class:`~.params.Spec` rows it needs (declared by the node for every registered
+backend). The online estimators of :mod:`attitude_ftc.estimators` (e.g. the MEKF) have
+exactly that interface.
 
 lockstep = true: exactly one estimate per truth sample, immediately (a repeated truth
 stamp gets the same estimate again, older stamps are ignored). lockstep = false: a
@@ -26,7 +28,8 @@ from rclpy.node import Node
 
 from ..sensors import NoiseModel
 from . import qos
-from .conversions import msg_to_vec, ns_to_sec, quat_msg_to_sigma, sigma_to_quat_msg, vec_to_msg
+from .conversions import (grid_seconds, msg_to_vec, period_ns, quat_msg_to_sigma,
+                          sigma_to_quat_msg, vec_to_msg)
 from .defaults import DEFAULTS
 from .diagnostics import OK, publish_periodically
 from .entry import run
@@ -43,7 +46,7 @@ class NoiseBackend:
         self.model = NoiseModel(attitude_std=v['attitude_noise_std'],
                                 rate_std=v['rate_noise_std'], seed=v['seed'])
 
-    def estimate(self, t, sigma, omega):
+    def estimate_t(self, t, sigma, omega):
         return self.model.measure_t(sigma, omega)
 
 
@@ -61,8 +64,10 @@ def _specs():
         Spec('mode', _D['mode'],
              'Estimator: "noise" = truth + measurement noise (Fig. 4 model)'),
         Spec('rate_hz', _D['rate_hz'],
-             'Real-time mode: estimate publication rate (Hz); lockstep publishes one '
-             'estimate per truth sample instead', range=(1e-3, 1e6)),
+             'Estimator rate (Hz): the real-time publication rate and the sample grid '
+             '(period 1/rate_hz) of the times given to the estimator; lockstep publishes '
+             'one estimate per truth sample. Start-up only', range=(1e-3, 1e6),
+             read_only=True),
         Spec('attitude_noise_std', _D['attitude_noise_std'],
              'Star tracker attitude noise, standard deviation of the error angle (rad); '
              'the paper uses 2 arcsec = 9.7e-6 rad', range=(0.0, 3.14)),
@@ -87,6 +92,9 @@ class Estimator(Node):
         v = self._params.values
         self._backend = self._build(v)
         self._lockstep = v['lockstep']
+        self._h = 1.0 / v['rate_hz']
+        self._h_ns = period_ns(self._h)
+        self._t0_ns = None
         self.counters = {'estimates': 0, 'repeated': 0, 'out_of_order': 0, 'bad_truth': 0,
                          'idle_ticks': 0}
         self._last_ns = None            # stamp of the last estimate
@@ -114,8 +122,6 @@ class Estimator(Node):
         if changed & {'mode', 'attitude_noise_std', 'rate_noise_std', 'seed'}:
             self._backend = self._build(v)
             self.get_logger().info('estimator reset (mode %s)' % v['mode'])
-        if 'rate_hz' in changed and not self._lockstep:
-            self.get_logger().warning('rate_hz takes effect at the next start')
 
     # -- loop ---------------------------------------------------------------------------
     def _on_truth(self, ns, parts):
@@ -151,7 +157,10 @@ class Estimator(Node):
         except ValueError:
             self.counters['bad_truth'] += 1
             return
-        s_est, w_est = self._backend.estimate(ns_to_sec(ns), sigma, omega)
+        if self._t0_ns is None:         # estimator time 0 = first truth sample
+            self._t0_ns = ns
+        t = grid_seconds(ns - self._t0_ns, self._h_ns, self._h)
+        s_est, w_est = self._backend.estimate_t(t, sigma, omega)
         sigma_to_quat_msg(s_est, att.quaternion)
         vec_to_msg(w_est, rate.vector)
         self._last_ns = ns

@@ -31,10 +31,11 @@ MONITOR = QoSProfile(
 )
 
 # A passive listener (recorder, tests) keeps a long reader queue so that a short stall
-# of its process does not drop samples it has already received.
+# of its process does not drop samples it has already received. Volatile: compatible
+# with both the loop topics and the monitoring topics.
 RECORD = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1000,
     reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    durability=DurabilityPolicy.VOLATILE,
 )
