@@ -102,3 +102,13 @@ def test_config_loads_into_sim_and_separate_nodes(ros, name):
                 got = node.get_parameter(key).value
                 assert _plain(list(got) if not isinstance(got, (bool, int, float, str))
                               else got) == value, (node.get_name(), key)
+
+
+def test_every_parameter_is_documented():
+    from attitude_ftc.nodes import controller, estimator, plant, reference
+    doc = (Path(__file__).resolve().parents[1] / 'docs' / 'ROS.md').read_text()
+    for node, specs in (('plant', plant.SPECS), ('estimator', estimator._specs()),
+                        ('controller', controller.SPECS), ('reference', reference.SPECS)):
+        section = doc.split('#### /%s' % node)[1].split('####')[0]
+        for s in specs:
+            assert '`%s`' % s.name in section, (node, s.name)

@@ -8,6 +8,7 @@ import pytest
 import yaml
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from attitude_ftc.nodes import defaults, qos
 from attitude_ftc.nodes.conversions import stamp_ns
@@ -149,3 +150,40 @@ def test_namespace_moves_the_whole_loop(ros, tmp_path):
               'controller/status'):
         assert '/sat1/' + t in topics, t
     assert '/clock' in topics
+
+
+def test_estimator_backend_hook(ros):
+    """register_backend: a new mode with its own parameter plugs into the estimator
+    node (the hook the MEKF mode uses)."""
+    from attitude_ftc.nodes import estimator as est_mod
+    from attitude_ftc.nodes.params import Spec
+
+    class Biased:
+        def __init__(self, v):
+            self.bias = v['test_rate_bias']
+            self.times = []
+
+        def estimate_t(self, t, sigma, omega):
+            self.times.append(t)
+            return sigma, tuple(w + self.bias for w in omega)
+
+    est_mod.register_backend('biased', Biased, [Spec('test_rate_bias', 0.0, 'rad/s')])
+    try:
+        ctx = ros.context(['--ros-args', '-p', 'use_sim_time:=true', '-p', 'duration:=0.05'])
+        ex = ros.executor(ctx)
+        probe = ros.add(ex, Node('probe', context=ctx))
+        rates = []
+        probe.create_subscription(Vector3Stamped, 'estimate/angular_velocity',
+                                  lambda m: rates.append((m.vector.x, m.vector.y,
+                                                          m.vector.z)), qos.RECORD)
+        mine = [Parameter('mode', value='biased'), Parameter('test_rate_bias', value=0.25)]
+        plant, est, ctl, ref = [
+            ros.add(ex, cls(context=ctx, parameter_overrides=mine if cls is Estimator else []))
+            for cls in NODE_CLASSES]
+        ros.wait(ex, plant.done)
+        ros.spin_until(ex, lambda: len(rates) >= plant.k)
+        assert est.get_parameter('mode').value == 'biased'
+        np.testing.assert_allclose(rates[0], np.array([-0.03, 0.04, -0.05]) + 0.25)
+        assert est._backend.times[:3] == [0.0, 0.01, 0.02]
+    finally:
+        del est_mod.BACKENDS['biased']

@@ -36,7 +36,8 @@ def run_processes(procs, config, nodes, record, extra=()):
         assert time.monotonic() < deadline, 'no record after 300 s\n' + procs.logs()
         time.sleep(0.1)
     rc = {exe: procs.stop(p) for exe, p in started.items()}
-    assert rc == {exe: 0 for exe in started}, procs.logs()
+    assert rc == {exe: 0 for exe in started}, procs.logs()   # quiet exit on SIGINT
+    assert 'Traceback' not in procs.logs()
     data = np.load(record)
     return {k: data[k] for k in data.files}, {exe: procs.log(p) for exe, p in
                                              started.items()}
@@ -82,3 +83,20 @@ def test_separate_processes_track_from_the_papers_initial_state(ros_processes, t
                                atol=1e-15)
     np.testing.assert_array_equal(rec['omega'][0], [-0.03, 0.04, -0.05])
     check_against_headless(rec, 'fig3')
+
+
+def test_sim_executable_runs_the_scenario_and_exits(ros_processes, tmp_path):
+    """`sim --ros-args --params-file` runs all four nodes on one executor in one process
+    and exits by itself (status 0) when the plant reaches the scenario's duration."""
+    record = str(tmp_path / 'record.npz')
+    p = ros_processes.start('sim', '--ros-args', '--params-file',
+                            ros_processes.install.config('fig3_tracking'),
+                            '-p', 'record_path:=%s' % record)
+    deadline = time.monotonic() + 300.0
+    while p.poll() is None:
+        assert time.monotonic() < deadline, ros_processes.logs()
+        time.sleep(0.1)
+    log = ros_processes.log(p)
+    assert p.returncode == 0, log
+    assert 'Traceback' not in log
+    check_against_headless(dict(np.load(record)), 'fig3')

@@ -4,8 +4,8 @@ Subscribes truth/attitude + truth/angular_velocity (paired by stamp) and publish
 estimate/attitude (QuaternionStamped) + estimate/angular_velocity (Vector3Stamped),
 stamped with the truth stamp they estimate.
 
-mode 'noise' (the paper's Fig. 4 model): the truth corrupted by the core's NoiseModel,
-attitude_noise_std (rad, small rotation about a random axis per sample) and
+mode 'noise' (the paper's Fig. 4 model): the truth corrupted by the core's noise model,
+attitude_noise_std (rad per axis, a small error rotation per sample) and
 rate_noise_std (rad/s per axis), reproducible from ``seed`` (one draw of six normals per
 sample). With both at 0 the measurement is perfect. Either way the truth quaternion is
 decoded to an MRP, estimated, and encoded again, exactly as the headless simulator does.
@@ -26,7 +26,7 @@ timer at rate_hz on the node clock publishes the estimate of the newest truth sa
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.node import Node
 
-from ..sensors import NoiseModel
+from ..estimators import PaperNoiseEstimator
 from . import qos
 from .conversions import (grid_seconds, msg_to_vec, period_ns, quat_msg_to_sigma,
                           sigma_to_quat_msg, vec_to_msg)
@@ -39,19 +39,13 @@ from .sync import STATE_TOPICS, subscribe_synced
 _D = DEFAULTS['estimator']
 
 
-class NoiseBackend:
-    """Truth + white noise (the core's NoiseModel; perfect when both stds are 0)."""
-
-    def __init__(self, v):
-        self.model = NoiseModel(attitude_std=v['attitude_noise_std'],
-                                rate_std=v['rate_noise_std'], seed=v['seed'])
-
-    def estimate_t(self, t, sigma, omega):
-        return self.model.measure_t(sigma, omega)
+def _noise_backend(v):
+    """The paper's noise model (the core object the headless simulator uses too)."""
+    return PaperNoiseEstimator(v['attitude_noise_std'], v['rate_noise_std'], v['seed'])
 
 
 # mode name -> (factory(values) -> backend, extra parameter specs)
-BACKENDS = {'noise': (NoiseBackend, ())}
+BACKENDS = {'noise': (_noise_backend, ())}
 
 
 def register_backend(name, factory, specs=()):
@@ -69,8 +63,8 @@ def _specs():
              'one estimate per truth sample. Start-up only', range=(1e-3, 1e6),
              read_only=True),
         Spec('attitude_noise_std', _D['attitude_noise_std'],
-             'Star tracker attitude noise, standard deviation of the error angle (rad); '
-             'the paper uses 2 arcsec = 9.7e-6 rad', range=(0.0, 3.14)),
+             'Star tracker attitude noise: per-axis standard deviation of the small error '
+             'rotation (rad); the paper uses 2 arcsec = 9.7e-6 rad', range=(0.0, INF)),
         Spec('rate_noise_std', _D['rate_noise_std'],
              'Gyro rate noise, standard deviation per axis (rad/s); the paper uses 0.002',
              range=(0.0, INF)),
