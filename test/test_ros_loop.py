@@ -12,6 +12,7 @@ from rclpy.parameter import Parameter
 
 from attitude_ftc.nodes import defaults, qos
 from attitude_ftc.nodes.conversions import stamp_ns
+from attitude_ftc.nodes.controller import Controller
 from attitude_ftc.nodes.estimator import Estimator
 from attitude_ftc.nodes.plant import Plant
 from attitude_ftc.nodes.sim import NODE_CLASSES
@@ -187,3 +188,22 @@ def test_estimator_backend_hook(ros):
         assert est._backend.times[:3] == [0.0, 0.01, 0.02]
     finally:
         del est_mod.BACKENDS['biased']
+
+
+def test_switch_to_track_mode_on_a_running_lockstep_loop(ros):
+    """The controller keeps the references it receives in any mode, so switching
+    regulate -> track mid-run finds the reference of the current stamp (no timeout)."""
+    path = str(CONFIG / 'fig3_tracking.yaml')
+    ctx = ros.context(['--ros-args', '--params-file', path])
+    ex = ros.executor(ctx)
+    mode = [Parameter('mode', value='regulate')]
+    plant, est, ctl, ref = [
+        ros.add(ex, cls(context=ctx, parameter_overrides=mode if cls is Controller else []))
+        for cls in NODE_CLASSES]
+    ros.spin_until(ex, lambda: plant.k >= 50)
+    result, = ctl.set_parameters([Parameter('mode', value='track')])
+    assert result.successful, result.reason
+    k = plant.k
+    ros.spin_until(ex, lambda: plant.k >= k + 50)
+    assert plant.counters['torque_timeouts'] == 0
+    assert ctl.last_output.mode == 'track' and ctl.counters['rearms'] == 1

@@ -183,11 +183,11 @@ class Controller(Node):
             self.counters['bad_input'] += 1
             return
         self._ref_latest = ref
-        if self._lockstep and self.config.mode == 'track':
+        if self._lockstep:          # kept in any mode, so a switch to 'track' finds it
             self._ref_by_ns[ns] = ref
             self._prune(self._ref_by_ns)
             est = self._est_pending.pop(ns, None)
-            if est is not None:
+            if est is not None and self.config.mode == 'track':
                 self._compute(ns, est[0], est[1], ref)
 
     @staticmethod

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter
 
 INF = math.inf
@@ -142,10 +143,19 @@ class ParamGlue:
         for s in specs:
             try:
                 node.declare_parameter(s.name, s.default, s.descriptor(extra.get(s.name, '')))
-            except Exception as exc:  # type mismatch / out of range in the overrides
-                raise StartupError('parameter %r: %s (expected %s%s)' % (
-                    s.name, exc, _type_name(s.type),
-                    ', ' + s.constraints() if s.constraints() else '')) from None
+            except InvalidParameterTypeException:   # e.g. `t_f: 30` for a double
+                value = node._parameter_overrides[s.name].value \
+                    if s.name in getattr(node, '_parameter_overrides', {}) else '?'
+                hint = ''
+                if s.type == ParameterType.PARAMETER_DOUBLE and isinstance(value, int):
+                    hint = '; write %r' % float(value)
+                raise StartupError('parameter %r: %r has type %s, expected %s (%s%s)' % (
+                    s.name, value, type(value).__name__, _type_name(s.type),
+                    s.constraints() or 'see its description', hint)) from None
+            except InvalidParameterValueException as exc:   # out of the declared range
+                raise StartupError('parameter %r: %s (allowed: %s)' % (
+                    s.name, str(exc).split('Reason: ', 1)[-1].rsplit(': ', 1)[0],
+                    s.constraints())) from None
         self.values = {n: s.normalize(node.get_parameter(n).value)
                        for n, s in self.specs.items()}
         reason = self.check(self.values)
