@@ -316,6 +316,7 @@ def simulate_continuous(scn, rtol=1e-12, atol=1e-20, method='DOP853'):
                  MU, V, DS, DW, SD,
                  t_cap if t_cap < scn.duration else None, 'kappa', None, None)
     res.nfev = nfev
+    res.omega_d = X[:, 9:12].copy() if tracking else None
     return res
 
 

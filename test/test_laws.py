@@ -100,7 +100,7 @@ def test_tracking_with_zero_reference_is_regulation():
         np.testing.assert_allclose(u2, u1, rtol=1e-12, atol=1e-12 * mu ** 4)
 
 
-def _vdot(g, body, t, s, w, sch, ref_state=None, printed=False, d=(0.0, 0.0, 0.0)):
+def _vdot(g, body, t, s, w, sch, ref_state=None, printed=False, d=(0.0, 0.0, 0.0), h=1e-6):
     """V_dot by central differences along the exact closed-loop vector field, and V."""
     def V_at(tt, ss, ww, rr):
         mu = sch.evaluate(tt)[0]
@@ -121,7 +121,6 @@ def _vdot(g, body, t, s, w, sch, ref_state=None, printed=False, d=(0.0, 0.0, 0.0
                                          *(as_tuple(x) for x in ref_state), mu, mu_dot)
     tq = np.asarray(u) + np.asarray(d)
     sdot, wdot = body.derivative(s, w, tq)
-    h = 1e-6
     rp = rm = None
     if ref_state is not None:
         sd, wd, wdd = ref_state
@@ -202,3 +201,41 @@ def test_config_validation_names_the_problem(field, value):
     name = 'lambda' if field == 'lam' else field
     with pytest.raises(ValueError, match=name):
         cfg.validate()
+
+
+def test_lyapunov_bound_along_noise_free_trajectories_and_after_the_cap():
+    """Eq. 37 along the Fig. 1 (regulation) and Fig. 3 (tracking) trajectories of the
+    continuous simulation, including the capped phase t >= kappa t_f (mu_dot = 0)."""
+    from attitude_ftc.simulate import simulate
+    from attitude_ftc import scenarios
+    body = RigidBody(J)
+    sch = GainSchedule(30.0, 0.995)
+    for name in ('fig1', 'fig3'):
+        r = simulate(name, sampled=False)
+        scn = scenarios.get(name)
+        checked = 0
+        # Tracking errors are recomputed here from O(1) attitudes (round-off ~1e-16), so
+        # the finite difference is meaningful only while V is well above that.
+        floor = 1e-20 if scn.reference is None else 1e-12
+        for i in range(0, r.t.size, 10):
+            if r.V[i] < floor:
+                break
+            rs = None
+            if scn.reference is not None:    # the run's own reference (same integrator)
+                wd = r.omega_d[i]
+                rs = (r.sigma_d[i], wd, body.derivative(r.sigma_d[i], wd, np.zeros(3))[1])
+            vdot, V, mu = _vdot(G, body, r.t[i], r.sigma[i], r.omega[i], sch, rs, h=1e-4)
+            bound = -G.k * mu ** 2 * V
+            assert vdot <= bound + 2e-5 * abs(bound), (name, r.t[i], vdot, bound)
+            checked += 1
+        assert checked > 100
+        early = r.V[r.t < 18.0]
+        assert np.all(np.diff(early) < 0)                 # V decreases
+    # capped phase: frozen mu, mu_dot = 0, at states of the size seen there
+    rng = np.random.default_rng(7)
+    for _ in range(100):
+        s, w, *_ = rand_state(rng)
+        t = rng.uniform(29.85, 60.0)
+        assert sch.evaluate(t)[1] == 0.0
+        vdot, V, mu = _vdot(G, body, t, 1e-3 * s, 1e-3 * w, sch)
+        assert vdot <= -G.k * mu ** 2 * V * (1 - 1e-6)
