@@ -60,7 +60,9 @@ def test_separate_processes_regulate(ros_processes, tmp_path, scenario, config):
     rec, logs = run_processes(ros_processes, config, ['estimator', 'controller', 'plant'],
                               record)
     res = check_against_headless(rec, scenario)
-    assert int(rec['torque_timeouts']) == 0 or 'publishing the state again' in logs['plant']
+    # a timeout (only under heavy load: 0.5 s of wall time without a torque) republishes
+    # the state; at most one late torque per timeout is then ignored as stale
+    assert int(rec['stale_torques']) <= int(rec['torque_timeouts'])
     final_sigma = np.linalg.norm(rec['sigma'][-1])
     final_omega = np.linalg.norm(rec['omega'][-1])
     assert final_sigma == pytest.approx(np.linalg.norm(res.sigma[-1]), rel=1e-6, abs=1e-15)

@@ -10,8 +10,9 @@ arrives, it holds that torque over [t_i, t_i + h) (zero-order hold, ``substeps``
 steps), publishes /clock = t_i + h and the new state. A torque with any other stamp is
 counted (``stale_torques``) and ignored. If no matching torque arrives within
 ``torque_timeout`` seconds of wall time, the plant counts a timeout, logs a warning and
-publishes the current state again (all nodes de-duplicate by stamp), so a missing node
-never hangs the loop silently.
+publishes the current state again (all nodes de-duplicate by stamp); while no estimator
+subscribes or no controller publishes yet it counts and logs that it is waiting
+(``unconnected``). A missing node never hangs the loop silently.
 
 lockstep = false (real time): a timer on the node clock advances the state every
 control period with the latest torque received (zero torque, counted, if that torque is
@@ -97,7 +98,7 @@ class Plant(Node):
         self.t0_ns = 0 if self._lockstep else None
         self.done = Future()
         self.counters = {'steps': 0, 'torque_timeouts': 0, 'stale_torques': 0,
-                         'bad_torques': 0, 'republished': 0}
+                         'bad_torques': 0, 'republished': 0, 'unconnected': 0}
         self._history = []              # (ns, sigma, omega) per state; u per step
         self._u_history = []
         self._u = (0.0, 0.0, 0.0)
@@ -109,7 +110,8 @@ class Plant(Node):
                                                qos.LOOP)
         self._pub_clock = (self.create_publisher(ClockMsg, '/clock', qos.CLOCK)
                            if self._lockstep else None)
-        self.create_subscription(Vector3Stamped, 'cmd/torque', self._on_torque, qos.LOOP)
+        self._sub_torque = self.create_subscription(Vector3Stamped, 'cmd/torque',
+                                                    self._on_torque, qos.LOOP)
         publish_periodically(self, self._diagnostics)
         if self._lockstep:
             self.create_timer(min(0.05, v['torque_timeout'] / 4.0), self._watchdog,
@@ -206,18 +208,33 @@ class Plant(Node):
         self._last_pub = time.monotonic()
 
     def _watchdog(self):
-        """Lockstep: no torque for the current state within torque_timeout -> count,
-        warn, publish the state again."""
+        """Lockstep: no torque for the current state within torque_timeout. While the
+        loop is not connected yet (no truth subscriber or no cmd/torque publisher) the
+        plant just waits (counted as ``unconnected``: transient-local delivery hands the
+        state to whoever joins); otherwise it counts a timeout, warns and publishes the
+        state again."""
         if self.done.done() or self._last_pub is None:
             return
-        if time.monotonic() - self._last_pub < self._params.values['torque_timeout']:
+        now = time.monotonic()
+        timeout = self._params.values['torque_timeout']
+        if now - self._last_pub < timeout:
+            return
+        if self._pub_att.get_subscription_count() == 0 or \
+                self._sub_torque.get_publisher_count() == 0:
+            self.counters['unconnected'] += 1
+            self._last_pub = now
+            self.get_logger().info(
+                'waiting for the loop at t=%.3f s: %s' % (
+                    self.now_ns * 1e-9, 'no truth subscriber (estimator)'
+                    if self._pub_att.get_subscription_count() == 0
+                    else 'no cmd/torque publisher (controller)'),
+                throttle_duration_sec=5.0)
             return
         self.counters['torque_timeouts'] += 1
         self.counters['republished'] += 1
         self.get_logger().warning(
             'no cmd/torque stamped t=%.3f s within %.3g s (timeouts: %d); publishing the '
-            'state again' % (self.now_ns * 1e-9, self._params.values['torque_timeout'],
-                             self.counters['torque_timeouts']),
+            'state again' % (self.now_ns * 1e-9, timeout, self.counters['torque_timeouts']),
             throttle_duration_sec=5.0)
         self._publish_state()
 

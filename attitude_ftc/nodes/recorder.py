@@ -45,32 +45,42 @@ def load_record(path):
     return {k: data[k] for k in data.files}
 
 
-def norms(rec):
+def norms(rec, statuses=None):
+    """(label, t, |sigma|, |omega|, t_u, |u|): the plant's state, or in 'track' mode the
+    tracking errors |delta sigma|, |delta omega| the controller reported."""
     n = len(rec['u'])
-    return (np.linalg.norm(rec['sigma'], axis=1), np.linalg.norm(rec['omega'], axis=1),
-            np.linalg.norm(rec['u'], axis=1), rec['t'][:n])
+    nu = np.linalg.norm(rec['u'], axis=1)
+    if statuses and any(st.get('mode') == 'track' for st in statuses.values()):
+        keys = sorted(statuses)
+        return ('delta ', np.array(keys) / 1e9,
+                np.array([statuses[k].get('delta_sigma_norm') for k in keys], dtype=float),
+                np.array([statuses[k].get('delta_omega_norm') for k in keys], dtype=float),
+                rec['t'][:n], nu)
+    return ('', rec['t'], np.linalg.norm(rec['sigma'], axis=1),
+            np.linalg.norm(rec['omega'], axis=1), rec['t'][:n], nu)
 
 
 def summary(rec, statuses, times=(0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 29.99), last=10.0):
     """Text table of |sigma|, |omega|, |u| (and mu when known) at ``times``."""
-    ns, nw, nu, tu = norms(rec)
-    t = rec['t']
-    lines = ['%8s %13s %13s %13s %9s' % ('t [s]', '|sigma|', '|omega|', '|u| [N m]', 'mu')]
+    err, t, ns, nw, tu, nu = norms(rec, statuses)
+    lines = ['%8s %15s %15s %13s %9s' % ('t [s]', '|%ssigma|' % err, '|%somega|' % err,
+                                         '|u| [N m]', 'mu')]
     for tt in times:
         i = int(np.argmin(np.abs(t - tt)))
-        j = min(i, len(nu) - 1)
-        st = statuses.get(int(rec['t_ns'][i]), {})
+        j = int(np.argmin(np.abs(tu - tt)))
+        st = statuses.get(round(t[i] * 1e9), {})
         mu = st.get('mu')
-        lines.append('%8.2f %13.4e %13.4e %13.4e %9s' % (
+        lines.append('%8.2f %15.4e %15.4e %13.4e %9s' % (
             t[i], ns[i], nw[i], nu[j], '%.4g' % mu if mu is not None else '-'))
-    tail = tu >= tu[-1] - last
-    lines.append('mean |u| = %.4g N m, over the last %g s %.4g N m; rms |sigma| there %.3e, '
-                 'rms |omega| %.3e rad/s' % (
-                     nu.mean(), last, nu[tail].mean(),
-                     np.sqrt(np.mean(ns[:len(tu)][tail] ** 2)),
-                     np.sqrt(np.mean(nw[:len(tu)][tail] ** 2))))
+    tail_u = tu >= tu[-1] - last
+    tail = t >= t[-1] - last
+    lines.append('mean |u| = %.4g N m, over the last %g s %.4g N m; rms |%ssigma| there '
+                 '%.3e, rms |%somega| %.3e rad/s' % (
+                     nu.mean(), last, nu[tail_u].mean(), err,
+                     np.sqrt(np.nanmean(ns[tail] ** 2)), err,
+                     np.sqrt(np.nanmean(nw[tail] ** 2))))
     if statuses:
-        capped = [s for _, s in sorted(statuses.items()) if s.get('mu_capped')]
+        capped = [st for _, st in sorted(statuses.items()) if st.get('mu_capped')]
         if capped:
             c = capped[0]
             lines.append('mu capped at maneuver time %.2f s (%s), mu = %.4g' % (
@@ -78,8 +88,8 @@ def summary(rec, statuses, times=(0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 29.99), last
         final = statuses[max(statuses)]
         if final.get('fft_time') is not None:
             lines.append('FFT heuristic fired at maneuver time %.2f s' % final['fft_time'])
-    counters = {k: int(rec[k]) for k in ('steps', 'torque_timeouts', 'stale_torques')
-                if k in rec}
+    counters = {k: int(rec[k]) for k in ('steps', 'torque_timeouts', 'stale_torques',
+                                         'unconnected') if k in rec}
     lines.append('plant: %s' % ', '.join('%s %d' % kv for kv in counters.items()))
     return '\n'.join(lines)
 
@@ -88,10 +98,10 @@ def plot(rec, statuses, path, title):
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    ns, nw, nu, tu = norms(rec)
-    t = rec['t']
+    err, t, ns, nw, tu, nu = norms(rec, statuses)
     fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
-    for ax, x, y, label in ((axes[0], t, ns, '|sigma|'), (axes[1], t, nw, '|omega| [rad/s]'),
+    for ax, x, y, label in ((axes[0], t, ns, '|%ssigma|' % err),
+                            (axes[1], t, nw, '|%somega| [rad/s]' % err),
                             (axes[2], tu, nu, '|u| [N m]')):
         ax.semilogy(x, np.where(y < MACHINE_ZERO, np.nan, y), lw=0.8)
         ax.set_ylabel(label)
