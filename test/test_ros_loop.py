@@ -134,7 +134,7 @@ def test_realtime_mode(ros):
     plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
     ros.spin_until(ex, lambda: plant.k >= 100 and ctl.counters['updates'] >= 50)
     traj = plant.trajectory()
-    assert np.all(np.diff(traj['t_ns']) == 10_000_000)
+    assert np.all(np.diff(traj['t_ns']) > 0)        # stamped with the node clock
     assert np.any(np.abs(traj['u']) > 0.0)
     assert est.counters['estimates'] > 0
     assert ctl.armed_at is not None

@@ -14,9 +14,10 @@ publishes the current state again (all nodes de-duplicate by stamp); while no es
 subscribes or no controller publishes yet it counts and logs that it is waiting
 (``unconnected``). A missing node never hangs the loop silently.
 
-lockstep = false (real time): a timer on the node clock advances the state every
-control period with the latest torque received (zero torque, counted, if that torque is
-older than ``torque_timeout``).
+lockstep = false (real time): a timer every control period on the node clock advances
+the state to the clock's now (the elapsed time, at most 5 periods; late ticks counted)
+with the latest torque received held (zero torque, counted, if that torque is older than
+``torque_timeout``), and stamps it with that time.
 """
 import os
 import time
@@ -96,9 +97,11 @@ class Plant(Node):
         self.omega = tuple(v['omega0'])
         self.k = 0                      # steps taken
         self.t0_ns = 0 if self._lockstep else None
+        self._state_ns = 0              # time of the current state
         self.done = Future()
         self.counters = {'steps': 0, 'torque_timeouts': 0, 'stale_torques': 0,
-                         'bad_torques': 0, 'republished': 0, 'unconnected': 0}
+                         'bad_torques': 0, 'republished': 0, 'unconnected': 0,
+                         'late_ticks': 0}
         self._history = []              # (ns, sigma, omega) per state; u per step
         self._u_history = []
         self._u = (0.0, 0.0, 0.0)
@@ -132,11 +135,12 @@ class Plant(Node):
     @property
     def now_ns(self):
         """Time of the current state (integer ns)."""
-        return (self.t0_ns or 0) + self.k * self._h_ns
+        return self._state_ns
 
     def _done_reached(self):
         duration = self._params.values['duration']
-        return duration > 0.0 and self.k * self._h >= duration - 0.5 * self._h
+        elapsed = (self._state_ns - (self.t0_ns or 0)) / 1e9
+        return duration > 0.0 and elapsed >= duration - 0.5 * self._h
 
     # -- loop -----------------------------------------------------------------------
     def _on_torque(self, msg):
@@ -159,28 +163,38 @@ class Plant(Node):
         self._step(u)
 
     def _on_tick(self):
-        """Real-time mode: one control period per timer tick."""
+        """Real-time mode: advance to the node clock's now with the latest torque held
+        (the elapsed time, at most 5 control periods per tick: late ticks are counted)."""
         if self.done.done():
             return
+        now = self.get_clock().now().nanoseconds
         if self.t0_ns is None:          # first tick: t = 0 of the plant is now
-            self.t0_ns = self.get_clock().now().nanoseconds
+            self.t0_ns = self._state_ns = now
             self._publish_state()
             return
+        dt = (now - self._state_ns) / 1e9
+        if dt <= 0.0:
+            return
+        if dt > 1.5 * self._h:
+            self.counters['late_ticks'] += 1
         u = self._u
         if self._u_rx is None or \
                 time.monotonic() - self._u_rx > self._params.values['torque_timeout']:
             self.counters['torque_timeouts'] += 1
             u = (0.0, 0.0, 0.0)
-        self._step(u)
+        self._step(u, min(dt, 5.0 * self._h), now)
 
-    def _step(self, u):
+    def _step(self, u, h=None, state_ns=None):
+        """Hold u (+ d) over h (default: the control period) and publish the new state,
+        stamped state_ns (default: one period later)."""
         v = self._params.values
         self._u_history.append(u)
         d = self._d
         self.sigma, self.omega = self._body.step_t(
-            self.sigma, self.omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]), self._h,
-            v['substeps'])
+            self.sigma, self.omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]),
+            self._h if h is None else h, v['substeps'])
         self.k += 1
+        self._state_ns = self._state_ns + self._h_ns if state_ns is None else state_ns
         self.counters['steps'] = self.k
         self._publish_state()
         if self._done_reached():
