@@ -180,8 +180,11 @@ class Plant(Node):
         u = self._u
         if self._u_rx is None or \
                 time.monotonic() - self._u_rx > self._params.values['torque_timeout']:
-            self.counters['torque_timeouts'] += 1
             u = (0.0, 0.0, 0.0)
+            if self._u_rx is None and self._sub_torque.get_publisher_count() == 0:
+                self.counters['unconnected'] += 1     # no controller (yet)
+            else:
+                self.counters['torque_timeouts'] += 1
         self._step(u, min(dt, 5.0 * self._h), now)
 
     def _step(self, u, h=None, state_ns=None):
