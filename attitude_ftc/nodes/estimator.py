@@ -44,8 +44,48 @@ def _noise_backend(v):
     return PaperNoiseEstimator(v['attitude_noise_std'], v['rate_noise_std'], v['seed'])
 
 
+def _mekf_backend(v):
+    """Simulated star tracker + gyro fused by the MEKF (attitude_ftc.estimators)."""
+    from ..estimators import MekfEstimator
+    from ..star_gyro import GyroConfig, StarTrackerConfig
+    w = v['mekf_star_dropout_windows']
+    if len(w) % 2:
+        raise ValueError('mekf_star_dropout_windows needs pairs [t0, t1, t0, t1, ...] (s)')
+    windows = tuple((w[i], w[i + 1]) for i in range(0, len(w), 2))
+    if any(not (a <= b) for a, b in windows):
+        raise ValueError('mekf_star_dropout_windows: each window needs t0 <= t1 (s)')
+    windows = tuple((a, b) for a, b in windows if a < b)     # [t0, t0) is empty
+    star = StarTrackerConfig(rate_hz=v['mekf_star_rate_hz'],
+                             sigma_arcsec=v['mekf_star_std_arcsec'],
+                             dropout_windows=windows,
+                             dropout_probability=v['mekf_star_dropout_probability'])
+    gyro = GyroConfig(rate_hz=v['rate_hz'], arw_deg_rt_h=v['mekf_gyro_arw_deg_rt_h'],
+                      rrw_deg_h_rt_h=v['mekf_gyro_rrw_deg_h_rt_h'],
+                      initial_bias_deg_h=tuple(v['mekf_gyro_bias_deg_h']))
+    return MekfEstimator(star, gyro, seed=v['seed'])
+
+
+_MEKF_SPECS = (
+    Spec('mekf_star_rate_hz', 10.0, 'mekf mode: star-tracker update rate (Hz); rate_hz / '
+         'mekf_star_rate_hz must be a whole number (a commercial tracker: 1-10 Hz)',
+         range=(1e-3, 1e6)),
+    Spec('mekf_star_std_arcsec', 2.0, 'mekf mode: star-tracker attitude noise, 1-sigma per '
+         'axis (arcsec); the paper: 2 arcsec', range=(1e-6, 3600.0)),
+    Spec('mekf_star_dropout_probability', 0.0, 'mekf mode: probability that a star-tracker '
+         'sample is lost (dimensionless)', range=(0.0, 1.0)),
+    Spec('mekf_star_dropout_windows', (0.0, 0.0), 'mekf mode: star-tracker outages as '
+         'pairs [t0, t1, ...] (s since the first sample), no output in [t0, t1); the '
+         'default [0, 0] is an empty window (no outage)'),
+    Spec('mekf_gyro_arw_deg_rt_h', 0.003, 'mekf mode: gyro angle random walk '
+         '(deg/sqrt(h)); navigation grade 0.001-0.005', range=(0.0, 100.0)),
+    Spec('mekf_gyro_rrw_deg_h_rt_h', 0.004, 'mekf mode: gyro rate (bias) random walk '
+         '(deg/h/sqrt(h))', range=(0.0, 100.0)),
+    Spec('mekf_gyro_bias_deg_h', (3.0, -2.0, 1.5), 'mekf mode: constant initial gyro bias '
+         '(deg/h, body frame) that the filter has to estimate', length=3),
+)
+
 # mode name -> (factory(values) -> backend, extra parameter specs)
-BACKENDS = {'noise': (_noise_backend, ())}
+BACKENDS = {'noise': (_noise_backend, ()), 'mekf': (_mekf_backend, _MEKF_SPECS)}
 
 
 def register_backend(name, factory, specs=()):
@@ -56,7 +96,8 @@ def register_backend(name, factory, specs=()):
 def _specs():
     return [
         Spec('mode', _D['mode'],
-             'Estimator: "noise" = truth + measurement noise (Fig. 4 model)'),
+             'Estimator: "noise" = truth + measurement noise (Fig. 4 model); "mekf" = '
+             'simulated star tracker + gyro fused by a multiplicative EKF'),
         Spec('rate_hz', _D['rate_hz'],
              'Estimator rate (Hz): the real-time publication rate and the sample grid '
              '(period 1/rate_hz) of the times given to the estimator; lockstep publishes '
@@ -113,7 +154,8 @@ class Estimator(Node):
         return entry[0](v)
 
     def _apply(self, v, changed):
-        if changed & {'mode', 'attitude_noise_std', 'rate_noise_std', 'seed'}:
+        if changed & ({'mode', 'attitude_noise_std', 'rate_noise_std', 'seed'}
+                      | {spec.name for spec in _MEKF_SPECS}):
             self._backend = self._build(v)
             self.get_logger().info('estimator reset (mode %s)' % v['mode'])
 
@@ -164,7 +206,11 @@ class Estimator(Node):
         self._pub_rate.publish(rate)
 
     def _diagnostics(self):
-        return OK, 'running', dict(self.counters, mode=self._params.values['mode'])
+        extra = {}
+        status = getattr(self._backend, 'status', None)
+        if status is not None and self._params.values['mode'] != 'noise':
+            extra = {'filter_' + k: v for k, v in status().items() if k != 'mode'}
+        return OK, 'running', dict(self.counters, mode=self._params.values['mode'], **extra)
 
 
 def main(args=None):
