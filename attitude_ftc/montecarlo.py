@@ -501,6 +501,7 @@ def _run_dask(args, workers, scheduler, client):
                                        dashboard_address=None)
                 own.append(cluster)
                 client = Client(cluster)
+                client.wait_for_workers(workers)    # else early tasks pile on one worker
             own.insert(0, client)
         return client.gather(client.map(run_chunk, *args, pure=False))
     finally:

@@ -34,7 +34,8 @@ from pathlib import Path
 
 from benchlib import REPO, header, loadavg, spread
 
-os.environ.setdefault('ROS_DOMAIN_ID', str(1 + (os.getpid() + 100) % 200))
+# 201..231: outside the 1..200 that test/conftest.py gives test runs (no cross-talk)
+os.environ.setdefault('ROS_DOMAIN_ID', str(201 + os.getpid() % 31))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 
@@ -143,9 +144,9 @@ def profile_inproc(duration, executor):
 
 
 def decompose(step_s):
-    """Split one in-process lockstep step (the last executor's median) into the core's
-    arithmetic, building the six messages the nodes publish, and the rest (rclpy
-    executor, publish/take, rmw/DDS)."""
+    """Split one in-process lockstep step (median wall) into the core's arithmetic,
+    building the six messages the nodes publish, and the rest (rclpy executor,
+    publish/take, rmw/DDS)."""
     import timeit
     from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
     from rosgraph_msgs.msg import Clock as ClockMsg
@@ -176,10 +177,10 @@ def decompose(step_s):
         vec_to_msg(v, u.vector)
     msgs = min(timeit.repeat(messages, number=2000, repeat=5)) / 2000
     rest = step_s - core - msgs
-    print('  where one step goes (%.0f us wall): core arithmetic (headless loop incl. guard '
-          'set-up) %.0f us, building the 6 messages %.0f us, rclpy executor + publish/take '
-          '+ rmw/DDS (8 deliveries incl. /clock to 3 nodes) %.0f us'
-          % (step_s * 1e6, core * 1e6, msgs * 1e6, rest * 1e6))
+    print('         one step (%.0f us wall) = core arithmetic %.0f us (headless loop) + '
+          'building the 6 published messages %.0f us + the rest %.0f us (rclpy executor, '
+          'publish/take, rmw/DDS, received-message objects; 8 deliveries incl. /clock to 3 '
+          'nodes)' % (step_s * 1e6, core * 1e6, msgs * 1e6, rest * 1e6))
 
 
 # ---------------------------------------------------------------------------------
@@ -316,7 +317,7 @@ def main(argv=None):
             print('  %-6s RTF %s; %.3f ms wall per step (cpu %.3f ms)' % (
                 ex, spread(rtf, 'x', fmt='%.1f'), np.median(wall) / steps_expected * 1e3,
                 np.median(cpu) / steps_expected * 1e3))
-        decompose(np.median(wall) / steps_expected)
+            decompose(np.median(wall) / steps_expected)
         if a.profile:
             for ex in executors:
                 profile_inproc(min(a.duration, 10.0), ex)

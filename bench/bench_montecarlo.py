@@ -58,6 +58,7 @@ def main(argv=None):
         with LocalCluster(n_workers=a.workers, threads_per_worker=1, processes=True,
                           host='127.0.0.1', dashboard_address=None) as cluster, \
                 Client(cluster) as client:
+            client.wait_for_workers(a.workers)
             t_up = time.perf_counter() - t
             d = mc.run_campaign(camp, engine='dask', client=client, workers=a.workers)
         same = all(np.array_equal(d.stats[k], res.stats[k], equal_nan=True)

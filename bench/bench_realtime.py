@@ -18,8 +18,9 @@ cmd/torque message, and /diagnostics. Reported:
   measured by the same listener, so the common transport delay cancels). p50 / p99.
   Target <= 1 ms.
 * missed periods: estimates expected in the window minus received; estimates whose
-  stamp did not advance by exactly one period (the estimator re-sent an old sample or
-  skipped one); the estimator's idle_ticks and the plant's torque_timeouts counters.
+  stamp (the plant's state time) advanced by less than half a period (an old sample
+  re-sent) or more than 1.5 periods (a sample skipped); the estimator's idle_ticks and
+  the plant's torque_timeouts counters (window deltas from /diagnostics).
 * CPU % of each node process (utime + stime from /proc/<pid>/stat over the window).
   Anchor: rclpy issue 1389, 16 % CPU for a bare 100 Hz timer node with the default
   executor; ``--bare`` seconds of such a node (both executors) are measured here too.
@@ -36,7 +37,8 @@ from pathlib import Path
 
 from benchlib import REPO, header, loadavg
 
-os.environ.setdefault('ROS_DOMAIN_ID', str(1 + (os.getpid() + 50) % 200))
+# 201..231: outside the 1..200 that test/conftest.py gives test runs (no cross-talk)
+os.environ.setdefault('ROS_DOMAIN_ID', str(201 + os.getpid() % 31))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 
@@ -113,6 +115,7 @@ def main(argv=None):
     ap.add_argument('--fifo', type=int, default=0, metavar='PRIO',
                     help='run the node processes and the listener under SCHED_FIFO with '
                          'this priority (chrt; needs root or CAP_SYS_NICE); 0 = normal')
+    ap.add_argument('--logs', default=None, help='keep the node logs in this directory')
     ap.add_argument('--bare', type=float, default=20.0,
                     help='seconds of the bare 100 Hz timer anchor per executor (0: skip)')
     a = ap.parse_args(argv)
@@ -163,7 +166,10 @@ def main(argv=None):
             ex.spin_until_future_complete(never, timeout_sec=min(0.2, end - time.monotonic()))
 
     procs = {}
-    with tempfile.TemporaryDirectory(prefix='bench_rt_') as wd:
+    if a.logs:
+        os.makedirs(a.logs, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix='bench_rt_') as tmp:
+        wd = a.logs or tmp
         try:
             for name in NODES:
                 args = ['--ros-args', '--params-file', CONFIG, '-p', 'lockstep:=false',
@@ -229,12 +235,13 @@ def main(argv=None):
             return int(diag[full][key]) - int(diag0.get(full, {}).get(key, 0))
         except (KeyError, ValueError):
             return None
-    print('missed periods: %d of %d expected estimates not received; %d estimates whose '
-          'stamp did not advance by one period (%d repeated, %d skipped); estimator '
-          'idle_ticks %s, plant torque_timeouts %s, controller stale %s (window deltas '
-          'from /diagnostics)'
-          % (max(0, expected - len(est)), expected, int(np.sum(dstamp != H_NS)),
-             int(np.sum(dstamp == 0)), int(np.sum(dstamp > H_NS)),
+    # real time: the plant stamps each state with its clock (about, not exactly, 10 ms
+    # apart); a stamp step under half a period is a repeated sample, over 1.5 a skip
+    print('missed periods: %d of %d expected estimates not received; estimate stamps that '
+          'repeated a sample %d, skipped one or more %d; estimator idle_ticks %s, plant '
+          'torque_timeouts %s, controller stale %s (window deltas from /diagnostics)'
+          % (max(0, expected - len(est)), expected, int(np.sum(dstamp < H_NS // 2)),
+             int(np.sum(dstamp > 3 * H_NS // 2)),
              counter('estimator', 'idle_ticks'), counter('plant', 'torque_timeouts'),
              counter('controller', 'stale')))
     cpu = {n: 100.0 * (cpu1[n] - cpu0[n]) / elapsed for n in NODES}
