@@ -34,9 +34,10 @@ from .conversions import (grid_seconds, msg_to_vec, ns_to_sec, ns_to_stamp, peri
 from .defaults import DEFAULTS
 from .diagnostics import OK, WARN, publish_periodically
 from .entry import run
+from .input_guard import InputGuard
 from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
                      lockstep_spec)
-from .sync import REFERENCE_TOPICS, STATE_TOPICS, subscribe_synced
+from .sync import REFERENCE_TOPICS, STATE_TOPICS
 
 _D = DEFAULTS['controller']
 
@@ -144,11 +145,16 @@ class Controller(Node):
         self._est_pending = {}          # lockstep track: ns -> (sigma, omega)
         self._ref_by_ns = {}            # lockstep track: ns -> reference
         self._ref_latest = None
+        self._sat_n = 0                 # saturated / all updates of the current maneuver
+        self._upd_n = 0
 
         self._pub_u = self.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
         self._pub_status = self.create_publisher(String, '~/status', qos.MONITOR)
-        subscribe_synced(self, 'estimate', STATE_TOPICS, self._on_estimate, qos.LOOP)
-        subscribe_synced(self, 'reference', REFERENCE_TOPICS, self._on_reference, qos.LOOP)
+        # every input message is checked first (NaN/Inf, quaternion norm, stamps)
+        self.guard = InputGuard(self, self._h, self._lockstep)
+        self.guard.subscribe_synced('estimate', STATE_TOPICS, self._on_estimate, qos.LOOP)
+        self.guard.subscribe_synced('reference', REFERENCE_TOPICS, self._on_reference,
+                                    qos.LOOP)
         self.create_service(Trigger, '~/start', self._on_start)
         self.create_timer(0.05, self._watchdog)
         publish_periodically(self, self._diagnostics)
@@ -197,7 +203,9 @@ class Controller(Node):
 
     def _on_estimate(self, ns, parts):
         self._last_rx = self.get_clock().now().nanoseconds
-        self._stale = False
+        if self._stale:                 # data is back: a new maneuver from the current state
+            self._stale = False
+            self._arm_pending = 'estimates resumed after a stale period'
         if self._last_ns is not None:
             if ns == self._last_ns:     # the same sample again: the same torque again
                 self.counters['repeated'] += 1
@@ -246,6 +254,7 @@ class Controller(Node):
             self._armed_ns = ns
             self.armed_at = ns_to_sec(ns)
             self.counters['rearms'] += 1
+            self._sat_n = self._upd_n = 0
             self.get_logger().info('maneuver armed at t=%.3f s (%s)' % (
                 self.armed_at, self._arm_pending))
             self._arm_pending = None
@@ -258,6 +267,8 @@ class Controller(Node):
         self._last_torque = msg
         self.last_output = out
         self.counters['updates'] += 1
+        self._upd_n += 1
+        self._sat_n += bool(out.saturated)
         self._pub_u.publish(msg)
         self._publish_status(ns_to_sec(ns), out)
 
@@ -265,7 +276,14 @@ class Controller(Node):
         """The status dict (also published as JSON on ~/status)."""
         out = out if out is not None else self.last_output
         d = {'t': t, 'armed_at': self.armed_at, 'stale': self._stale,
-             'mode': self.config.mode, 'mu_cap': self.config.mu_cap}
+             'mode': self.config.mode, 'mu_cap': self.config.mu_cap,
+             # |u| limit on the vector norm (0 = none); saturated time and fraction of
+             # the control updates of the current maneuver
+             'torque_limit': self.config.torque_limit,
+             'saturation_time': self._sat_n * self._h,
+             'saturation_duty': self._sat_n / self._upd_n if self._upd_n else 0.0,
+             'stale_timeout': self._params.values['stale_timeout'],
+             'inputs': self.guard.summary()}
         if out is not None:
             d.update({
                 'maneuver_time': float(out.tau),
@@ -301,18 +319,32 @@ class Controller(Node):
         self._stale = True
         self.counters['watchdog_zero'] += 1
         msg = Vector3Stamped()
-        msg.header.stamp = ns_to_stamp(now)
+        # in the estimates' time base: the last estimate's stamp + the time since then
+        # (the plant rejects a torque older than the last one it accepted)
+        stamp = now if self._last_ns is None else self._last_ns + (now - self._last_rx)
+        msg.header.stamp = ns_to_stamp(stamp)
         msg.header.frame_id = 'body'
         self._pub_u.publish(msg)
-        self.get_logger().warning('no estimate for %.3g s: zero torque published' % timeout,
+        self._last_torque = msg
+        self.get_logger().warning('STALE: no estimate for %.3g s: zero torque published; '
+                                  'the maneuver re-arms when estimates resume' % timeout,
                                   throttle_duration_sec=5.0)
+        if self._pub_status.get_subscription_count():
+            st = self.status(ns_to_sec(stamp))
+            st.update(u=[0.0, 0.0, 0.0], u_norm=0.0, saturated=False)
+            self._pub_status.publish(String(data=json.dumps(_json_safe(st),
+                                                            allow_nan=False)))
 
     def _diagnostics(self):
         st = self.status(ns_to_sec(self._last_ns) if self._last_ns is not None else None)
-        values = {k: v for k, v in st.items() if k not in ('counters', 'u')}
+        values = {k: v for k, v in st.items() if k not in ('counters', 'u', 'inputs')}
         values.update(st['counters'])
+        inputs, recent = self.guard.diagnostic_values()
+        values.update(inputs)
         if self._stale:
-            return WARN, 'stale estimate: zero torque', values
+            return WARN, 'STALE: no estimate for stale_timeout, zero torque', values
+        if recent:
+            return WARN, 'rejected %d malformed inputs in the last period' % recent, values
         if self.last_output is None:
             return OK, 'waiting for estimates', values
         return OK, ('mu capped (%s)' % st['cap_reason'] if st.get('mu_capped')

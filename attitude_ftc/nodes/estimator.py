@@ -31,10 +31,11 @@ from . import qos
 from .conversions import (grid_seconds, msg_to_vec, period_ns, quat_msg_to_sigma,
                           sigma_to_quat_msg, vec_to_msg)
 from .defaults import DEFAULTS
-from .diagnostics import OK, publish_periodically
+from .diagnostics import OK, WARN, publish_periodically
 from .entry import run
+from .input_guard import InputGuard
 from .params import INF, ParamGlue, Spec, lockstep_spec
-from .sync import STATE_TOPICS, subscribe_synced
+from .sync import STATE_TOPICS
 
 _D = DEFAULTS['estimator']
 
@@ -139,7 +140,9 @@ class Estimator(Node):
                                               qos.LOOP)
         self._pub_rate = self.create_publisher(Vector3Stamped, 'estimate/angular_velocity',
                                                qos.LOOP)
-        subscribe_synced(self, 'truth', STATE_TOPICS, self._on_truth, qos.LOOP)
+        # every truth message is checked first (NaN/Inf, quaternion norm, stamps)
+        self.guard = InputGuard(self, self._h, self._lockstep)
+        self.guard.subscribe_synced('truth', STATE_TOPICS, self._on_truth, qos.LOOP)
         if not self._lockstep:
             self.create_timer(1.0 / v['rate_hz'], self._on_tick)
         publish_periodically(self, self._diagnostics)
@@ -210,7 +213,12 @@ class Estimator(Node):
         status = getattr(self._backend, 'status', None)
         if status is not None and self._params.values['mode'] != 'noise':
             extra = {'filter_' + k: v for k, v in status().items() if k != 'mode'}
-        return OK, 'running', dict(self.counters, mode=self._params.values['mode'], **extra)
+        inputs, recent = self.guard.diagnostic_values()
+        extra.update(inputs)
+        return (WARN if recent else OK,
+                'rejected %d malformed inputs in the last period' % recent if recent
+                else 'running', dict(self.counters, mode=self._params.values['mode'],
+                                     **extra))
 
 
 def main(args=None):

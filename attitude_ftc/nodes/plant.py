@@ -19,6 +19,7 @@ the state to the clock's now (the elapsed time, at most 5 periods; late ticks co
 with the latest torque received held (zero torque, counted, if that torque is older than
 ``torque_timeout``), and stamps it with that time.
 """
+import math
 import os
 import time
 
@@ -36,6 +37,7 @@ from .conversions import (msg_to_vec, ns_to_stamp, period_ns, sigma_to_quat_msg,
 from .defaults import DEFAULTS
 from .diagnostics import OK, WARN, publish_periodically
 from .entry import run
+from .input_guard import InputGuard, reader_qos
 from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
                      lockstep_spec)
 
@@ -65,6 +67,10 @@ SPECS = [
          'replaced by zero', range=(1e-3, INF)),
     Spec('duration', _D['duration'],
          'Simulated time (s) after which the plant stops advancing (0 = run forever)',
+         range=(0.0, INF)),
+    Spec('torque_limit', 0.0,
+         'Actuator limit on |u| (N m, on the vector norm, direction kept): a larger '
+         'commanded torque is scaled down to it before it is applied; 0 = no limit',
          range=(0.0, INF)),
     Spec('record_path', '',
          'If not empty: write the truth trajectory (t, sigma, omega, u) to this .npz '
@@ -101,7 +107,7 @@ class Plant(Node):
         self.done = Future()
         self.counters = {'steps': 0, 'torque_timeouts': 0, 'stale_torques': 0,
                          'bad_torques': 0, 'republished': 0, 'unconnected': 0,
-                         'late_ticks': 0}
+                         'late_ticks': 0, 'saturated': 0}
         self._history = []              # (ns, sigma, omega) per state; u per step
         self._u_history = []
         self._u = (0.0, 0.0, 0.0)
@@ -114,7 +120,12 @@ class Plant(Node):
         self._pub_clock = (self.create_publisher(ClockMsg, '/clock', qos.CLOCK)
                            if self._lockstep else None)
         self._sub_torque = self.create_subscription(Vector3Stamped, 'cmd/torque',
-                                                    self._on_torque, qos.LOOP)
+                                                    self._on_torque, reader_qos(qos.LOOP))
+        # cmd/torque is checked first (NaN/Inf, stamps): lockstep, no torque newer than
+        # the state; real time, at most one period + 0.1 s newer
+        self.guard = InputGuard(self, self._h, self._lockstep, tolerance_ns=(
+            0 if self._lockstep else None), clock_ns=lambda: (
+                self._state_ns if self.t0_ns is not None else None))
         publish_periodically(self, self._diagnostics)
         if self._lockstep:
             self.create_timer(min(0.05, v['torque_timeout'] / 4.0), self._watchdog,
@@ -146,14 +157,14 @@ class Plant(Node):
     def _on_torque(self, msg):
         if self.done.done():
             return
-        try:
-            u = msg_to_vec(msg.vector)
-        except ValueError:
+        verdict = self.guard.check('cmd/torque', msg)
+        if not verdict:             # rejected (counted, throttled warning): last good u
             self.counters['bad_torques'] += 1
-            self.get_logger().warning('ignoring a non-finite cmd/torque',
-                                      throttle_duration_sec=5.0)
             return
+        u = msg_to_vec(msg.vector)
         if not self._lockstep:
+            if verdict == 'duplicate':  # the same command again: not a fresh one
+                return
             self._u = u
             self._u_rx = time.monotonic()
             return
@@ -191,6 +202,13 @@ class Plant(Node):
         """Hold u (+ d) over h (default: the control period) and publish the new state,
         stamped state_ns (default: one period later)."""
         v = self._params.values
+        lim = v['torque_limit']
+        if lim > 0.0:
+            n = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+            if n > lim:                 # actuator saturation, on the norm
+                f = lim / n
+                u = (u[0] * f, u[1] * f, u[2] * f)
+                self.counters['saturated'] += 1
         self._u_history.append(u)
         d = self._d
         self.sigma, self.omega = self._body.step_t(
@@ -286,7 +304,11 @@ class Plant(Node):
 
     def _diagnostics(self):
         values = dict(self.counters, t='%.6f' % (self.now_ns * 1e-9), done=self.done.done())
-        level = WARN if self.counters['torque_timeouts'] else OK
+        values['torque_limit'] = self._params.values['torque_limit']
+        values['saturation_time'] = self.counters['saturated'] * self._h
+        inputs, recent = self.guard.diagnostic_values()
+        values.update(inputs)
+        level = WARN if self.counters['torque_timeouts'] or recent else OK
         return level, 'done' if self.done.done() else 'stepping', values
 
     def close(self):

@@ -23,10 +23,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from ..dynamics import RigidBody
 from ..reference import HoldReference, TorqueFreeReference
 from . import qos
-from .conversions import ns_to_stamp, sigma_to_quat_msg, stamp_ns, vec_to_msg
+from .conversions import ns_to_stamp, sigma_to_quat_msg, vec_to_msg
 from .defaults import DEFAULTS
-from .diagnostics import OK, publish_periodically
+from .diagnostics import OK, WARN, publish_periodically
 from .entry import run
+from .input_guard import InputGuard, reader_qos
 from .params import ParamGlue, Spec, control_period_spec, inertia_spec, lockstep_spec
 
 _D = DEFAULTS['reference']
@@ -75,9 +76,12 @@ class Reference(Node):
                                                qos.LOOP)
         self._pub_acc = self.create_publisher(Vector3Stamped,
                                               'reference/angular_acceleration', qos.LOOP)
+        # /clock stamps are checked first (invalid nanosec, older than the last one)
+        self.guard = InputGuard(self, v['control_period'], self._lockstep,
+                                clock_ns=lambda: None)
         if self._lockstep:
-            self.create_subscription(ClockMsg, '/clock',
-                                     lambda m: self._tick(stamp_ns(m.clock)), qos.CLOCK)
+            self.create_subscription(ClockMsg, '/clock', self._on_clock,
+                                     reader_qos(qos.CLOCK))
         else:
             self.create_timer(v['control_period'],
                               lambda: self._tick(self.get_clock().now().nanoseconds))
@@ -94,6 +98,11 @@ class Reference(Node):
         if self._epoch is None:
             self._epoch = ns
         return (ns - self._epoch) / 1e9
+
+    def _on_clock(self, msg):
+        ok, ns, _ = self.guard.check_stamp('/clock', msg.clock)
+        if ok:
+            self._tick(ns)
 
     def _tick(self, ns):
         if self._last is not None:
@@ -127,7 +136,11 @@ class Reference(Node):
         self._pub_acc.publish(acc)
 
     def _diagnostics(self):
-        return OK, 'running', dict(self.counters, hold=self._params.values['hold'])
+        inputs, recent = self.guard.diagnostic_values()
+        return (WARN if recent else OK,
+                'rejected %d malformed inputs in the last period' % recent if recent
+                else 'running', dict(self.counters, hold=self._params.values['hold'],
+                                     **inputs))
 
 
 def main(args=None):

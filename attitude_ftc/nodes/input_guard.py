@@ -1,0 +1,227 @@
+"""Input sanitising shared by the nodes: every message on a loop input topic is checked
+before the node sees it (docs/FAULTS.md has the fault matrix).
+
+Per message, in this order (one verdict, one counter per message):
+
+==================  ==========================================================  =========
+fault               rule                                                        verdict
+==================  ==========================================================  =========
+``bad_stamp``       header nanosec >= 1e9 (not a valid builtin_interfaces/Time)  rejected
+``future_stamp``    stamp later than the newest time the node has seen plus a   rejected
+                    tolerance: lockstep one period past the newest /clock (the
+                    plant: its own state time, no tolerance); real time one
+                    period + 0.1 s past the wall clock. Skipped while the node
+                    has no clock yet (sim time 0)
+``old_stamp``       stamp older than the last accepted message of this topic    rejected
+``non_finite``      any NaN or Inf component                                    rejected
+``bad_quaternion``  |q|^2 outside 1 +- 0.01 (tf2's rule), or zero               rejected
+``normalised``      |q|^2 - 1 within +-0.01 but beyond +-1e-6                   normalised
+``duplicate``       the stamp of the last accepted message of this topic again  passed on
+==================  ==========================================================  =========
+
+A rejected message is dropped before it reaches the node: the node keeps using its last
+good value (the controller's last torque stays applied by the plant in real time; in
+lockstep the plant keeps its time and, after ``torque_timeout``, publishes the state
+again, so the producer gets another chance) and the loop goes on. A duplicate is passed
+on: the node answers a repeated sample with its cached answer (the lockstep
+republication protocol) and ignores its content; in a stamp-paired set (attitude +
+rate) the first part of a stamp wins. A quaternion within the tolerance is used after
+normalisation (the conversion normalises anyway; it is counted above 1e-6 only).
+
+Each (topic, fault) pair logs at most one warning per ``throttle_s`` (5 s) of wall time,
+with the number of messages suppressed since the last one. The counters are in the
+node's /diagnostics (``input_<fault>``, ``inputs_rejected``, ``input_warnings``) and, for
+the controller, in its ``~/status`` JSON (``inputs``).
+
+A rogue publisher that sends finite, unit-norm, plausibly stamped data cannot be told
+apart from the real producer; that is outside this fault model. So is a rogue /clock
+publisher beyond what the reference node sees (rclpy's time source takes /clock as is);
+an older /clock never lowers the newest time used for the ``future_stamp`` rule.
+"""
+import math
+import time
+
+from geometry_msgs.msg import QuaternionStamped
+from rclpy.qos import QoSProfile
+
+from .conversions import NS_PER_S, stamp_ns
+from .sync import StampSync
+
+REJECTED = ('bad_stamp', 'future_stamp', 'old_stamp', 'non_finite', 'bad_quaternion')
+KINDS = REJECTED + ('normalised', 'duplicate')
+QUAT_REJECT_TOL = 0.01      # on |q|^2 - 1, as tf2 rejects denormalised quaternions
+QUAT_COUNT_TOL = 1e-6       # below: plain round-off, used as is without counting
+REALTIME_SLACK_NS = 100_000_000
+# Reader queue of a guarded input: with KEEP_LAST 1 a burst of rejected messages (a rogue
+# publisher) would displace the real sample from the queue before the guard sees it.
+INPUT_DEPTH = 16
+
+
+def reader_qos(profile):
+    """``profile`` with a reader queue of at least INPUT_DEPTH samples (the writers keep
+    theirs: transient-local late joiners still get just the newest sample)."""
+    return QoSProfile(history=profile.history, depth=max(profile.depth, INPUT_DEPTH),
+                      reliability=profile.reliability, durability=profile.durability)
+
+_TEXT = {
+    'bad_stamp': 'invalid header stamp (nanosec >= 1e9)',
+    'future_stamp': 'stamp in the future',
+    'old_stamp': 'stamp older than the last accepted one',
+    'non_finite': 'non-finite components',
+    'bad_quaternion': 'zero or far-from-unit quaternion',
+    'normalised': 'quaternion not of unit norm (normalised)',
+    'duplicate': 'stamp of the last accepted message again (content ignored)',
+}
+
+
+class FirstWinsSync(StampSync):
+    """StampSync in which the first message of a part at a stamp wins (a second one of
+    the same stamp, e.g. a rogue duplicate, cannot replace it)."""
+
+    __slots__ = ()
+
+    def put(self, index, ns, value):
+        parts = self._pending.get(ns)
+        if parts is not None and parts[index] is not None:
+            return
+        StampSync.put(self, index, ns, value)
+
+
+class InputGuard:
+    """Checks a node's input messages (see the module docstring).
+
+    ``period`` (s) is the sample period of the inputs; ``clock_ns`` returns the node's
+    current time in integer ns, or None while it has none (default: the node's clock,
+    None while it reads 0, i.e. sim time before the first /clock); ``tolerance_ns``
+    overrides the future-stamp tolerance."""
+
+    def __init__(self, node, period, lockstep, clock_ns=None, tolerance_ns=None,
+                 throttle_s=5.0):
+        self.node = node
+        self.counters = dict.fromkeys(KINDS, 0)
+        self.by_topic = {}
+        self.warnings = 0
+        self.throttle_s = float(throttle_s)
+        h_ns = int(round(period * NS_PER_S))
+        if tolerance_ns is None:
+            tolerance_ns = h_ns if lockstep else h_ns + REALTIME_SLACK_NS
+        self.tolerance_ns = int(tolerance_ns)
+        self._clock_ns = clock_ns or (lambda: node.get_clock().now().nanoseconds or None)
+        self._newest_ns = None       # newest time seen (an older /clock never lowers it)
+        self._last_ns = {}           # topic -> stamp of the last accepted message
+        self._warned = {}            # (topic, kind) -> [monotonic time, suppressed]
+        self._reported = 0
+
+    # -- verdicts ---------------------------------------------------------------------
+    def _count(self, topic, kind, detail=''):
+        self.counters[kind] += 1
+        per = self.by_topic.setdefault(topic, dict.fromkeys(KINDS, 0))
+        per[kind] += 1
+        key = (topic, kind)
+        now = time.monotonic()
+        w = self._warned.get(key)
+        if w is not None and now - w[0] < self.throttle_s:
+            w[1] += 1
+            return
+        suppressed = w[1] if w is not None else 0
+        self._warned[key] = [now, 0]
+        self.warnings += 1
+        more = ' (%d more since the last warning)' % suppressed if suppressed else ''
+        self.node.get_logger().warning('%s %s: %s%s; %s so far%s' % (
+            'rejected' if kind in REJECTED else 'input', topic, _TEXT[kind],
+            (' ' + detail) if detail else '', per[kind], more))
+
+    def _stamp(self, topic, stamp):
+        """(ns, verdict): verdict '' (new stamp), 'duplicate', or a rejection kind."""
+        if stamp.nanosec >= NS_PER_S:
+            return None, 'bad_stamp'
+        ns = stamp_ns(stamp)
+        now = self._clock_ns()
+        if now is not None and (self._newest_ns is None or now > self._newest_ns):
+            self._newest_ns = now
+        if self._newest_ns is not None and ns > self._newest_ns + self.tolerance_ns:
+            return ns, 'future_stamp'
+        last = self._last_ns.get(topic)
+        if last is not None:
+            if ns < last:
+                return ns, 'old_stamp'
+            if ns == last:
+                return ns, 'duplicate'
+        return ns, ''
+
+    def check(self, topic, msg):
+        """'new' or 'duplicate' if ``msg`` (QuaternionStamped or Vector3Stamped) may be
+        used, '' if it is rejected. A quaternion within the tolerance is normalised in
+        place."""
+        ns, verdict = self._stamp(topic, msg.header.stamp)
+        if verdict and verdict != 'duplicate':
+            self._count(topic, verdict, 't=%.9f s' % (ns / NS_PER_S) if ns is not None
+                        else '')
+            return ''
+        if isinstance(msg, QuaternionStamped):
+            q = msg.quaternion
+            v = (q.x, q.y, q.z, q.w)
+        else:
+            q = msg.vector
+            v = (q.x, q.y, q.z)
+        if not all(math.isfinite(c) for c in v):
+            self._count(topic, 'non_finite', repr(v))
+            return ''
+        if len(v) == 4:
+            n2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3]
+            if not abs(n2 - 1.0) <= QUAT_REJECT_TOL:
+                self._count(topic, 'bad_quaternion', '|q| = %.6g' % math.sqrt(n2))
+                return ''
+            if abs(n2 - 1.0) > QUAT_COUNT_TOL:
+                n = math.sqrt(n2)
+                q.x, q.y, q.z, q.w = v[0] / n, v[1] / n, v[2] / n, v[3] / n
+                self._count(topic, 'normalised', '|q| = %.6g' % n)
+        if verdict == 'duplicate':
+            self._count(topic, 'duplicate', 't=%.9f s' % (ns / NS_PER_S))
+        self._last_ns[topic] = ns
+        return verdict or 'new'
+
+    def check_stamp(self, topic, stamp):
+        """Stamp rules only (e.g. /clock): (ok, ns, duplicate)."""
+        ns, verdict = self._stamp(topic, stamp)
+        if verdict and verdict != 'duplicate':
+            self._count(topic, verdict)
+            return False, ns, False
+        if verdict == 'duplicate':
+            self._count(topic, 'duplicate', 't=%.9f s' % (ns / NS_PER_S))
+        self._last_ns[topic] = ns
+        return True, ns, verdict == 'duplicate'
+
+    # -- wiring -----------------------------------------------------------------------
+    def subscribe_synced(self, prefix, topics, callback, qos_profile):
+        """Like :func:`.sync.subscribe_synced`, every message checked first (first part
+        of a stamp wins). Returns the sync object."""
+        sync = FirstWinsSync(len(topics), callback)
+        for i, (msg_type, name) in enumerate(topics):
+            topic = prefix + '/' + name
+
+            def on_msg(m, i=i, topic=topic):
+                if self.check(topic, m):
+                    sync.put(i, stamp_ns(m.header.stamp), m)
+
+            self.node.create_subscription(msg_type, topic, on_msg, reader_qos(qos_profile))
+        return sync
+
+    # -- reporting ----------------------------------------------------------------------
+    @property
+    def rejected(self):
+        return sum(self.counters[k] for k in REJECTED)
+
+    def summary(self):
+        """Counters for the status JSON: every kind, ``rejected`` and ``warnings``."""
+        return dict(self.counters, rejected=self.rejected, warnings=self.warnings)
+
+    def diagnostic_values(self):
+        """Flat /diagnostics values; also returns how many inputs were rejected since
+        the previous call (the nodes report WARN while that is not 0)."""
+        values = {'input_' + k: n for k, n in self.counters.items()}
+        values['inputs_rejected'] = self.rejected
+        values['input_warnings'] = self.warnings
+        recent = self.rejected - self._reported
+        self._reported = self.rejected
+        return values, recent

@@ -1,0 +1,77 @@
+"""Figures of the fault tests (issue 4) for the fault matrix in docs/FAULTS.md.
+
+Each fault test calls :func:`record` with what it injected, what the loop did and the
+worst |sigma|, |omega|, |u| it saw; the rows are merged into ``out/faults.json`` (one
+entry per fault id, the latest run wins) and ``scripts/fault_table`` renders the table.
+Set ``ATTITUDE_FTC_FAULTS_JSON`` to write elsewhere (empty: do not write).
+"""
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _path():
+    p = os.environ.get('ATTITUDE_FTC_FAULTS_JSON')
+    if p is None:
+        return REPO / 'out' / 'faults.json'
+    return Path(p) if p else None
+
+
+def _plain(v):
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.floating, float)):
+        v = float(v)
+        return v if np.isfinite(v) else repr(v)
+    return v
+
+
+def worst(traj, start=None, stop=None):
+    """max |sigma|, |omega|, |u| of a plant trajectory (dict of arrays with t, sigma,
+    omega, u) over start <= t <= stop (s), and |sigma|, |omega| at its end."""
+    t = np.asarray(traj['t'], dtype=float)
+    s = np.linalg.norm(np.asarray(traj['sigma'], dtype=float).reshape(-1, 3), axis=1)
+    w = np.linalg.norm(np.asarray(traj['omega'], dtype=float).reshape(-1, 3), axis=1)
+    u = np.linalg.norm(np.asarray(traj['u'], dtype=float).reshape(-1, 3), axis=1)
+    lo = t[0] if start is None else start
+    hi = t[-1] if stop is None else stop
+    m = (t >= lo) & (t <= hi)
+    mu = m[:len(u)]
+    return {'sigma_max': float(s[m].max()), 'omega_max': float(w[m].max()),
+            'u_max': float(u[mu].max()) if mu.any() else 0.0,
+            'sigma_end': float(s[-1]), 'omega_end': float(w[-1])}
+
+
+def record(fault, injection, behaviour, figures=None, **extra):
+    """Merge one row into out/faults.json."""
+    path = _path()
+    row = {'fault': fault, 'injection': injection, 'behaviour': behaviour,
+           'figures': _plain(figures or {}), 'extra': _plain(extra),
+           'when': time.strftime('%Y-%m-%d %H:%M:%S'),
+           'machine': '%s, %d cores, python %s' % (platform.machine(), os.cpu_count() or 0,
+                                                   platform.python_version())}
+    print('fault %s: %s' % (fault, json.dumps(row['figures'])))
+    if path is None:
+        return row
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = {}
+    if path.exists():
+        try:
+            data = json.loads(path.read_text())
+        except ValueError:
+            data = {}
+    data[fault] = row
+    tmp = path.with_suffix('.tmp')
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+    os.replace(tmp, path)
+    return row

@@ -1,0 +1,278 @@
+"""Issue 4 at the ROS level, in one process: malformed input on every loop topic from a
+rogue rclpy publisher, normalised quaternions, the reference's /clock guard, stale input
+(estimator or controller gone), actuator limits through the nodes, and a hypothesis fuzz
+of the controller's (and the plant's) message handling. Every test records its figures
+for docs/FAULTS.md (test/fault_matrix.py)."""
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import String
+
+from attitude_ftc.nodes import defaults, qos
+from attitude_ftc.nodes.controller import Controller
+from attitude_ftc.nodes.conversions import ns_to_stamp, stamp_ns
+from attitude_ftc.nodes.estimator import Estimator
+from attitude_ftc.nodes.plant import Plant
+from attitude_ftc.nodes.reference import Reference
+from attitude_ftc.nodes.sim import NODE_CLASSES
+from attitude_ftc.scenarios import SCENARIOS
+from attitude_ftc.simulate import simulate
+
+from fault_matrix import record, worst
+
+pytestmark = pytest.mark.ros
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+FILE = {scen: name for name, (scen, _) in defaults.CONFIG_FILES.items()}
+H_NS = 10_000_000
+
+QUAT_TOPICS = ('truth/attitude', 'estimate/attitude', 'reference/attitude')
+VEC_TOPICS = ('truth/angular_velocity', 'estimate/angular_velocity',
+              'reference/angular_velocity', 'reference/angular_acceleration', 'cmd/torque')
+OWNER = {'truth': 'estimator', 'estimate': 'controller', 'reference': 'controller',
+         'cmd': 'plant'}
+VEC_CASES = ('nan', 'inf', 'old', 'duplicate', 'future', 'bad_stamp')
+QUAT_CASES = VEC_CASES + ('zero', 'far')
+# case -> the guard's counter
+KIND = {'nan': 'non_finite', 'inf': 'non_finite', 'zero': 'bad_quaternion',
+        'far': 'bad_quaternion', 'old': 'old_stamp', 'duplicate': 'duplicate',
+        'future': 'future_stamp', 'bad_stamp': 'bad_stamp'}
+
+
+class Rogue(Node):
+    """Publishes malformed messages on the loop's input topics, round robin, one every
+    ``period`` seconds of wall time. Stamps follow the plant's /clock (which it leaves
+    alone): 'race' stamps are the current time t (the sample the loop is working on:
+    a rejected message must not displace the real one); 'duplicate' ones the newest
+    sample the receiving node has certainly processed (the estimator: the newest
+    estimate; the controller: the newest torque; the plant: t - h), 'old' ones five
+    periods before that, both with valid but wrong content."""
+
+    def __init__(self, context, period=0.002):
+        super().__init__('rogue', context=context)
+        self.pubs = {t: self.create_publisher(QuaternionStamped, t, qos.LOOP)
+                     for t in QUAT_TOPICS}
+        self.pubs.update({t: self.create_publisher(Vector3Stamped, t, qos.LOOP)
+                          for t in VEC_TOPICS})
+        self.plan = [(t, c) for t in QUAT_TOPICS for c in QUAT_CASES] + \
+            [(t, c) for t in VEC_TOPICS for c in VEC_CASES]
+        self.sent = {}
+        self.clock_ns = None
+        self.newest = {'estimate': 0, 'torque': 0}
+        self._i = 0
+        self.create_subscription(ClockMsg, '/clock', self._on_clock, qos.RECORD)
+        self.create_subscription(QuaternionStamped, 'estimate/attitude',
+                                 lambda m: self._on_output('estimate', m), qos.RECORD)
+        self.create_subscription(Vector3Stamped, 'cmd/torque',
+                                 lambda m: self._on_output('torque', m), qos.RECORD)
+        self.create_timer(period, self._tick)
+
+    def _on_clock(self, m):
+        self.clock_ns = max(self.clock_ns or 0, stamp_ns(m.clock))
+
+    def _on_output(self, what, m):
+        if m.header.frame_id != 'rogue':
+            self.newest[what] = max(self.newest[what], stamp_ns(m.header.stamp))
+
+    def _tick(self):
+        if self.clock_ns is None or self.clock_ns < 10 * H_NS:
+            return
+        topic, case = self.plan[self._i % len(self.plan)]
+        self._i += 1
+        done = {'truth': self.newest['estimate'], 'cmd': self.clock_ns - H_NS}.get(
+            topic.split('/')[0], self.newest['torque'])
+        ns = {'old': done - 5 * H_NS, 'duplicate': done,
+              'future': self.clock_ns + 50 * H_NS}.get(case, self.clock_ns)
+        quat = topic in QUAT_TOPICS
+        msg = QuaternionStamped() if quat else Vector3Stamped()
+        msg.header.stamp = ns_to_stamp(max(ns, 0))
+        msg.header.frame_id = 'rogue'
+        if case == 'bad_stamp':
+            msg.header.stamp.nanosec = 1_500_000_000
+        n = self.sent.get((topic, case), 0)
+        if quat:
+            q = {'nan': (math.nan, 0.0, 0.0, 1.0), 'inf': (0.0, -math.inf, 0.0, 1.0),
+                 'zero': (0.0, 0.0, 0.0, 0.0),
+                 'far': (0.0, 0.0, 0.0, 2.0) if n % 2 else (0.3, 0.0, 0.0, 0.3)}.get(
+                     case, (0.6, 0.0, 0.0, 0.8))           # valid, but not the truth
+            msg.quaternion.x, msg.quaternion.y, msg.quaternion.z, msg.quaternion.w = q
+        else:
+            v = {'nan': (0.0, math.nan, 0.0), 'inf': (math.inf, 0.0, 0.0)}.get(
+                case, (500.0, -500.0, 500.0))            # valid, but not the loop's
+            msg.vector.x, msg.vector.y, msg.vector.z = v
+        self.pubs[topic].publish(msg)
+        self.sent[(topic, case)] = n + 1
+
+
+class Probe(Node):
+    """Collects /diagnostics and the controller's status."""
+
+    def __init__(self, context):
+        super().__init__('probe', context=context)
+        self.diag = {}
+        self.status = []
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, qos.MONITOR)
+        self.create_subscription(String, 'controller/status',
+                                 lambda m: self.status.append(json.loads(m.data)),
+                                 qos.MONITOR)
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            self.diag[st.name] = (st.level, st.message, {kv.key: kv.value for kv in st.values})
+
+
+def test_rogue_publisher_on_every_input_topic_changes_nothing(ros):
+    """Fig. 3 (tracking: every loop topic is used) in lockstep with a rogue publisher
+    flooding all eight input topics with NaN / Inf components, zero and far-from-unit
+    quaternions, older, duplicate, future and invalid stamps. Every one is rejected (or,
+    a duplicate, ignored) with a counter in status and /diagnostics and throttled
+    warnings, and the trajectory is the headless one exactly: none of it reached the
+    loop."""
+    path = str(CONFIG / (FILE['fig3'] + '.yaml'))
+    ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'torque_timeout:=0.05'])
+    ex = ros.executor(ctx)
+    probe = ros.add(ex, Probe(ctx))
+    rogue = ros.add(ex, Rogue(ctx))
+    t0 = time.monotonic()
+    plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
+    ros.wait(ex, plant.done, timeout=300.0)
+    wall = time.monotonic() - t0
+    guards = {'plant': plant.guard, 'estimator': est.guard, 'controller': ctl.guard}
+    # /diagnostics (1 Hz) of every node shows the counters
+    ros.spin_until(ex, lambda: all(
+        int(probe.diag.get('/' + n, (0, '', {}))[2].get('inputs_rejected', 0)) > 0
+        for n in guards))
+
+    res = simulate(SCENARIOS['fig3'], sampled=True)
+    traj = plant.trajectory()
+    assert len(traj['t']) == len(res.t)
+    for key in ('sigma', 'omega', 'u'):
+        a, b = traj[key], np.asarray(getattr(res, key))[:len(traj[key])]
+        assert np.array_equal(a, b), key            # bit for bit: nothing got through
+
+    sent = sum(rogue.sent.values())
+    assert sent > 5 * len(rogue.plan)
+    for topic, case in rogue.plan:
+        assert rogue.sent.get((topic, case), 0) > 0, (topic, case)
+        per = guards[OWNER[topic.split('/')[0]]].by_topic[topic]
+        # a duplicate of a sample the node has processed is older than the newest one
+        # if the loop has moved on meanwhile
+        got = per[KIND[case]] + (per['old_stamp'] if case == 'duplicate' else 0)
+        assert got > 0, (topic, case, per)
+    for name, g in guards.items():
+        assert g.rejected > 0 and g.counters['duplicate'] > 0
+        # throttled: at most one warning per (topic, fault) per 5 s
+        pairs = sum(1 for per in g.by_topic.values() for n in per.values() if n)
+        assert g.warnings <= pairs * (2 + wall / g.throttle_s), (name, g.warnings, pairs)
+        assert g.rejected >= 3 * g.warnings, name
+        level, message, values = probe.diag['/' + name]
+        assert int(values['inputs_rejected']) > 0
+    st = probe.status[-1]
+    assert st['inputs']['rejected'] > 0 and st['inputs']['non_finite'] > 0
+    assert ctl.counters['updates'] >= plant.k
+
+    norms = res.norms()
+    fig = {'dsigma_max_after_5s': float(norms[0][res.t >= 5.0].max()),
+           'dsigma_end': float(norms[0][-1]), 'domega_end': float(norms[1][-1]),
+           'u_max': float(norms[2].max()), 'difference_to_headless': 0.0}
+    counts = {n: {k: v for k, v in g.summary().items() if v} for n, g in guards.items()}
+    for case in QUAT_CASES:
+        behaviour = {
+            'duplicate': 'passed on, content ignored (the sample was answered already; '
+                         'first part of a stamp wins); trajectory = headless bit for bit',
+        }.get(case, 'rejected, counted (%s), throttled warning; last good value kept; '
+                    'trajectory = headless bit for bit' % KIND[case])
+        record('rogue_' + case, 'rogue rclpy publisher, %d msgs on 8 input topics '
+               '(Fig. 3 lockstep, in process); case %s' % (sent, case), behaviour,
+               fig, counters=counts, wall_s=wall, plant_torque_timeouts=plant.counters[
+                   'torque_timeouts'])
+
+
+def test_slightly_denormalised_quaternion_is_normalised(ros):
+    """A lone estimator fed by a test publisher: |q|^2 = 1.008 is normalised (counted),
+    |q|^2 = 1.02 rejected (counted), both with the same stamp rules."""
+    ctx = ros.context(['--ros-args', '-p', 'use_sim_time:=false'])
+    ex = ros.executor(ctx)
+    est = ros.add(ex, Estimator(context=ctx))
+    feed = ros.add(ex, Node('feed', context=ctx))
+    pa = feed.create_publisher(QuaternionStamped, 'truth/attitude', qos.LOOP)
+    pr = feed.create_publisher(Vector3Stamped, 'truth/angular_velocity', qos.LOOP)
+    out = []
+    feed.create_subscription(QuaternionStamped, 'estimate/attitude',
+                             lambda m: out.append(m), qos.RECORD)
+    q = np.array([0.1, -0.2, 0.3, 0.9])
+    q /= np.linalg.norm(q)
+
+    def send(i, scale):
+        a = QuaternionStamped()
+        a.header.stamp = ns_to_stamp(i * H_NS)
+        a.quaternion.x, a.quaternion.y, a.quaternion.z, a.quaternion.w = (q * scale).tolist()
+        r = Vector3Stamped()
+        r.header.stamp = a.header.stamp
+        pa.publish(a)
+        pr.publish(r)
+
+    ros.spin_until(ex, lambda: pa.get_subscription_count() > 0)
+    send(1, math.sqrt(1.008))
+    ros.spin_until(ex, lambda: len(out) >= 1)
+    got = out[-1].quaternion
+    np.testing.assert_allclose([got.x, got.y, got.z, got.w], q, atol=1e-12)
+    assert est.guard.counters['normalised'] == 1
+    send(2, math.sqrt(1.02))
+    ros.spin_until(ex, lambda: est.guard.counters['bad_quaternion'] == 1)
+    send(3, 1.0)
+    ros.spin_until(ex, lambda: len(out) >= 2)
+    assert stamp_ns(out[-1].header.stamp) == 3 * H_NS
+    assert est.counters['estimates'] == 2
+    record('quaternion_denormalised', 'test publisher on truth/attitude: |q|^2 = 1.008, '
+           'then 1.02', '1.008 normalised and used (counted normalised); 1.02 rejected '
+           '(bad_quaternion); the next good sample is used', {},
+           counters=est.guard.summary())
+
+
+def test_reference_rejects_bad_clock_stamps(ros):
+    """The reference node's /clock input: older and invalid stamps are rejected, a
+    repeated tick gets the same reference again."""
+    ctx = ros.context(['--ros-args', '-p', 'use_sim_time:=true'])
+    ex = ros.executor(ctx)
+    ref = ros.add(ex, Reference(context=ctx))
+    feed = ros.add(ex, Node('feed', context=ctx))
+    pc = feed.create_publisher(ClockMsg, '/clock', qos.CLOCK)
+    got = []
+    feed.create_subscription(QuaternionStamped, 'reference/attitude',
+                             lambda m: got.append(stamp_ns(m.header.stamp)), qos.RECORD)
+    ros.spin_until(ex, lambda: pc.get_subscription_count() > 0)
+
+    def tick(ns, nanosec=None):
+        c = ClockMsg()
+        c.clock = ns_to_stamp(ns)
+        if nanosec is not None:
+            c.clock.nanosec = nanosec
+        pc.publish(c)
+        ros.spin_until(ex, lambda: True)
+        t_end = time.monotonic() + 0.2
+        while time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.02)
+
+    tick(1_000_000_000)
+    tick(500_000_000)                 # older: rejected
+    tick(1_000_000_000)               # repeated: the same reference again
+    tick(2_000_000_000, nanosec=2_000_000_000)   # invalid
+    tick(1_010_000_000)
+    assert got == [1_000_000_000, 1_000_000_000, 1_010_000_000]
+    c = ref.guard.counters
+    assert c['old_stamp'] == 1 and c['bad_stamp'] == 1 and c['duplicate'] == 1
+    assert ref.counters['repeated'] == 1 and ref.counters['published'] == 2
+    record('clock_bad_stamps', 'test publisher on /clock to a lone reference node: older '
+           'stamp, repeated stamp, nanosec >= 1e9', 'older and invalid rejected (counted, '
+           'warned); repeated answered with the same reference', {},
+           counters=ref.guard.summary())
