@@ -63,6 +63,15 @@ def test_tracking_pd_and_torque_limit_batch_equals_single_runs():
     assert 40.0 * (1 - 1e-12) <= peak <= 40.0 * (1 + 1e-12)      # the limit was active
 
 
+@pytest.mark.slow
+def test_tracking_with_noise_and_fft_cap_batch_equals_single_runs():
+    fig3, fig4 = S.get('fig3'), S.get('fig4_fft')
+    b = _assert_batch_equals_single(_dispersed(
+        'fig3', 2, duration=13.0, attitude_std=fig4.attitude_std, rate_std=fig4.rate_std,
+        controller=fig3.controller.replace(mu_cap='fft')))
+    assert np.all(np.isfinite(b.fft_time))       # fired on |delta omega|
+
+
 def test_substeps_and_no_noise_batch_equals_single_runs():
     _assert_batch_equals_single(_dispersed('fig1', 2, duration=2.0, substeps=3))
 
