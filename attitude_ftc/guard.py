@@ -22,6 +22,7 @@ attitude-loop gains 3.2x before the loop loses stability; rho there is reported)
 controller never lets mu exceed that cap, so no kappa in (0, 1) can make the sampled loop
 diverge at the target.
 """
+import functools
 import math
 
 import numpy as np
@@ -79,7 +80,20 @@ def mu_limit(J, lam, k, t_f, h, margin=0.25, mu_max=1e6):
     """Sampled-data limit on mu for control period h (s); see the module docstring.
 
     Returns a :class:`GuardResult`. ``h <= 0`` means continuous time: no limit (inf).
+    Results are memoised on the arguments (the search solves ~150 6x6 eigenproblems,
+    and every controller re-arm or Monte Carlo run with the same gains asks again).
     """
+    key = (tuple(float(x) for x in np.asarray(J, dtype=float).reshape(9)), float(lam),
+           float(k), float(t_f), float(h), float(margin), float(mu_max))
+    return _mu_limit_cached(*key)
+
+
+@functools.lru_cache(maxsize=256)
+def _mu_limit_cached(J9, lam, k, t_f, h, margin, mu_max):
+    return _mu_limit(np.reshape(J9, (3, 3)), lam, k, t_f, h, margin, mu_max)
+
+
+def _mu_limit(J, lam, k, t_f, h, margin, mu_max):
     if not h > 0.0:
         return GuardResult(math.inf, math.inf, 0.0, margin, h, True)
     if not 0.0 <= margin < 1.0:
