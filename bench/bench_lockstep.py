@@ -25,6 +25,7 @@ under ``python -m cProfile``) and prints where the time goes, grouped.
 import argparse
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -331,27 +332,36 @@ def main(argv=None):
             if res.returncode != 0:
                 sys.exit('colcon build failed:\n' + res.stdout[-3000:] + res.stderr[-3000:])
             install = Install(root)
-        with tempfile.TemporaryDirectory(prefix='bench_lockstep_') as wd:
-            print('\none process per node (%s); target >= 10x:'
-                  % ('colcon-installed executables' if install else
-                     'python -m attitude_ftc.nodes.<node>'))
-            for ex in executors:
-                rows = [procs_run(a.duration, ex, wd, install,
-                                  clients_wall=a.clients_wall_clock) for _ in range(a.runs)]
-                wall = np.array([r[0] for r in rows])
-                rtf = np.array([r[2] * H / r[0] for r in rows])
-                cpu = {n: np.median([r[1][n] for r in rows]) for n in NODES}
-                steps = rows[0][2]
-                print('  %-6s RTF %s; %.3f ms wall per step' % (
-                    ex, spread(rtf, 'x', fmt='%.1f'), np.median(wall) / steps * 1e3))
-                print('         cpu per step: ' + ', '.join(
-                    '%s %.3f ms (%.0f %% of wall)' % (n, cpu[n] / steps * 1e3,
-                                                      100 * cpu[n] / np.median(wall))
-                    for n in NODES))
-            if a.profile:
-                for ex in executors:
-                    profile_procs(min(a.duration, 10.0), ex, wd, install)
+        try:
+            run_procs(a, executors, install)
+        finally:
+            if install is not None:
+                shutil.rmtree(install.root, ignore_errors=True)
     print('\nload average at the end: %s' % loadavg())
+
+
+def run_procs(a, executors, install):
+    """The one-process-per-node rows (and their profiles)."""
+    with tempfile.TemporaryDirectory(prefix='bench_lockstep_') as wd:
+        print('\none process per node (%s); target >= 10x:'
+              % ('colcon-installed executables' if install else
+                 'python -m attitude_ftc.nodes.<node>'))
+        for ex in executors:
+            rows = [procs_run(a.duration, ex, wd, install,
+                              clients_wall=a.clients_wall_clock) for _ in range(a.runs)]
+            wall = np.array([r[0] for r in rows])
+            rtf = np.array([r[2] * H / r[0] for r in rows])
+            cpu = {n: np.median([r[1][n] for r in rows]) for n in NODES}
+            steps = rows[0][2]
+            print('  %-6s RTF %s; %.3f ms wall per step' % (
+                ex, spread(rtf, 'x', fmt='%.1f'), np.median(wall) / steps * 1e3))
+            print('         cpu per step: ' + ', '.join(
+                '%s %.3f ms (%.0f %% of wall)' % (n, cpu[n] / steps * 1e3,
+                                                  100 * cpu[n] / np.median(wall))
+                for n in NODES))
+        if a.profile:
+            for ex in executors:
+                profile_procs(min(a.duration, 10.0), ex, wd, install)
 
 
 if __name__ == '__main__':
