@@ -156,7 +156,7 @@ class _BatchBody(RigidBody):
     """RigidBody whose inertia components are arrays over the runs (same inverse as each
     run's own RigidBody)."""
 
-    def __init__(self, inertias):        # noqa: super().__init__ checks one 3x3 matrix
+    def __init__(self, inertias):   # not super().__init__: that checks one 3x3 J
         bodies = [RigidBody(J) for J in inertias]
         self.J_t = tuple(_component(c) for c in zip(*(b.J_t for b in bodies)))
         self.Jinv_t = tuple(_component(c) for c in zip(*(b.Jinv_t for b in bodies)))
