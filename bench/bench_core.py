@@ -72,7 +72,9 @@ def main(argv=None):
     w_ctor, _, _ = repeat(lambda: FiniteTimeController(cfg), a.runs)
     w_loop, _, _ = repeat(lambda c: simulate_sampled(scn, controller=c), a.runs,
                           setup=lambda: FiniteTimeController(cfg))
-    print('  of which FiniteTimeController() (guard mu_limit): ' + spread(w_ctor))
+    print('  of which FiniteTimeController() (guard mu_limit; memoised, so repeated '
+          'calls are cache hits; the first call in a process pays ~8-20 ms): '
+          + spread(w_ctor))
     print('  of which the loop (3001 steps, pre-built controller): ' + spread(w_loop))
     print('  per step: %.2f us' % (np.median(w_loop) / 3001 * 1e6))
 
