@@ -20,7 +20,7 @@ import numpy as np
 
 from . import guard as guard_mod
 from .fft_cap import FFTCapDetector
-from .laws import LawGains, lyapunov_t, pd_torque_t, regulation_torque_t, tracking_torque_t
+from .laws import LawGains, law_t, lyapunov_t
 from .dynamics import _check_inertia
 from .schedule import GainSchedule
 from .vec3 import as_tuple, mat_as_tuple
@@ -191,21 +191,7 @@ class FiniteTimeController:
             out.V = math.nan
             return out
         out.valid = True
-        tracking = ref is not None and c.mode != 'regulate'
-        if c.mode == 'track' and ref is not None:
-            u, ds, dw = tracking_torque_t(g, sigma, omega, ref[0], ref[1], ref[2], mu, mu_dot)
-        elif c.mode == 'pd':
-            if tracking:
-                from .laws import tracking_errors_t
-                ds, dw, wdb = tracking_errors_t(sigma, omega, ref[0], ref[1])
-                u = pd_torque_t(self.J_t, c.pd_K, c.pd_P, ds, dw, omega, wdb, ref[2])
-            else:
-                ds, dw = sigma, omega
-                u = pd_torque_t(self.J_t, c.pd_K, c.pd_P, ds, dw, omega)
-        else:
-            # regulate (also 'track' without a reference yet: hold the origin)
-            u = regulation_torque_t(g, sigma, omega, mu, mu_dot)
-            ds, dw = sigma, omega
+        u, ds, dw = law_t(g, c.mode, c.pd_K, c.pd_P, sigma, omega, ref, mu, mu_dot)
         out.delta_sigma = ds
         out.delta_omega = dw
         out.V = lyapunov_t(g, ds, dw, mu)

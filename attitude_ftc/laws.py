@@ -149,3 +149,19 @@ def pd_torque_t(J, K, P, ds, dw, omega, wdb=None, omega_d_dot=None, sigma_d=None
         ff = matvec(J, (cwdd[0] - trans[0], cwdd[1] - trans[1], cwdd[2] - trans[2]))
         u = (u[0] + ff[0], u[1] + ff[1], u[2] + ff[2])
     return u
+
+
+def law_t(g, mode, pd_K, pd_P, sigma, omega, ref, mu, mu_dot):
+    """The torque of the selected law and the errors it acted on: (u, ds, dw).
+
+    ``mode`` 'track' with a reference ``ref = (sigma_d, omega_d, omega_d_dot)``: Eq. 51;
+    'pd': the PD baseline (tracking the reference if one is given); otherwise (also
+    'track' before a reference exists) Eq. 35, which holds the origin."""
+    if mode == 'track' and ref is not None:
+        return tracking_torque_t(g, sigma, omega, ref[0], ref[1], ref[2], mu, mu_dot)
+    if mode == 'pd':
+        if ref is not None:
+            ds, dw, wdb = tracking_errors_t(sigma, omega, ref[0], ref[1])
+            return pd_torque_t(g.J, pd_K, pd_P, ds, dw, omega, wdb, ref[2]), ds, dw
+        return pd_torque_t(g.J, pd_K, pd_P, sigma, omega, omega), sigma, omega
+    return regulation_torque_t(g, sigma, omega, mu, mu_dot), sigma, omega

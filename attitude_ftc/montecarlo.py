@@ -40,7 +40,7 @@ import numpy as np
 from . import scenarios as scen_mod
 from .control import FiniteTimeController
 from .dynamics import RigidBody
-from .laws import pd_torque_t, regulation_torque_t, tracking_errors_t, tracking_torque_t
+from .laws import law_t, tracking_errors_t
 from .mrp import compose_t, shadow_t, to_quat_t
 from .schedule import GainSchedule
 from .sensors import NoiseModel, rotation_vector_to_mrp_t
@@ -328,18 +328,7 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False):
                     cap_code[new] = np.where(fz[new], codes['fft'], codes[reason]) \
                         if any_frozen else codes[reason]
                     all_capped = not np.isnan(cap_time).any()
-            if mode == 'track' and ref is not None:
-                u, ds, dw = tracking_torque_t(g, sm, wm, ref[0], ref[1], ref[2], mu, mu_dot)
-            elif mode == 'pd':
-                if ref is not None:
-                    ds, dw, wdb = tracking_errors_t(sm, wm, ref[0], ref[1])
-                    u = pd_torque_t(ctl.J_t, cfg.pd_K, cfg.pd_P, ds, dw, wm, wdb, ref[2])
-                else:
-                    ds, dw = sm, wm
-                    u = pd_torque_t(ctl.J_t, cfg.pd_K, cfg.pd_P, ds, dw, wm)
-            else:
-                u = regulation_torque_t(g, sm, wm, mu, mu_dot)
-                ds, dw = sm, wm
+            u, ds, dw = law_t(g, mode, cfg.pd_K, cfg.pd_P, sm, wm, ref, mu, mu_dot)
             if det is not None:
                 buf[:, n_fft % W] = _norm(dw)
                 n_fft += 1

@@ -24,17 +24,7 @@ from scipy.spatial.transform import Rotation
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 from attitude_ftc import star_gyro as sg  # noqa: E402
 from attitude_ftc.mekf import Mekf, MekfConfig  # noqa: E402
-
-
-def cpu_model():
-    try:
-        with open('/proc/cpuinfo') as f:
-            for line in f:
-                if line.startswith('model name'):
-                    return line.split(':', 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or 'unknown'
+from benchlib import cpu_model  # noqa: E402
 
 
 def time_run(stream, cfg):
