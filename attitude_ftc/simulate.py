@@ -101,8 +101,8 @@ class Result:
             'below_1e-14': self.first_below(1e-14),
         }
 
-    def format_summary(self):
-        s = self.summary()
+    def format_summary(self, times=None):
+        s = self.summary() if times is None else self.summary(times=times)
         err = 'delta-' if self.scenario.reference is not None else ''
         lines = ['%s [%s]' % (self.scenario.description, self.mode),
                  '%8s %14s %14s %14s %10s' % ('t [s]', '|%ssigma|' % err,
@@ -362,6 +362,9 @@ def main(argv=None):
     p.add_argument('--seed', type=int, default=None, help='noise seed (noisy scenarios)')
     p.add_argument('--duration', type=float, default=None, help='[s] simulated time')
     p.add_argument('--out', default='out', help='directory for the PNG plot')
+    p.add_argument('--times', default=None,
+                   help='comma-separated times [s] for the summary table '
+                        '(default 0,5,10,15,20,22,25,29,30)')
     p.add_argument('--no-plot', action='store_true')
     a = p.parse_args(argv)
     scn = scen_mod.get(a.scenario)
@@ -376,8 +379,14 @@ def main(argv=None):
             runs.append(simulate(scn, sampled=False))
     if a.both or not a.continuous:
         runs.append(simulate(scn, sampled=True, seed=a.seed, guard=not a.no_guard))
+    times = None
+    if a.times:
+        try:
+            times = tuple(float(x) for x in a.times.split(','))
+        except ValueError:
+            p.error('--times takes numbers separated by commas, got %r' % a.times)
     for r in runs:
-        print(r.format_summary())
+        print(r.format_summary(times))
         print()
     if not a.no_plot and runs:
         os.makedirs(a.out, exist_ok=True)
