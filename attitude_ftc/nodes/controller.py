@@ -44,11 +44,13 @@ _D = DEFAULTS['controller']
 MODES = ('regulate', 'track', 'pd')
 MU_CAPS = ('kappa', 'fft')
 # Parameters whose change re-arms the maneuver (t = 0 at the next estimate): the gains,
-# and what the sampled-data guard / FFT detector are built from (a new controller).
+# what the sampled-data guard / FFT detector are built from (a new controller), and the
+# law and mu-cap method (a law switched mid-maneuver at a large mu would jump; the FFT
+# detector only exists for mu_cap = fft).
 REARM = frozenset(('t_f', 'lambda', 'k', 'kappa', 'inertia', 'guard', 'guard_margin',
-                   'fft_window', 'fft_split_hz'))
+                   'fft_window', 'fft_split_hz', 'mode', 'mu_cap'))
 # Parameters the running controller reads at every sample: applied without re-arming.
-LIVE = frozenset(('mode', 'mu_cap', 'torque_limit', 'pd_K', 'pd_P'))
+LIVE = frozenset(('torque_limit', 'pd_K', 'pd_P'))
 # ROS parameter -> ControllerConfig field (all others have the same name).
 FIELD = {'lambda': 'lam'}
 NOT_CONFIG = frozenset(('stale_timeout', 'lockstep'))
@@ -210,7 +212,7 @@ class Controller(Node):
             if ns == self._last_ns:     # the same sample again: the same torque again
                 self.counters['repeated'] += 1
                 if self._last_torque is not None:
-                    self._pub_u.publish(self._last_torque)
+                    self._pub_u.publish(self._within_limit(self._last_torque))
                 return
             if ns < self._last_ns:
                 self.counters['out_of_order'] += 1
@@ -239,6 +241,20 @@ class Controller(Node):
             self.counters['no_reference'] += 1
         else:
             self._compute(ns, sigma, omega, self._ref_latest)
+
+    def _within_limit(self, msg):
+        """A cached torque scaled to the torque limit in force now (it may have been
+        lowered since the torque was computed)."""
+        lim = self.config.torque_limit
+        v = msg.vector
+        n = math.sqrt(v.x * v.x + v.y * v.y + v.z * v.z)
+        if lim <= 0.0 or n <= lim:
+            return msg
+        out = Vector3Stamped()
+        out.header = msg.header
+        f = lim / n
+        out.vector.x, out.vector.y, out.vector.z = v.x * f, v.y * f, v.z * f
+        return out
 
     # -- control ------------------------------------------------------------------------
     def _compute(self, ns, sigma, omega, ref):

@@ -1,0 +1,241 @@
+"""Hypothesis fuzz of the nodes' message handling: a live controller (and plant) node is
+fed arbitrary floats, quaternions and stamps through its own subscription callbacks (the
+functions rclpy calls for each message). Whatever it is fed, every torque the controller
+publishes is finite and within the torque limit in force, its status is valid JSON, and
+the plant only ever applies finite torques within its limit and keeps a finite state."""
+import json
+import math
+
+import pytest
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from rclpy.parameter import Parameter
+
+from attitude_ftc.nodes.controller import Controller
+from attitude_ftc.nodes.plant import Plant
+
+from fault_matrix import record
+
+pytestmark = pytest.mark.ros
+
+H_NS = 10_000_000
+SPECIAL = [0.0, -0.0, 1.0, -1.0, 1e300, -1e300, 1e-300, 5e-324, 1.7976931348623157e308,
+           math.nan, math.inf, -math.inf]
+FLOAT = st.one_of(st.floats(-2.0, 2.0), st.floats(-1e6, 1e6), st.sampled_from(SPECIAL),
+                  st.floats(allow_nan=True, allow_infinity=True))
+VEC = st.tuples(FLOAT, FLOAT, FLOAT)
+
+
+def _unit(q):
+    n = math.sqrt(sum(x * x for x in q))
+    return tuple(x / n for x in q)
+
+
+# arbitrary, unit (often: the guard passes them on), or nearly unit
+QUAT = st.one_of(st.tuples(FLOAT, FLOAT, FLOAT, FLOAT),
+                 st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1),
+                           st.floats(0.1, 1)).map(_unit),
+                 st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1),
+                           st.floats(0.1, 1), st.floats(0.99, 1.01)).map(
+                     lambda q: tuple(x * q[4] for x in _unit(q[:4]))))
+# mostly the controller's (fake) clock now + a few periods (0: the current sample; < 0:
+# older; > 0: ahead, some beyond the future tolerance), sometimes anything
+# builtin_interfaces/Time holds (negative seconds, nanosec >= 1e9)
+OFFSET = st.sampled_from([0, 0, 0, 0, -1, -2, 1, 2, -40]).map(lambda d: ('step', d))
+STAMP = st.one_of(OFFSET, OFFSET, OFFSET,
+                  st.tuples(st.integers(-2 ** 31, 2 ** 31 - 1), st.integers(0, 2 ** 32 - 1)))
+LIMIT = st.sampled_from([0.0, 1.0, 28.7, 1000.0])
+ESTIMATE = st.tuples(st.just('estimate'), STAMP, QUAT, VEC)
+BOTH = st.tuples(st.just('both'), STAMP, st.tuples(QUAT, QUAT), st.tuples(VEC, VEC, VEC))
+EVENT = st.one_of(
+    ESTIMATE, ESTIMATE, ESTIMATE, BOTH, BOTH,       # (one_of picks uniformly: weights)
+    st.tuples(st.just('reference'), STAMP, QUAT, st.tuples(VEC, VEC)),
+    st.tuples(st.sampled_from(['estimate/attitude', 'reference/attitude']), STAMP, QUAT,
+              st.none()),
+    st.tuples(st.sampled_from(['estimate/angular_velocity', 'reference/angular_velocity',
+                               'reference/angular_acceleration']), STAMP, st.none(), VEC),
+    st.tuples(st.just('watchdog'), st.none(), st.none(), st.none()),
+    st.tuples(st.just('repeat'), st.none(), st.none(), st.none()),
+    st.tuples(st.just('repeat'), st.none(), st.none(), st.none()),
+    # the node clock moves on (one period, or long enough for the stale rule / watchdog)
+    st.tuples(st.just('clock'), st.none(), st.none(),
+              st.sampled_from([H_NS, 5 * H_NS, 50 * H_NS, 500 * H_NS])),
+    st.tuples(st.just('limit'), st.none(), st.none(), LIMIT),
+)
+
+
+NOW = [1_000_000_000_000]      # the node clock (ns) the fuzz gives the controller
+
+
+class FakeClock:
+    def now(self):
+        return type('Time', (), {'nanoseconds': NOW[0]})()
+
+
+def _resolve(stamp, base=None):
+    """(sec, nanosec) of a drawn stamp: ('step', d) is d periods after ``base``
+    (default: the fake clock's now)."""
+    if isinstance(stamp, tuple) and stamp[0] == 'step':
+        ns = (NOW[0] if base is None else base) + stamp[1] * H_NS
+        return divmod(ns, 1_000_000_000)
+    return stamp
+
+
+def _stamp(msg, stamp):
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+
+
+def _quat_msg(stamp, q):
+    m = QuaternionStamped()
+    _stamp(m, stamp)
+    m.quaternion.x, m.quaternion.y, m.quaternion.z, m.quaternion.w = q
+    return m
+
+
+def _vec_msg(stamp, v):
+    m = Vector3Stamped()
+    _stamp(m, stamp)
+    m.vector.x, m.vector.y, m.vector.z = v
+    return m
+
+
+class Recorder:
+    """Stands in for a publisher: keeps what the node publishes."""
+
+    def __init__(self, subscribers=1):
+        self.msgs = []
+        self.subscribers = subscribers
+
+    def publish(self, msg):
+        self.msgs.append(msg)
+
+    def get_subscription_count(self):
+        return self.subscribers
+
+
+def _norm(v):
+    return math.sqrt(sum((x / 1e150) ** 2 for x in v)) * 1e150   # no overflow
+
+
+STATS = {}
+EXAMPLES = 200
+
+
+@pytest.mark.parametrize('mode,lockstep', [('regulate', True), ('track', True),
+                                           ('track', False), ('pd', False)])
+def test_controller_publishes_only_finite_bounded_torques(ros, mode, lockstep):
+    ctx = ros.context()
+    ctl = ros.add(ros.executor(ctx), Controller(context=ctx, parameter_overrides=[
+        Parameter('mode', value=mode), Parameter('lockstep', value=lockstep),
+        Parameter('torque_limit', value=28.7), Parameter('stale_timeout', value=0.3)]))
+    callbacks = {s.topic_name.lstrip('/'): s.callback for s in ctl.subscriptions}
+    ctl.get_clock = FakeClock           # the fuzz drives the node clock too
+    ctl._pub_u = torques = Recorder()
+    ctl._pub_status = status = Recorder()
+    stats = STATS.setdefault((mode, lockstep), {'events': 0, 'torques': 0, 'max_u': 0.0})
+
+    @settings(max_examples=EXAMPLES, deadline=None, database=None,
+              suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                     HealthCheck.too_slow])
+    @given(st.lists(EVENT, min_size=1, max_size=40))
+    def run(events):
+        del torques.msgs[:], status.msgs[:]
+        limits = []
+        last = None
+        for kind, stamp, q, v in events:
+            if kind == 'repeat':             # the same sample again
+                if last is None:
+                    continue
+                kind, stamp, q, v = last
+            if stamp is not None:
+                stamp = _resolve(stamp)
+            if kind in ('estimate', 'both'):
+                last = (kind, stamp, q, v)
+            lim = ctl.config.torque_limit
+            n_before = len(torques.msgs)
+            if kind == 'estimate':
+                callbacks['estimate/attitude'](_quat_msg(stamp, q))
+                callbacks['estimate/angular_velocity'](_vec_msg(stamp, v))
+            elif kind == 'reference':
+                callbacks['reference/attitude'](_quat_msg(stamp, q))
+                callbacks['reference/angular_velocity'](_vec_msg(stamp, v[0]))
+                callbacks['reference/angular_acceleration'](_vec_msg(stamp, v[1]))
+            elif kind == 'both':             # estimate + reference of one stamp
+                callbacks['reference/attitude'](_quat_msg(stamp, q[1]))
+                callbacks['reference/angular_velocity'](_vec_msg(stamp, v[1]))
+                callbacks['reference/angular_acceleration'](_vec_msg(stamp, v[2]))
+                callbacks['estimate/attitude'](_quat_msg(stamp, q[0]))
+                callbacks['estimate/angular_velocity'](_vec_msg(stamp, v[0]))
+            elif kind == 'watchdog':
+                ctl._watchdog()
+            elif kind == 'clock':
+                NOW[0] += v
+            elif kind == 'limit':
+                result, = ctl.set_parameters([Parameter('torque_limit', value=v)])
+                assert result.successful, result.reason
+            elif q is not None:
+                callbacks[kind](_quat_msg(stamp, q))
+            else:
+                callbacks[kind](_vec_msg(stamp, v))
+            limits += [lim] * (len(torques.msgs) - n_before)
+            if kind in ('estimate', 'both'):
+                NOW[0] += H_NS              # time moves on with the samples
+        stats['events'] += len(events)
+        stats['torques'] += len(torques.msgs)
+        for msg, lim in zip(torques.msgs, limits):
+            u = (msg.vector.x, msg.vector.y, msg.vector.z)
+            assert all(map(math.isfinite, u)), u
+            n = _norm(u)
+            stats['max_u'] = max(stats['max_u'], n)
+            if lim > 0.0:
+                assert n <= lim * (1.0 + 1e-12), (u, lim)
+        for msg in status.msgs:
+            d = json.loads(msg.data)         # valid JSON (no NaN/Infinity tokens)
+            assert d['u_norm'] is None or d['u_norm'] >= 0.0
+
+    run()
+    assert stats['torques'] > 0
+    record('fuzz_controller', 'hypothesis: %d examples x <= 30 events per (mode, '
+           'lockstep): arbitrary floats (NaN, Inf, 1e308, subnormal), quaternions, '
+           'stamps (negative, nanosec >= 1e9), node clock jumps, the watchdog, repeated '
+           'samples, torque_limit changes, fed through the live controller\'s '
+           'subscription callbacks' % EXAMPLES,
+           'every published torque finite and within the limit in force; status valid '
+           'JSON', {'u_max': max(s['max_u'] for s in STATS.values())},
+           runs={'%s/%s' % k: v for k, v in STATS.items()})
+
+
+@pytest.mark.parametrize('lockstep', [True, False])
+def test_plant_applies_only_finite_bounded_torques(ros, lockstep):
+    ctx = ros.context()
+    plant = ros.add(ros.executor(ctx), Plant(context=ctx, parameter_overrides=[
+        Parameter('lockstep', value=lockstep), Parameter('torque_limit', value=50.0),
+        Parameter('duration', value=0.0)]))
+    callback, = [s.callback for s in plant.subscriptions if 'cmd/torque' in s.topic_name]
+    plant._pub_att = plant._pub_rate = Recorder(0)
+    if plant._pub_clock is not None:
+        plant._pub_clock = Recorder(0)
+
+    @settings(max_examples=150, deadline=None, database=None,
+              suppress_health_check=[HealthCheck.function_scoped_fixture])
+    @given(st.lists(st.tuples(st.one_of(STAMP, st.just(None)), VEC,
+                              st.booleans()),
+                    min_size=1, max_size=30))
+    def run(events):
+        for stamp, v, tick in events:
+            stamp = _resolve(('step', 0) if stamp is None else stamp, plant.now_ns)
+            callback(_vec_msg(stamp, v))
+            if tick and not lockstep:
+                plant._on_tick()
+        for u in plant._u_history:
+            assert all(map(math.isfinite, u)) and _norm(u) <= 50.0 * (1 + 1e-12), u
+        assert all(map(math.isfinite, plant.sigma + plant.omega))
+
+    run()
+    assert plant.k > 0
+    record('fuzz_plant', 'hypothesis: 150 examples x <= 30 cmd/torque messages with '
+           'arbitrary floats and stamps into the live plant (lockstep and real time), '
+           'torque_limit 50 N m', 'only finite torques applied, |u| <= 50 N m, state '
+           'finite', {'u_max': max((_norm(u) for u in plant._u_history), default=0.0)},
+           steps=plant.k, counters=plant.guard.summary())
