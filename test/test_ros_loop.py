@@ -215,4 +215,7 @@ def test_switch_to_track_mode_on_a_running_lockstep_loop(ros):
     k = plant.k
     ros.spin_until(ex, lambda: plant.k >= k + 50)
     assert plant.counters['torque_timeouts'] == 0
-    assert ctl.last_output.mode == 'track' and ctl.counters['rearms'] == 1
+    # the first estimate arms the maneuver; the switch of law re-arms it from the
+    # current state (a law switched at a grown mu would jump)
+    assert ctl.last_output.mode == 'track' and ctl.counters['rearms'] == 2
+    assert ctl.last_output.tau < 0.6 and ctl.armed_at >= k * 0.01 - 1e-9
