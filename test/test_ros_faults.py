@@ -276,3 +276,73 @@ def test_reference_rejects_bad_clock_stamps(ros):
            'stamp, repeated stamp, nanosec >= 1e9', 'older and invalid rejected (counted, '
            'warned); repeated answered with the same reference', {},
            counters=ref.guard.summary())
+
+
+BASILISK_PD_SIGMA_30 = 0.017      # |sigma(30 s)| of Basilisk's MRP PD (K = 30, P = 75.5)
+BASILISK_PD_PEAK = 28.7           # N m, the peak |u| of that run
+
+
+def _fig1_through_the_nodes(ros, *params):
+    """Fig. 1 in lockstep, all four nodes on one executor, with ``-p`` overrides; returns
+    (plant, controller, the controller's status messages)."""
+    args = ['--ros-args', '--params-file', str(CONFIG / 'fig1_regulation.yaml')]
+    for p in params:
+        args += ['-p', p]
+    ctx = ros.context(args)
+    ex = ros.executor(ctx)
+    probe = ros.add(ex, Probe(ctx))
+    plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
+    ros.wait(ex, plant.done, timeout=300.0)
+    ros.spin_until(ex, lambda: probe.status and probe.status[-1]['t'] >= 29.99 - 1e-9)
+    return plant, ctl, probe.status
+
+
+def test_torque_limited_finite_time_beats_pd_by_1e6_through_the_nodes(ros):
+    """With |u| <= 28.7 N m (Basilisk PD's peak on Fig. 1) in the controller AND the
+    plant, the finite-time law ends >= 1e6 times closer to the target at t = 30 s than
+    the PD mode, both through the ROS nodes at 100 Hz; the status reports the limit,
+    the saturated time and the duty."""
+    ftc_plant, ftc_ctl, ftc_status = _fig1_through_the_nodes(
+        ros, 'torque_limit:=%r' % BASILISK_PD_PEAK)        # both nodes declare it
+    pd_plant, pd_ctl, _ = _fig1_through_the_nodes(ros, 'controller:mode:=pd')
+    ftc, pd = ftc_plant.trajectory(), pd_plant.trajectory()
+    assert ftc['t'][-1] == pytest.approx(30.0) and pd['t'][-1] == pytest.approx(30.0)
+    s_ftc = float(np.linalg.norm(ftc['sigma'][-1]))
+    s_pd = float(np.linalg.norm(pd['sigma'][-1]))
+    assert s_pd == pytest.approx(BASILISK_PD_SIGMA_30, rel=0.1)
+    assert s_ftc * 1e6 <= s_pd, (s_ftc, s_pd)
+    u_ftc = np.linalg.norm(ftc['u'], axis=1)
+    assert u_ftc.max() <= BASILISK_PD_PEAK * (1 + 1e-12)
+    assert np.linalg.norm(pd['u'], axis=1).max() == pytest.approx(BASILISK_PD_PEAK, rel=0.01)
+    st = ftc_status[-1]
+    assert st['torque_limit'] == BASILISK_PD_PEAK
+    assert 0.05 < st['saturation_duty'] < 0.5
+    updates = round(st['maneuver_time'] / 0.01) + 1
+    assert st['saturation_time'] == pytest.approx(st['saturation_duty'] * updates * 0.01,
+                                                  rel=1e-9)
+    # the controller's limit acts first: the plant's clips at most round-off (1 ulp)
+    assert ftc_plant.counters['saturated'] <= ftc_ctl.counters['updates']
+    record('actuator_limit_28_7', 'torque_limit 28.7 N m in controller and plant (Fig. 1, '
+           'lockstep, nodes in one process) vs the PD mode', '|sigma(30)| FTC %.3g vs PD '
+           '%.4f (ratio %.3g); saturated %.2f s (duty %.1f %%)' % (
+               s_ftc, s_pd, s_pd / s_ftc, st['saturation_time'],
+               100 * st['saturation_duty']),
+           worst(ftc), pd=worst(pd), ratio=s_pd / s_ftc,
+           plant_saturated_steps=ftc_plant.counters['saturated'])
+
+
+def test_plant_enforces_its_own_torque_limit(ros):
+    """The plant's actuator limit acts even when the controller has none: |u| applied
+    <= 10 N m, counted, the state stays finite (10 N m is too little for the 30 s
+    maneuver: the figures record how far it gets)."""
+    plant, ctl, status = _fig1_through_the_nodes(ros, 'plant:torque_limit:=10.0')
+    traj = plant.trajectory()
+    u = np.linalg.norm(traj['u'], axis=1)
+    assert u.max() <= 10.0 * (1 + 1e-12)
+    assert plant.counters['saturated'] > 0
+    assert status[-1]['torque_limit'] == 0.0 and status[-1]['saturation_time'] == 0.0
+    assert np.all(np.isfinite(traj['sigma']))
+    fig = worst(traj)
+    record('plant_limit_10', 'plant torque_limit 10 N m, controller unlimited (Fig. 1 '
+           'lockstep)', 'applied |u| <= 10 N m, %d saturated steps; |sigma(30)| = %.3g' % (
+               plant.counters['saturated'], fig['sigma_end']), fig)
