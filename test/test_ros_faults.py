@@ -13,15 +13,12 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
 from attitude_ftc.nodes import defaults, qos
-from attitude_ftc.nodes.controller import Controller
 from attitude_ftc.nodes.conversions import ns_to_stamp, stamp_ns
 from attitude_ftc.nodes.estimator import Estimator
-from attitude_ftc.nodes.plant import Plant
 from attitude_ftc.nodes.reference import Reference
 from attitude_ftc.nodes.sim import NODE_CLASSES
 from attitude_ftc.scenarios import SCENARIOS
