@@ -55,7 +55,8 @@ def worst(traj, start=None, stop=None):
 def record(fault, injection, behaviour, figures=None, **extra):
     """Merge one row into out/faults.json."""
     path = _path()
-    row = {'fault': fault, 'injection': injection, 'behaviour': behaviour,
+    test = os.environ.get('PYTEST_CURRENT_TEST', '').split(' ')[0]
+    row = {'fault': fault, 'injection': injection, 'behaviour': behaviour, 'test': test,
            'figures': _plain(figures or {}), 'extra': _plain(extra),
            'when': time.strftime('%Y-%m-%d %H:%M:%S'),
            'machine': '%s, %d cores, python %s' % (platform.machine(), os.cpu_count() or 0,

@@ -177,10 +177,8 @@ def test_rogue_publisher_on_every_input_topic_changes_nothing(ros):
     assert st['inputs']['rejected'] > 0 and st['inputs']['non_finite'] > 0
     assert ctl.counters['updates'] >= plant.k
 
-    norms = res.norms()
-    fig = {'dsigma_max_after_5s': float(norms[0][res.t >= 5.0].max()),
-           'dsigma_end': float(norms[0][-1]), 'domega_end': float(norms[1][-1]),
-           'u_max': float(norms[2].max()), 'difference_to_headless': 0.0}
+    norms = res.norms()               # tracking errors (the trajectory is the headless one)
+    fig = dict(worst(traj), dsigma_end=float(norms[0][-1]), domega_end=float(norms[1][-1]))
     counts = {n: {k: v for k, v in g.summary().items() if v} for n, g in guards.items()}
     for case in QUAT_CASES:
         behaviour = {

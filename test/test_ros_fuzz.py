@@ -196,7 +196,7 @@ def test_controller_publishes_only_finite_bounded_torques(ros, mode, lockstep):
 
     run()
     assert stats['torques'] > 0
-    record('fuzz_controller', 'hypothesis: %d examples x <= 30 events per (mode, '
+    record('fuzz_controller', 'hypothesis: %d examples x <= 40 events per (mode, '
            'lockstep): arbitrary floats (NaN, Inf, 1e308, subnormal), quaternions, '
            'stamps (negative, nanosec >= 1e9), node clock jumps, the watchdog, repeated '
            'samples, torque_limit changes, fed through the live controller\'s '

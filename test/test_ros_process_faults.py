@@ -191,7 +191,7 @@ def test_sigkill_controller_realtime(ros, ros_processes, tmp_path):
     record('sigkill_controller_realtime', 'SIGKILL of the controller process at maneuver '
            'time >= 1 s (real time, separate processes), a new controller started ~1 s '
            'later', 'plant kept stepping (%d states in the gap), zero torque after '
-           'torque_timeout (%d torque timeouts), new controller armed at t = %.2f s and '
+           'torque_timeout (%d ticks), new controller armed at t = %.2f s and '
            'converged' % (len(gap), int(rec['torque_timeouts']), armed - t[0]), fig,
            gap_states=len(gap), torque_timeouts=int(rec['torque_timeouts']),
            after_restart=worst(rec, start=armed))
@@ -238,12 +238,14 @@ def test_sigkill_estimator_realtime(ros, ros_processes, tmp_path):
            after_restart=worst(rec, start=armed))
 
 
-def test_sigkill_controller_lockstep_holds_time(ros, ros_processes, tmp_path):
+def test_sigkill_controller_lockstep_holds_time(ros, ros_processes, tmp_path,
+                                               param_client):
     """Lockstep: with the controller gone the plant holds time, counts timeouts and
     publishes the state again; a new controller answers the held sample, re-arms there
-    (t = 0 from the current state) and the maneuver converges."""
+    (t = 0 from the current state) and the maneuver converges within t_f of it (the
+    plant's duration is moved to t_f + 1 s after the held time)."""
     ex, probe, started, args, record_path = _start_loop(
-        ros, ros_processes, tmp_path, ['-p', 'duration:=40.0', '-p', 'torque_timeout:=0.2'])
+        ros, ros_processes, tmp_path, ['-p', 'duration:=0.0', '-p', 'torque_timeout:=0.2'])
     _spin(ros, ex, ros_processes, lambda: probe.truth and probe.truth[-1][1] >= 5e9)
     _kill(started.pop('controller'))
     killed_at = time.monotonic()
@@ -251,8 +253,11 @@ def test_sigkill_controller_lockstep_holds_time(ros, ros_processes, tmp_path):
     held = {ns for w, ns in probe.truth if w > killed_at + 0.1}
     assert len(held) == 1, 'sim time must not advance without a controller'
     t_held = held.pop()
+    end = t_held / 1e9 + 31.0
+    r, = param_client(ex, probe.context, '/plant').set(duration=end)
+    assert r.successful, r.reason
     started['controller'] = ros_processes.start('controller', *args, name='controller2')
-    _spin(ros, ex, ros_processes, lambda: probe.truth[-1][1] >= 40e9 - 1)
+    _spin(ros, ex, ros_processes, lambda: probe.truth[-1][1] >= end * 1e9 - 5e6)
     rec = _finish(ros_processes, started, record_path)
     st = probe.last_status()
     assert st['armed_at'] == pytest.approx(t_held / 1e9) and st['counters']['rearms'] == 1
@@ -261,13 +266,13 @@ def test_sigkill_controller_lockstep_holds_time(ros, ros_processes, tmp_path):
     np.testing.assert_allclose(np.diff(t), 0.01, rtol=0, atol=1e-12)   # no gap, no skip
     # up to the kill: the headless Fig. 1 run, bit for bit
     res = simulate(SCENARIOS['fig1'], sampled=True)
-    k = int(round(t_held / 1e7))
+    k = min(int(round(t_held / 1e7)), len(res.t) - 1)
     assert np.array_equal(rec['sigma'][:k + 1], res.sigma[:k + 1])
     fig = worst(rec)
     assert fig['sigma_end'] < 1e-9 and fig['omega_end'] < 1e-9, fig
     record('sigkill_controller_lockstep', 'SIGKILL of the controller at t >= 5 s (lockstep, '
            'separate processes), a new controller ~1 s later', 'plant held t = %.2f s '
            '(%d timeouts, state republished), new controller re-armed there, converged '
-           'by t = 40 s; trajectory up to the kill = headless' % (
+           'by t_f after it; trajectory up to the kill = headless' % (
                t_held / 1e9, int(rec['torque_timeouts'])), fig,
            torque_timeouts=int(rec['torque_timeouts']))

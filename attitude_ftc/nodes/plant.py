@@ -122,10 +122,10 @@ class Plant(Node):
         self._sub_torque = self.create_subscription(Vector3Stamped, 'cmd/torque',
                                                     self._on_torque, reader_qos(qos.LOOP))
         # cmd/torque is checked first (NaN/Inf, stamps): lockstep, no torque newer than
-        # the state; real time, at most one period + 0.1 s newer
-        self.guard = InputGuard(self, self._h, self._lockstep, tolerance_ns=(
-            0 if self._lockstep else None), clock_ns=lambda: (
-                self._state_ns if self.t0_ns is not None else None))
+        # the state; real time, at most one period + 0.1 s newer than the wall clock
+        self.guard = (InputGuard(self, self._h, True, tolerance_ns=0,
+                                 clock_ns=lambda: self._state_ns) if self._lockstep
+                      else InputGuard(self, self._h, False))
         publish_periodically(self, self._diagnostics)
         if self._lockstep:
             self.create_timer(min(0.05, v['torque_timeout'] / 4.0), self._watchdog,
