@@ -15,6 +15,12 @@ Plant sigma_dot = omega / 4, J omega_dot = u, exactly discretised over h with u 
     x+ = (Phi - Gamma [A D]) x,  Phi = [[I, h/4 I], [0, I]],  Gamma = [[h^2/8 J^-1], [h J^-1]].
 The loop is stable iff the spectral radius rho(mu) of that 6x6 matrix is < 1.
 
+Transport delay: with ``delay = d`` whole control periods between the state sample and
+the torque it produces (a real-time loop: estimator timer phase plus latency; lockstep
+has none), u_k = -[A D] x_(k-d) and the loop is the 6 (d + 1) companion system
+    z+ = M z,  z = (x_k, x_(k-1), ..., x_(k-d)),  x_(k+1) = Phi x_k - Gamma [A D] x_(k-d).
+A delay of one period lowers mu_critical from 12.9 to 8.4 for the paper's gains (two: 6.5).
+
 ``rho`` falls from about 1 at mu = 1 (slow convergence), reaches a minimum, and rises
 through 1 at ``mu_critical``. The guard's cap is ``(1 - margin) mu_critical`` (default
 margin 0.25: at the cap the mu^2 rate-loop gains could still grow 1.8x and the mu^4
@@ -28,8 +34,9 @@ import math
 import numpy as np
 
 
-def closed_loop_matrix(J, lam, k, t_f, h, mu):
-    """The 6x6 discrete closed-loop matrix of the linearised ZOH loop at fixed mu."""
+def closed_loop_matrix(J, lam, k, t_f, h, mu, delay=0):
+    """The discrete closed-loop matrix of the linearised ZOH loop at fixed mu: 6x6, or
+    6 (delay + 1) square with a transport delay of ``delay`` control periods."""
     J = np.asarray(J, dtype=float).reshape(3, 3)
     I3 = np.eye(3)
     phi = 2.0 * (lam / t_f + k)
@@ -39,12 +46,22 @@ def closed_loop_matrix(J, lam, k, t_f, h, mu):
     Ji = np.linalg.inv(J)
     Phi = np.block([[I3, 0.25 * h * I3], [np.zeros((3, 3)), I3]])
     Gam = np.vstack([h * h / 8.0 * Ji, h * Ji])
-    return Phi - Gam @ np.hstack([A, D])
+    GK = Gam @ np.hstack([A, D])
+    d = int(delay)
+    if d <= 0:
+        return Phi - GK
+    n = 6 * (d + 1)
+    M = np.zeros((n, n))
+    M[:6, :6] = Phi
+    M[:6, 6 * d:] -= GK
+    M[6:, :-6] = np.eye(6 * d)           # shift register of past states
+    return M
 
 
-def spectral_radius(J, lam, k, t_f, h, mu):
+def spectral_radius(J, lam, k, t_f, h, mu, delay=0):
     """rho of :func:`closed_loop_matrix`."""
-    return float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(J, lam, k, t_f, h, mu)))))
+    return float(np.max(np.abs(np.linalg.eigvals(
+        closed_loop_matrix(J, lam, k, t_f, h, mu, delay)))))
 
 
 def _bisect(fun, lo, hi, tol=1e-6):
@@ -76,7 +93,7 @@ class GuardResult:
                 % (self.mu_critical, self.mu_cap, self.rho_cap, self.margin, self.h))
 
 
-def mu_limit(J, lam, k, t_f, h, margin=0.25, mu_max=1e6):
+def mu_limit(J, lam, k, t_f, h, margin=0.25, mu_max=1e6, delay=0):
     """Sampled-data limit on mu for control period h (s); see the module docstring.
 
     Returns a :class:`GuardResult`. ``h <= 0`` means continuous time: no limit (inf).
@@ -84,21 +101,21 @@ def mu_limit(J, lam, k, t_f, h, margin=0.25, mu_max=1e6):
     and every controller re-arm or Monte Carlo run with the same gains asks again).
     """
     key = (tuple(float(x) for x in np.asarray(J, dtype=float).reshape(9)), float(lam),
-           float(k), float(t_f), float(h), float(margin), float(mu_max))
+           float(k), float(t_f), float(h), float(margin), float(mu_max), int(delay))
     return _mu_limit_cached(*key)
 
 
 @functools.lru_cache(maxsize=256)
-def _mu_limit_cached(J9, lam, k, t_f, h, margin, mu_max):
-    return _mu_limit(np.reshape(J9, (3, 3)), lam, k, t_f, h, margin, mu_max)
+def _mu_limit_cached(J9, lam, k, t_f, h, margin, mu_max, delay):
+    return _mu_limit(np.reshape(J9, (3, 3)), lam, k, t_f, h, margin, mu_max, delay)
 
 
-def _mu_limit(J, lam, k, t_f, h, margin, mu_max):
+def _mu_limit(J, lam, k, t_f, h, margin, mu_max, delay):
     if not h > 0.0:
         return GuardResult(math.inf, math.inf, 0.0, margin, h, True)
     if not 0.0 <= margin < 1.0:
         raise ValueError('guard margin must be in [0, 1)')
-    rho = lambda mu: spectral_radius(J, lam, k, t_f, h, mu)  # noqa: E731
+    rho = lambda mu: spectral_radius(J, lam, k, t_f, h, mu, delay)  # noqa: E731
     # First instability on a geometric grid (about 2 % apart), then bisection.
     grid = np.geomspace(1.0, mu_max, 700)
     prev = 1.0

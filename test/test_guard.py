@@ -104,3 +104,39 @@ def test_no_kappa_makes_the_guarded_100hz_loop_diverge(kappa):
     assert np.all(np.isfinite(nu))
     assert ns[-1] < 1e-6 and nw[-1] < 1e-6
     assert np.all(ns[r.t > 15.0] < 1e-3)
+
+
+def brute_force_delayed(delay, lam=8.0, k=1.0):
+    """mu_critical of the nonlinear loop whose torque uses the state ``delay`` periods old."""
+    body = RigidBody(J)
+
+    def stable(mu):
+        ctl = frozen_controller(mu, lam, k)
+        x = np.array([1e-6, -2e-6, 1.5e-6, 1e-6, 1e-6, -1e-6])
+        hist = [x] * (delay + 1)
+        n0 = np.linalg.norm(x)
+        for i in range(2000):
+            old = hist[-1 - delay]
+            u = ctl.update_t(i * H, tuple(old[:3]), tuple(old[3:])).u
+            s, w = body.step_t(tuple(x[:3]), tuple(x[3:]), u, H, 1)
+            x = np.r_[s, w]
+            hist.append(x)
+            if not np.all(np.isfinite(x)) or np.linalg.norm(x) > 1e3 * n0:
+                return False
+        return np.linalg.norm(x) < n0
+
+    lo, hi = 1.5, 40.0
+    assert stable(lo) and not stable(hi)
+    while hi / lo > 1.002:
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
+@pytest.mark.parametrize('delay', [1, 2])
+def test_guard_with_transport_delay_agrees_with_brute_force(delay):
+    g = guard.mu_limit(J, 8.0, 1.0, 30.0, H, delay=delay)
+    assert g.mu_critical < guard.mu_limit(J, 8.0, 1.0, 30.0, H).mu_critical
+    assert g.mu_critical == pytest.approx(brute_force_delayed(delay), rel=0.05)
+    M = guard.closed_loop_matrix(J, 8.0, 1.0, 30.0, H, g.mu_cap, delay)
+    assert M.shape == (6 * (delay + 1),) * 2
