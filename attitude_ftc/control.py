@@ -12,6 +12,10 @@ baseline u = -K ds - P dw + omega^* J omega, Basilisk's MRP_Feedback without int
 
 Behaviour after t_f: mu stays at its cap (kappa always caps it, kappa < 1), so the law
 becomes a fixed-gain nonlinear feedback that holds the target; nothing is singular.
+With ``pd_handover`` the controller instead switches to the PD law (pd_K, pd_P) for good
+once the paper's residual-set indicators say the maneuver is done (Practical
+Considerations): at maneuver time kappa t_f, or when the FFT heuristic fires. The switch
+is latched until the next :meth:`FiniteTimeController.arm`.
 """
 import math
 from dataclasses import dataclass, field, fields, replace
@@ -53,6 +57,7 @@ class ControllerConfig:
     torque_limit: float = 0.0         # [N m] limit on |u| (direction kept); 0 = none
     pd_K: float = 30.0                # [N m] PD attitude gain (mode pd)
     pd_P: float = 75.5                # [N m s] PD rate gain (mode pd)
+    pd_handover: bool = False         # switch to PD at tau >= kappa t_f or on the FFT cap
 
     def validate(self):
         """Raise ValueError naming the first bad field and what is allowed."""
@@ -81,6 +86,7 @@ class ControllerConfig:
              'torque_limit must be a finite number >= 0 [N m] (0 = no limit)')
         need(_finite(self.pd_K) and self.pd_K >= 0.0, 'pd_K must be a finite number >= 0')
         need(_finite(self.pd_P) and self.pd_P >= 0.0, 'pd_P must be a finite number >= 0')
+        need(isinstance(self.pd_handover, bool), 'pd_handover must be a boolean')
         try:
             J = np.asarray(self.inertia, dtype=float)
             need(J.size == 9, 'inertia must have 9 values (row-major 3x3) [kg m^2]')
@@ -130,6 +136,7 @@ class FiniteTimeController:
         self.n_saturated = 0
         self.n_invalid = 0
         self.fft_time = None           # maneuver time at which the FFT detector fired
+        self.handover_time = None      # maneuver time of the switch to PD (pd_handover)
         self.schedule = None
 
     # -- maneuver clock ---------------------------------------------------------------
@@ -145,6 +152,7 @@ class FiniteTimeController:
         if self.fft is not None:
             self.fft.reset()
         self.fft_time = None
+        self.handover_time = None
 
     @property
     def armed(self):
@@ -173,8 +181,15 @@ class FiniteTimeController:
         g = self.gains
         self.n_updates += 1
         out = ControlOutput()
-        out.mode = c.mode
         tau = t - self.t0
+        mode = c.mode
+        if c.pd_handover:               # residual set reached: the PD law from now on
+            if self.handover_time is None and (tau >= c.kappa * c.t_f
+                                               or self.fft_time is not None):
+                self.handover_time = tau
+            if self.handover_time is not None:
+                mode = 'pd'
+        out.mode = mode
         out.tau = tau
         out.t_go = c.t_f - tau
         mu, mu_dot, reason = self.schedule.evaluate(tau)
@@ -191,7 +206,7 @@ class FiniteTimeController:
             out.V = math.nan
             return out
         out.valid = True
-        u, ds, dw = law_t(g, c.mode, c.pd_K, c.pd_P, sigma, omega, ref, mu, mu_dot)
+        u, ds, dw = law_t(g, mode, c.pd_K, c.pd_P, sigma, omega, ref, mu, mu_dot)
         out.delta_sigma = ds
         out.delta_omega = dw
         out.V = lyapunov_t(g, ds, dw, mu)
@@ -221,7 +236,7 @@ class FiniteTimeController:
         return {
             'armed': self.armed, 't0': self.t0, 'updates': self.n_updates,
             'saturated': self.n_saturated, 'invalid': self.n_invalid,
-            'fft_time': self.fft_time,
+            'fft_time': self.fft_time, 'handover_time': self.handover_time,
             'guard_mu_critical': gr.mu_critical if gr else math.inf,
             'guard_mu_cap': gr.mu_cap if gr else math.inf,
             'kappa_mu_cap': 1.0 / (1.0 - self.config.kappa),

@@ -341,3 +341,39 @@ def test_plant_enforces_its_own_torque_limit(ros):
     record('plant_limit_10', 'plant torque_limit 10 N m, controller unlimited (Fig. 1 '
            'lockstep)', 'applied |u| <= 10 N m, %d saturated steps; |sigma(30)| = %.3g' % (
                plant.counters['saturated'], fig['sigma_end']), fig)
+
+
+def test_pd_handover_after_the_residual_set_through_the_nodes(ros):
+    """Fig. 4 (fixed kappa = 0.85, noisy) with pd_handover: the controller node switches
+    to the PD law at kappa t_f = 25.5 s (status handover_time, mode pd) and the loop is
+    the headless one with the same controller bit for bit; the torque after the switch
+    drops to the PD level."""
+    from attitude_ftc.control import FiniteTimeController
+    path = str(CONFIG / (FILE['fig4_fkm'] + '.yaml'))
+    ctx = ros.context(['--ros-args', '--params-file', path, '-p',
+                       'controller:pd_handover:=true'])
+    ex = ros.executor(ctx)
+    probe = ros.add(ex, Probe(ctx))
+    plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
+    ros.wait(ex, plant.done, timeout=300.0)
+    ros.spin_until(ex, lambda: probe.status and probe.status[-1]['t'] >= 29.99 - 1e-9)
+    st = probe.status[-1]
+    assert st['handover_time'] == pytest.approx(25.5) and st['law'] == 'pd'
+    assert st['mode'] == 'regulate'                 # the configured mode
+    scn = SCENARIOS['fig4_fkm']
+    core = FiniteTimeController(scn.controller.replace(pd_handover=True,
+                                                       control_period=scn.h, guard=True))
+    res = simulate(scn, sampled=True, controller=core)
+    traj = plant.trajectory()
+    assert np.array_equal(traj['sigma'], np.asarray(res.sigma))
+    base = simulate(scn, sampled=True)
+    u, u0 = np.linalg.norm(traj['u'], axis=1), base.norms()[2][:-1]
+    after = traj['t'][:-1] > 26.0
+    assert u[after].max() < 0.1 * u0[after].max()
+    record('after_tf_pd_handover', 'Fig. 4 FKM (noise, kappa 0.85) with controller '
+           'pd_handover:=true (lockstep, nodes in one process)', 'switched to PD at '
+           't = %.2f s; max |u| after 26 s %.3g N m (without hand-over %.3g N m); '
+           'trajectory = headless with the same controller' % (
+               st['handover_time'], u[after].max(), u0[after].max()), worst(traj),
+           u_max_after_26s=float(u[after].max()), u_max_after_26s_without=float(
+               u0[after].max()))

@@ -48,7 +48,7 @@ MU_CAPS = ('kappa', 'fft')
 # law and mu-cap method (a law switched mid-maneuver at a large mu would jump; the FFT
 # detector only exists for mu_cap = fft).
 REARM = frozenset(('t_f', 'lambda', 'k', 'kappa', 'inertia', 'guard', 'guard_margin',
-                   'fft_window', 'fft_split_hz', 'mode', 'mu_cap'))
+                   'fft_window', 'fft_split_hz', 'mode', 'mu_cap', 'pd_handover'))
 # Parameters the running controller reads at every sample: applied without re-arming.
 LIVE = frozenset(('torque_limit', 'pd_K', 'pd_P'))
 # ROS parameter -> ControllerConfig field (all others have the same name).
@@ -89,6 +89,10 @@ SPECS = [
     Spec('pd_K', _D['pd_K'], 'PD mode: attitude gain K (N m per unit MRP)',
          range=(0.0, INF)),
     Spec('pd_P', _D['pd_P'], 'PD mode: rate gain P (N m s/rad)', range=(0.0, INF)),
+    Spec('pd_handover', False,
+         'Switch to the PD law (pd_K, pd_P) for good once in the residual set: at maneuver '
+         'time kappa t_f or when the FFT heuristic fires (the paper\'s Practical '
+         'Considerations); status handover_time'),
     Spec('stale_timeout', _D['stale_timeout'],
          'An estimate older than this (s, node clock) is stale: zero torque, reported '
          'in the status; 0 disables', range=(0.0, INF)),
@@ -302,7 +306,7 @@ class Controller(Node):
              'inputs': self.guard.summary()}
         if out is not None:
             d.update({
-                'maneuver_time': float(out.tau),
+                'maneuver_time': float(out.tau), 'law': out.mode,
                 'mu': float(out.mu), 'mu_dot': float(out.mu_dot), 't_go': float(out.t_go),
                 'V': float(out.V), 'mu_capped': bool(out.mu_capped),
                 'cap_reason': out.cap_reason, 'mu_limit': float(out.mu_limit),
@@ -313,6 +317,7 @@ class Controller(Node):
             })
         core = self._ctrl.status()
         d['fft_time'] = core['fft_time']
+        d['handover_time'] = core['handover_time']
         d['guard_mu_cap'] = core['guard_mu_cap']
         d['kappa_mu_cap'] = core['kappa_mu_cap']
         d['counters'] = dict(self.counters, saturated=core['saturated'],
