@@ -54,6 +54,7 @@ class ControllerConfig:
     control_period: float = 0.01      # [s] sample period h of the loop; 0 = continuous
     guard: bool = True                # cap mu at the sampled-data stability limit
     guard_margin: float = 0.25        # [-] fractional margin below the critical mu, [0, 1)
+    guard_delay: int = 0              # [periods] transport delay the guard assumes, 0..50
     torque_limit: float = 0.0         # [N m] limit on |u| (direction kept); 0 = none
     pd_K: float = 30.0                # [N m] PD attitude gain (mode pd)
     pd_P: float = 75.5                # [N m s] PD rate gain (mode pd)
@@ -82,6 +83,9 @@ class ControllerConfig:
         need(isinstance(self.guard, bool), 'guard must be a boolean')
         need(_finite(self.guard_margin) and 0.0 <= self.guard_margin < 1.0,
              'guard_margin must be in [0, 1)')
+        need(isinstance(self.guard_delay, int) and not isinstance(self.guard_delay, bool)
+             and 0 <= self.guard_delay <= 50,
+             'guard_delay must be an integer number of control periods in [0, 50]')
         need(_finite(self.torque_limit) and self.torque_limit >= 0.0,
              'torque_limit must be a finite number >= 0 [N m] (0 = no limit)')
         need(_finite(self.pd_K) and self.pd_K >= 0.0, 'pd_K must be a finite number >= 0')
@@ -125,7 +129,8 @@ class FiniteTimeController:
         self.gains = LawGains(self.J_t, c.lam, c.k, c.t_f)
         if c.guard and c.control_period > 0.0:
             self.guard_result = guard_mod.mu_limit(np.reshape(self.J_t, (3, 3)), c.lam, c.k,
-                                                   c.t_f, c.control_period, c.guard_margin)
+                                                   c.t_f, c.control_period, c.guard_margin,
+                                                   delay=c.guard_delay)
         else:
             self.guard_result = None
         # The FFT heuristic runs only when it is the selected mu-cap method.

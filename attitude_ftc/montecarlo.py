@@ -251,6 +251,9 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False):
     h = s0.h
     n = int(round(s0.duration / h))
     cfg = s0.controller.replace(control_period=h, guard=guard)
+    if cfg.pd_handover:
+        raise ValueError('pd_handover is not supported by the batch engine; use '
+                         'simulate.simulate_sampled for single runs with the hand-over')
     ctl = FiniteTimeController(cfg)           # validated config, guard, gains, detector
     g = ctl.gains
     mode = cfg.mode

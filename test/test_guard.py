@@ -140,3 +140,31 @@ def test_guard_with_transport_delay_agrees_with_brute_force(delay):
     assert g.mu_critical == pytest.approx(brute_force_delayed(delay), rel=0.05)
     M = guard.closed_loop_matrix(J, 8.0, 1.0, 30.0, H, g.mu_cap, delay)
     assert M.shape == (6 * (delay + 1),) * 2
+
+
+def delayed_fig1(delay, guard_delay, duration=30.0):
+    """Fig. 1 (kappa = 0.995) at 100 Hz whose torque uses the state ``delay`` periods old."""
+    scn = scenarios.get('fig1')
+    body = RigidBody(J)
+    ctl = FiniteTimeController(scn.controller.replace(control_period=H,
+                                                      guard_delay=guard_delay))
+    s, w = tuple(scn.sigma0), tuple(scn.omega0)
+    hist = [(s, w)] * (delay + 1)
+    for i in range(int(round(duration / H))):
+        so, wo = hist[-1 - delay]
+        u = ctl.update_t(i * H, so, wo).u
+        s, w = body.step_t(s, w, u, H, 1)
+        if not all(map(math.isfinite, s + w)) or max(map(abs, w)) > 10.0:
+            return math.inf
+        hist.append((s, w))
+    return float(np.linalg.norm(s))
+
+
+def test_guard_delay_keeps_a_delayed_loop_stable():
+    """One period of transport delay (a real-time loop) makes the delay-free cap
+    (mu 9.66 > mu_critical 8.4 with the delay, rho = 1.17) unstable: over 60 s the
+    round-off-sized state at the cap blows up. The guard told about the delay keeps
+    Fig. 1 with kappa = 0.995 converging."""
+    for d in (1, 2):
+        assert delayed_fig1(d, guard_delay=0, duration=60.0) == math.inf
+        assert delayed_fig1(d, guard_delay=d, duration=60.0) < 1e-30

@@ -106,7 +106,7 @@ def test_config_loads_into_sim_and_separate_nodes(ros, name):
 
 def test_every_parameter_is_documented():
     from attitude_ftc.nodes import controller, estimator, plant, reference
-    doc = (Path(__file__).resolve().parents[1] / 'docs' / 'ROS.md').read_text()
+    doc = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
     for node, specs in (('plant', plant.SPECS), ('estimator', estimator._specs()),
                         ('controller', controller.SPECS), ('reference', reference.SPECS)):
         section = doc.split('#### /%s' % node)[1].split('####')[0]

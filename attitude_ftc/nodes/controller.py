@@ -17,7 +17,7 @@ clock) is not acted on. In both modes a watchdog publishes zero torque once if n
 estimate arrived for stale_timeout (node clock) and reports it in the status.
 
 Status: ``~/status`` (std_msgs/String, one JSON object per control update; keys in
-docs/ROS.md) and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz wall time).
+README.md) and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz wall time).
 """
 import json
 import math
@@ -48,12 +48,16 @@ MU_CAPS = ('kappa', 'fft')
 # law and mu-cap method (a law switched mid-maneuver at a large mu would jump; the FFT
 # detector only exists for mu_cap = fft).
 REARM = frozenset(('t_f', 'lambda', 'k', 'kappa', 'inertia', 'guard', 'guard_margin',
+                   'guard_delay',
                    'fft_window', 'fft_split_hz', 'mode', 'mu_cap', 'pd_handover'))
 # Parameters the running controller reads at every sample: applied without re-arming.
 LIVE = frozenset(('torque_limit', 'pd_K', 'pd_P'))
 # ROS parameter -> ControllerConfig field (all others have the same name).
 FIELD = {'lambda': 'lam'}
 NOT_CONFIG = frozenset(('stale_timeout', 'lockstep'))
+# Control periods of transport delay the guard assumes in real time when guard_delay = -1:
+# the estimator's timer phase against the plant's (< 1) plus publish latency (< 1).
+REALTIME_GUARD_DELAY = 2
 
 SPECS = [
     Spec('t_f', _D['t_f'], 'Prescribed convergence time t_f (s) of Eq. 10; > 0',
@@ -84,6 +88,10 @@ SPECS = [
     Spec('guard_margin', _D['guard_margin'],
          'Guard: fractional margin below the critical mu (dimensionless), in [0, 1)',
          range=(0.0, 1.0)),
+    Spec('guard_delay', -1,
+         'Guard: transport delay (whole control periods) between a state sample and its '
+         'torque that the stability limit on mu assumes; -1 = auto: 0 in lockstep, 2 in '
+         'real time (estimator timer phase + latency)', range=(-1, 50)),
     Spec('torque_limit', _D['torque_limit'],
          'Saturation of |u| (N m, on the vector norm); 0 = no limit', range=(0.0, INF)),
     Spec('pd_K', _D['pd_K'], 'PD mode: attitude gain K (N m per unit MRP)',
@@ -105,6 +113,8 @@ SPECS = [
 def make_config(v):
     """ControllerConfig of the ROS parameter values; raises ValueError if invalid."""
     kwargs = {FIELD.get(n, n): val for n, val in v.items() if n not in NOT_CONFIG}
+    if kwargs.get('guard_delay', 0) < 0:        # auto: lockstep has no transport delay
+        kwargs['guard_delay'] = 0 if v.get('lockstep', True) else REALTIME_GUARD_DELAY
     cfg = ControllerConfig(**kwargs)
     cfg.validate()
     return cfg

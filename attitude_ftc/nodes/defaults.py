@@ -154,7 +154,7 @@ def params_file_text(name):
               '#   python -m attitude_ftc.nodes.defaults config\n'
               '# Load with:  ros2 run attitude_ftc sim --ros-args --params-file <this file>\n'
               '# or pass it to each of plant, estimator, controller, reference.\n'
-              '# Lockstep sim time (plant publishes /clock); units in docs/ROS.md.\n'
+              '# Lockstep sim time (plant publishes /clock); units in README.md.\n'
               % (title, scen))
     class Dumper(yaml.SafeDumper):
         pass

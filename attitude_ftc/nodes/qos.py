@@ -1,4 +1,4 @@
-"""QoS profiles of the loop (documented in docs/ROS.md).
+"""QoS profiles of the loop (documented in README.md).
 
 Loop topics (truth/*, estimate/*, reference/*, cmd/torque) and /clock are RELIABLE,
 KEEP_LAST with a small depth and TRANSIENT_LOCAL durability: in lockstep every topic
