@@ -224,6 +224,13 @@ def main(argv=None):
           'ms, p99 %.3f ms, max %.3f ms (target p99 <= 0.5 ms: %s)'
           % (len(est), pct(jitter, 50), pct(jitter, 99), jitter.max() if len(jitter) else
              float('nan'), 'met' if pct(jitter, 99) <= 0.5 else 'MISSED'))
+    src = diag.get('/estimator', {})
+    if 'timer_jitter_p99_ms' in src:
+        p99 = float(src['timer_jitter_p99_ms'])
+        print('estimator timer period jitter at the source (its /diagnostics, last %s ticks): '
+              'p50 %.3f ms, p99 %.3f ms, max %.3f ms (target p99 <= 0.5 ms: %s)'
+              % (src.get('timer_ticks'), float(src['timer_jitter_p50_ms']), p99,
+                 float(src['timer_jitter_max_ms']), 'met' if p99 <= 0.5 else 'MISSED'))
     print('estimate-to-torque latency (%d pairs matched by stamp): p50 %.3f ms, p99 %.3f ms, '
           'max %.3f ms (target <= 1 ms: %s)'
           % (len(lat), pct(lat, 50), pct(lat, 99), lat.max() if len(lat) else float('nan'),

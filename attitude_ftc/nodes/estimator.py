@@ -23,6 +23,9 @@ stamp gets the same estimate again, older stamps are ignored). lockstep = false:
 timer at rate_hz on the node clock publishes the estimate of the newest truth sample
 (ticks without a new sample are counted as ``idle_ticks``).
 """
+import collections
+import time
+
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.node import Node
 
@@ -136,6 +139,9 @@ class Estimator(Node):
         self._last_ns = None            # stamp of the last estimate
         self._cache = None              # (att, rate) messages of the last estimate
         self._latest = None             # newest truth (real-time mode)
+        self._tick_ns = None            # real time: the timer's last tick (monotonic ns)
+        self._tick_period_ns = None
+        self._tick_jitter = collections.deque(maxlen=6000)
         self._pub_att = self.create_publisher(QuaternionStamped, 'estimate/attitude',
                                               qos.LOOP)
         self._pub_rate = self.create_publisher(Vector3Stamped, 'estimate/angular_velocity',
@@ -144,6 +150,7 @@ class Estimator(Node):
         self.guard = InputGuard(self, self._h, self._lockstep)
         self.guard.subscribe_synced('truth', STATE_TOPICS, self._on_truth, qos.LOOP)
         if not self._lockstep:
+            self._tick_period_ns = int(round(1e9 / v['rate_hz']))
             self.create_timer(1.0 / v['rate_hz'], self._on_tick)
         publish_periodically(self, self._diagnostics)
 
@@ -170,6 +177,10 @@ class Estimator(Node):
         self._process(ns, parts)
 
     def _on_tick(self):
+        now = time.monotonic_ns()              # the timer's own period, for diagnostics
+        if self._tick_ns is not None:
+            self._tick_jitter.append(abs(now - self._tick_ns - self._tick_period_ns))
+        self._tick_ns = now
         if self._latest is None or self._latest[0] == self._last_ns:
             self.counters['idle_ticks'] += 1
             return
@@ -208,8 +219,17 @@ class Estimator(Node):
         self._pub_att.publish(att)
         self._pub_rate.publish(rate)
 
+    def _timer_jitter(self):
+        """p50 / p99 / max of |period - 1/rate_hz| (ms) over the last 6000 timer ticks."""
+        if len(self._tick_jitter) < 2:
+            return {}
+        j = sorted(self._tick_jitter)
+        pick = lambda q: j[min(len(j) - 1, int(q * len(j)))] * 1e-6  # noqa: E731
+        return {'timer_ticks': len(j), 'timer_jitter_p50_ms': pick(0.50),
+                'timer_jitter_p99_ms': pick(0.99), 'timer_jitter_max_ms': j[-1] * 1e-6}
+
     def _diagnostics(self):
-        extra = {}
+        extra = self._timer_jitter()
         status = getattr(self._backend, 'status', None)
         if status is not None and self._params.values['mode'] != 'noise':
             extra = {'filter_' + k: v for k, v in status().items() if k != 'mode'}
