@@ -345,6 +345,11 @@ class Controller(Node):
         if timeout <= 0.0 or self._last_rx is None or self._stale:
             return
         now = self.get_clock().now().nanoseconds
+        if now <= 0:                    # sim time before this node's first /clock
+            return
+        if self._last_rx <= 0:          # an estimate came in before the first /clock: its
+            self._last_rx = now         # age is unknown, so count it from now
+            return
         if now - self._last_rx <= timeout * 1e9:
             return
         self._stale = True

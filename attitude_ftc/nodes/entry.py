@@ -36,8 +36,19 @@ def spin(executor, future=None, period=1.0):
     spin_until_future_complete() without a timeout busy-wait in C++ without ever
     dispatching a callback (and ignore SIGINT); bounded waits work."""
     future = future if future is not None else Future()
+    glitches = 0
     while executor.context.ok() and not future.done():
-        executor.spin_until_future_complete(future, timeout_sec=period)
+        try:
+            executor.spin_until_future_complete(future, timeout_sec=period)
+            glitches = 0
+        except RuntimeError as exc:
+            # The 7.1.6 EventsExecutor sometimes fails to hand an event to Python while
+            # SIGINT is shutting the context down ("Unable to convert call argument");
+            # the loop condition then sees the shutdown. Anything else, or the same
+            # error repeating while the context stays up, is a real error.
+            glitches += 1
+            if 'Unable to convert call argument' not in str(exc) or glitches > 100:
+                raise
 
 
 def _fail(prog, what, exc):
