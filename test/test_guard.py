@@ -44,24 +44,7 @@ def test_linearisation_matches_jacobian_of_the_real_sampled_loop(mu):
 def brute_force_mu_critical(lam, k):
     """Largest mu for which the nonlinear 100 Hz loop, started 1e-6 off the target,
     contracts over 20 s (bisection on simulation outcomes only)."""
-    body = RigidBody(J)
-
-    def stable(mu):
-        ctl = frozen_controller(mu, lam, k)
-        x = np.array([1e-6, -2e-6, 1.5e-6, 1e-6, 1e-6, -1e-6])
-        n0 = np.linalg.norm(x)
-        for i in range(2000):
-            x = sampled_map(ctl, body, x, i * H)
-            if not np.all(np.isfinite(x)) or np.linalg.norm(x) > 1e3 * n0:
-                return False
-        return np.linalg.norm(x) < n0
-
-    lo, hi = 2.0, 40.0
-    assert stable(lo) and not stable(hi)
-    while hi / lo > 1.002:
-        mid = math.sqrt(lo * hi)
-        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
-    return lo
+    return brute_force_delayed(0, lam, k)
 
 
 @pytest.mark.parametrize('lam,k', [(8.0, 1.0), (2.0, 0.5)])
@@ -107,7 +90,8 @@ def test_no_kappa_makes_the_guarded_100hz_loop_diverge(kappa):
 
 
 def brute_force_delayed(delay, lam=8.0, k=1.0):
-    """mu_critical of the nonlinear loop whose torque uses the state ``delay`` periods old."""
+    """mu_critical of the nonlinear loop whose torque uses the state ``delay`` periods old:
+    the largest mu for which it contracts over 20 s from 1e-6 off the target."""
     body = RigidBody(J)
 
     def stable(mu):
