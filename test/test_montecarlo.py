@@ -199,3 +199,10 @@ def test_validation():
         mc.simulate_batch([base, base.replace(h=0.02)])
     with pytest.raises(ValueError):
         mc.simulate_batch([])
+
+
+def test_batch_refuses_the_pd_handover_it_does_not_model():
+    scn = S.get('fig4_fkm')
+    scn = scn.replace(controller=scn.controller.replace(pd_handover=True), duration=1.0)
+    with pytest.raises(ValueError, match='pd_handover'):
+        mc.simulate_batch([scn])
