@@ -41,3 +41,21 @@ def test_mekf_parameters_are_validated(ros, param_client):
     bad = client.set(mekf_star_rate_hz=7.0)          # 100 Hz / 7 Hz is not whole
     assert not bad[0].successful and 'whole number' in bad[0].reason
     assert node._params.values['mekf_star_rate_hz'] == 10.0
+
+
+def test_mekf_diagnostics_keep_the_timer_figures(ros):
+    """Real time, mekf mode: /diagnostics carries the filter's status AND the timer's
+    period jitter (the filter's keys once replaced the timer's)."""
+    import time
+    from attitude_ftc.nodes.estimator import Estimator
+    from rclpy.parameter import Parameter
+    ctx = ros.context()
+    ex = ros.executor(ctx)
+    node = ros.add(ex, Estimator(context=ctx, parameter_overrides=[
+        Parameter('mode', value='mekf'), Parameter('lockstep', value=False)]))
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.02)
+    level, message, values = node._diagnostics()
+    assert 'timer_jitter_p99_ms' in values and values['timer_ticks'] >= 2
+    assert 'filter_initialized' in values and values['mode'] == 'mekf'

@@ -232,7 +232,7 @@ class Estimator(Node):
         extra = self._timer_jitter()
         status = getattr(self._backend, 'status', None)
         if status is not None and self._params.values['mode'] != 'noise':
-            extra = {'filter_' + k: v for k, v in status().items() if k != 'mode'}
+            extra.update({'filter_' + k: v for k, v in status().items() if k != 'mode'})
         inputs, recent = self.guard.diagnostic_values()
         extra.update(inputs)
         return (WARN if recent else OK,
