@@ -18,7 +18,7 @@ Considerations): at maneuver time kappa t_f, or when the FFT heuristic fires. Th
 is latched until the next :meth:`FiniteTimeController.arm`.
 """
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -248,10 +248,4 @@ class FiniteTimeController:
         }
 
 
-def config_fields():
-    """Names of the :class:`ControllerConfig` fields."""
-    return [f.name for f in fields(ControllerConfig)]
-
-
-__all__ = ['ControllerConfig', 'ControlOutput', 'FiniteTimeController', 'PAPER_INERTIA',
-           'config_fields', 'field']
+__all__ = ['ControllerConfig', 'ControlOutput', 'FiniteTimeController', 'PAPER_INERTIA']

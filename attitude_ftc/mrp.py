@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .vec3 import add, as_tuple, cross, dot, scale
+from .vec3 import as_tuple, cross, dot, scale
 
 # ---------------------------------------------------------------------------------
 # Tuple kernels (hot path)
@@ -206,4 +206,4 @@ def angle(sigma):
 
 
 __all__ = ['B', 'C', 'angle', 'compose', 'from_axis_angle', 'from_quat', 'inverse',
-           'kinematics', 'relative', 'shadow', 'skew', 'to_quat', 'add']
+           'kinematics', 'relative', 'shadow', 'skew', 'to_quat']

@@ -35,9 +35,6 @@ class TorqueFreeReference:
         self.sigma = self.sigma0
         self.omega = self.omega0
 
-    def omega_dot_t(self, omega):
-        return self.body.derivative_t(self.sigma, omega, (0.0, 0.0, 0.0))[1]
-
     def state_t(self, t):
         """(sigma_d, omega_d, omega_d_dot) at t (tuples)."""
         n = int(round(t / self.h)) if t > 0.0 else 0

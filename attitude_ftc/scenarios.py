@@ -18,7 +18,7 @@ shows, and gives |sigma(t_f)| = 5.9e-12 in Fig. 2 where the paper reports 3.62e-
 * fig4_fft  the same noise, mu capped by the FFT heuristic (256 samples, 10 Hz).
 """
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 from .control import PAPER_INERTIA, ControllerConfig
 from .sensors import PAPER_ATTITUDE_STD, PAPER_RATE_STD
@@ -82,5 +82,4 @@ def get(name):
         raise KeyError('unknown scenario %r; choose from %s' % (name, sorted(SCENARIOS)))
 
 
-__all__ = ['SCENARIOS', 'Scenario', 'get', 'SIGMA0', 'OMEGA0', 'SIGMA_D0', 'OMEGA_D0',
-           'field']
+__all__ = ['SCENARIOS', 'Scenario', 'get', 'SIGMA0', 'OMEGA0', 'SIGMA_D0', 'OMEGA_D0']

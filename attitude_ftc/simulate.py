@@ -43,8 +43,7 @@ class Result:
     """Time histories of one run (arrays over the sample times t)."""
 
     def __init__(self, scenario, mode, t, sigma, omega, u, mu, V, dsigma, domega,
-                 sigma_d=None, cap_time=None, cap_reason='', fft_time=None, guard=None,
-                 saturated=None):
+                 sigma_d=None, cap_time=None, cap_reason='', fft_time=None, guard=None):
         self.scenario = scenario
         self.mode = mode
         self.t = t
@@ -60,7 +59,6 @@ class Result:
         self.cap_reason = cap_reason
         self.fft_time = fft_time
         self.guard = guard
-        self.saturated = saturated
         self.diverged = None
 
     def norms(self):
@@ -132,8 +130,7 @@ def _reference(scn):
                                scn.substeps)
 
 
-def simulate_sampled(scn, seed=None, guard=True, controller=None, record=True,
-                     estimator=None):
+def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None):
     """Sampled-data loop at h = scn.h; see the module docstring.
 
     ``estimator``: None for the scenario's own noise model (or perfect measurements), or
@@ -208,7 +205,7 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, record=True,
     t = np.arange(n + 1) * h
     res = Result(scn, 'sampled %g Hz%s' % (1.0 / h, ', guard' if guard else ''), t, S, W,
                  U, MU, V, DS, DW, SD, cap_time, cap_reason, ctl.fft_time,
-                 ctl.guard_result, None)
+                 ctl.guard_result)
     res.diverged = diverged        # time at which the state became non-finite, or None
     return res
 
