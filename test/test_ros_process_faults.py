@@ -155,13 +155,18 @@ def _maneuver_time(probe, armed_after=None):
     return st['maneuver_time']
 
 
+def _kill_mid_maneuver(ros, ex, procs, probe, started, name):
+    """SIGKILL ``name`` once the maneuver has run 1 s; (wall time, last truth stamp ns)."""
+    _spin(ros, ex, procs, lambda: _maneuver_time(probe) >= 1.0)
+    _kill(started.pop(name))
+    return time.monotonic(), probe.truth[-1][1]
+
+
 def test_sigkill_controller_realtime(ros, ros_processes, tmp_path):
     ex, probe, started, args, record_path = _start_loop(ros, ros_processes, tmp_path,
                                                         REALTIME)
-    _spin(ros, ex, ros_processes, lambda: _maneuver_time(probe) >= 1.0)
-    _kill(started.pop('controller'))
-    killed_at = time.monotonic()
-    t_kill = probe.truth[-1][1]
+    killed_at, t_kill = _kill_mid_maneuver(ros, ex, ros_processes, probe, started,
+                                           'controller')
     n_torques = len(probe.torques)
     _spin_for(ex, 1.0)                  # the plant goes on alone
     gap = [ns for w, ns in probe.truth if w > killed_at]
@@ -200,10 +205,8 @@ def test_sigkill_controller_realtime(ros, ros_processes, tmp_path):
 def test_sigkill_estimator_realtime(ros, ros_processes, tmp_path):
     ex, probe, started, args, record_path = _start_loop(ros, ros_processes, tmp_path,
                                                         REALTIME)
-    _spin(ros, ex, ros_processes, lambda: _maneuver_time(probe) >= 1.0)
-    _kill(started.pop('estimator'))
-    killed_at = time.monotonic()
-    t_kill = probe.truth[-1][1]
+    killed_at, t_kill = _kill_mid_maneuver(ros, ex, ros_processes, probe, started,
+                                           'estimator')
     _spin(ros, ex, ros_processes, lambda: probe.last_status().get('stale') is True,
           timeout=10.0)
     stale_after = probe.status[-1][0] - killed_at
