@@ -210,6 +210,10 @@ def test_sigkill_estimator_realtime(ros, ros_processes, tmp_path):
     _spin(ros, ex, ros_processes, lambda: probe.last_status().get('stale') is True,
           timeout=10.0)
     stale_after = probe.status[-1][0] - killed_at
+    # the watchdog publishes its zero torque and the STALE status on two topics: their
+    # deliveries are not ordered, so wait for the torque too (bounded) before checking it
+    _spin(ros, ex, ros_processes,
+          lambda: any(w > killed_at for w, ns, u in probe.torques), timeout=5.0)
     zero = [u for w, ns, u in probe.torques if w > killed_at]
     assert zero and zero[-1] == (0.0, 0.0, 0.0)         # the watchdog's zero torque
     _spin_for(ex, 0.5)
