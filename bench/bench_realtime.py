@@ -6,21 +6,30 @@ Run from the repository root after ``. scripts/bootstrap``::
 
 The plant, estimator and controller run as separate processes with the Fig. 1 params
 file and ``lockstep:=false use_sim_time:=false`` (wall-clock timers at 100 Hz). After a
-3 s warm-up, a listener node in this process records, for ``--window`` seconds, the
-arrival time (CLOCK_MONOTONIC) and header stamp of every estimate/attitude and
-cmd/torque message, and /diagnostics. Reported:
+warm-up (until every node has reported on /diagnostics), a listener node in this process
+records, for ``--window`` seconds, the arrival time (CLOCK_MONOTONIC) and header stamp of
+every estimate (attitude and angular velocity) and cmd/torque message, and /diagnostics.
+Reported:
 
-* estimator period jitter: |inter-arrival - 10 ms| of estimates at the listener, p50 /
-  p99 / max (an upper bound on the estimator timer's own jitter: it includes the DDS
-  hop and the listener's wake-up). Target p99 <= 0.5 ms.
-* estimate-to-torque latency: arrival of cmd/torque stamped s minus arrival of the
-  estimate stamped s (the controller stamps its torque with the estimate's stamp; both
-  measured by the same listener, so the common transport delay cancels). p50 / p99.
-  Target <= 1 ms.
-* missed periods: estimates expected in the window minus received; estimates whose
-  stamp (the plant's state time) advanced by less than half a period (an old sample
-  re-sent) or more than 1.5 periods (a sample skipped); the estimator's idle_ticks and
-  the plant's torque_timeouts counters (window deltas from /diagnostics).
+* estimator period jitter |period - 10 ms| p50 / p99 / max, at the source (the
+  estimator's ``timer_jitter_*`` in /diagnostics: its timer callback's steady clock) and,
+  as an upper bound that adds the DDS hop and the listener's own wake-up, of the
+  estimate arrivals at the listener. Target p99 <= 0.5 ms.
+* estimate-to-torque latency p50 / p99 / max, matched by stamp (the controller stamps its
+  torque with the estimate's stamp): arrival at the listener of cmd/torque minus the
+  arrival of the complete estimate (the later of its two messages; the same listener
+  measures both, so the common transport delay cancels); with the first message of the
+  estimate instead as an upper bound; and at the source, the controller's
+  ``latency_*`` (estimate complete -> torque published) and ``sample_to_torque_*``
+  (estimate stamp = the estimator's sample time -> torque published), plus the plant's
+  ``torque_age_*`` (sample -> torque arrival at the actuator). Target <= 1 ms.
+* missed periods (target none): estimates expected in the window minus received, gaps
+  of more than 1.5 periods between estimate stamps, estimates never answered with a
+  torque, and the window deltas of the nodes' counters (estimator missed_ticks,
+  idle_ticks, truth_timeouts; controller stale, bad_input, out_of_order; plant
+  torque_timeouts, late_ticks). Reported beside them, not a missed period: the
+  estimator's truth_repeats (ticks that sampled the same plant state as the tick before:
+  the plant's 100 Hz timer against the estimator's) and the age of the sampled truth.
 * CPU % of each node process (utime + stime from /proc/<pid>/stat over the window).
   Anchor: rclpy issue 1389, 16 % CPU for a bare 100 Hz timer node with the default
   executor; ``--bare`` seconds of such a node (both executors) are measured here too.
@@ -142,11 +151,14 @@ def main(argv=None):
     ctx = Context()
     rclpy.init(args=['bench_realtime'], context=ctx)
     node = Node('bench_listener', context=ctx)
-    rec = {'est': [], 'u': []}
+    rec = {'est': [], 'rate': [], 'u': []}
     diag = {}
     clock = time.monotonic_ns
     node.create_subscription(QuaternionStamped, 'estimate/attitude',
                              lambda m: rec['est'].append((clock(), stamp_ns(m.header.stamp))),
+                             qos.RECORD)
+    node.create_subscription(Vector3Stamped, 'estimate/angular_velocity',
+                             lambda m: rec['rate'].append((clock(), stamp_ns(m.header.stamp))),
                              qos.RECORD)
     node.create_subscription(Vector3Stamped, 'cmd/torque',
                              lambda m: rec['u'].append((clock(), stamp_ns(m.header.stamp))),
@@ -181,14 +193,20 @@ def main(argv=None):
                     rt + [sys.executable, '-m', 'attitude_ftc.nodes.' + name] + args, env=env,
                     stdin=subprocess.DEVNULL, stdout=open(os.path.join(wd, name + '.log'),
                                                           'w'), stderr=subprocess.STDOUT)
+            # warm-up: 3 s, and until every node has reported once on /diagnostics (so
+            # the counters' window deltas start from a report, not from zero)
+            deadline = time.monotonic() + 30.0
             spin_for(3.0)
-            if not rec['est']:
-                spin_for(10.0)
+            while not (rec['est'] and all('/' + n in diag for n in NODES)):
+                if time.monotonic() > deadline or any(p.poll() is not None
+                                                      for p in procs.values()):
+                    break
+                spin_for(0.2)
             for p in procs.values():
                 if p.poll() is not None:
                     sys.exit('a node exited: %s' % {n: q.returncode for n, q in procs.items()})
-            rec['est'].clear()
-            rec['u'].clear()
+            for v in rec.values():
+                v.clear()
             diag0 = json.loads(json.dumps(diag))
             cpu0 = {n: proc_cpu(p.pid) for n, p in procs.items()}
             t0 = time.monotonic()
@@ -207,34 +225,60 @@ def main(argv=None):
     est = est[est[:, 0] <= est[0, 0] + int(a.window * 1e9)] if len(est) else est
     period = np.diff(est[:, 0]) / 1e6                       # ms
     jitter = np.abs(period - 10.0)
-    first = {}
-    for t, s in est:
-        first.setdefault(int(s), int(t))
-    lat = []
-    seen_u = set()
-    for t, s in u:
-        s = int(s)
-        if s in first and s not in seen_u:
-            seen_u.add(s)
-            lat.append((t - first[s]) / 1e6)
-    lat = np.array(lat)
+    first, last = {}, {}                    # estimate stamp -> first / complete arrival
+    for t, s_ in list(rec['est']) + list(rec['rate']):
+        s_ = int(s_)
+        first[s_] = min(first.get(s_, t), t)
+        last[s_] = max(last.get(s_, t), t)
+    lat_c, lat_f = [], []
+    answered = set()
+    in_window = set(int(x) for x in est[:, 1])
+    for t, s_ in u:
+        s_ = int(s_)
+        if s_ in in_window and s_ not in answered:
+            answered.add(s_)
+            lat_c.append((t - last[s_]) / 1e6)
+            lat_f.append((t - first[s_]) / 1e6)
+    lat_c, lat_f = np.array(lat_c), np.array(lat_f)
     dstamp = np.diff(est[:, 1])
     expected = int(round(a.window * 100))
-    print('\nestimator period jitter |dt - 10 ms| at the listener (%d estimates): p50 %.3f '
-          'ms, p99 %.3f ms, max %.3f ms (target p99 <= 0.5 ms: %s)'
-          % (len(est), pct(jitter, 50), pct(jitter, 99), jitter.max() if len(jitter) else
-             float('nan'), 'met' if pct(jitter, 99) <= 0.5 else 'MISSED'))
-    src = diag.get('/estimator', {})
-    if 'timer_jitter_p99_ms' in src:
-        p99 = float(src['timer_jitter_p99_ms'])
-        print('estimator timer period jitter at the source (its /diagnostics, last %s ticks): '
-              'p50 %.3f ms, p99 %.3f ms, max %.3f ms (target p99 <= 0.5 ms: %s)'
-              % (src.get('timer_ticks'), float(src['timer_jitter_p50_ms']), p99,
-                 float(src['timer_jitter_max_ms']), 'met' if p99 <= 0.5 else 'MISSED'))
-    print('estimate-to-torque latency (%d pairs matched by stamp): p50 %.3f ms, p99 %.3f ms, '
-          'max %.3f ms (target <= 1 ms: %s)'
-          % (len(lat), pct(lat, 50), pct(lat, 99), lat.max() if len(lat) else float('nan'),
-             'met' if pct(lat, 99) <= 1.0 else 'MISSED'))
+
+    def fig(x):
+        return 'p50 %.3f ms, p99 %.3f ms, max %.3f ms' % (
+            pct(x, 50), pct(x, 99), x.max() if len(x) else float('nan'))
+
+    def src(node_name, prefix):
+        d = diag.get('/' + node_name, {})
+        if prefix + '_p99_ms' not in d:
+            return None
+        return tuple(float(d[prefix + k]) for k in ('_p50_ms', '_p99_ms', '_max_ms'))
+
+    def src_text(v):
+        return 'p50 %.3f ms, p99 %.3f ms, max %.3f ms' % v if v else 'not reported'
+
+    def verdict(p99, target):
+        return 'met' if p99 <= target else 'MISSED'
+
+    jit_src = src('estimator', 'timer_jitter')
+    print('\nestimator period jitter |period - 10 ms|')
+    print('  at the source (estimator /diagnostics, last %s ticks): %s (target p99 <= 0.5 '
+          'ms: %s)' % (diag.get('/estimator', {}).get('timer_ticks'), src_text(jit_src),
+                       verdict(jit_src[1], 0.5) if jit_src else 'n/a'))
+    print('  at the listener (%d estimates, adds the DDS hop and the listener): %s'
+          % (len(est), fig(jitter)))
+    print('estimate-to-torque latency (%d estimates answered, matched by stamp)'
+          % len(lat_c))
+    print('  listener, complete estimate (later of its 2 messages) -> torque: %s (target '
+          'p50 and p99 <= 1 ms: %s)' % (fig(lat_c), verdict(max(pct(lat_c, 50),
+                                                                pct(lat_c, 99)), 1.0)))
+    print('  listener, first message of the estimate -> torque (upper bound): %s'
+          % fig(lat_f))
+    print('  source, controller: estimate complete -> torque published: %s'
+          % src_text(src('controller', 'latency')))
+    print('  source, controller: sample time (estimate stamp) -> torque published: %s'
+          % src_text(src('controller', 'sample_to_torque')))
+    print('  source, plant: sample time -> torque arrival at the actuator: %s'
+          % src_text(src('plant', 'torque_age')))
 
     def counter(node_name, key):
         full = '/' + node_name
@@ -242,15 +286,29 @@ def main(argv=None):
             return int(diag[full][key]) - int(diag0.get(full, {}).get(key, 0))
         except (KeyError, ValueError):
             return None
-    # real time: the plant stamps each state with its clock (about, not exactly, 10 ms
-    # apart); a stamp step under half a period is a repeated sample, over 1.5 a skip
-    print('missed periods: %d of %d expected estimates not received; estimate stamps that '
-          'repeated a sample %d, skipped one or more %d; estimator idle_ticks %s, plant '
-          'torque_timeouts %s, controller stale %s (window deltas from /diagnostics)'
-          % (max(0, expected - len(est)), expected, int(np.sum(dstamp < H_NS // 2)),
-             int(np.sum(dstamp > 3 * H_NS // 2)),
-             counter('estimator', 'idle_ticks'), counter('plant', 'torque_timeouts'),
-             counter('controller', 'stale')))
+    gaps = int(np.sum(dstamp > 3 * H_NS // 2))
+    unanswered = len(in_window - answered)
+    counts = {
+        'estimates not received': max(0, expected - len(est)),
+        'estimate stamp gaps > 1.5 periods': gaps,
+        'estimates without a torque': max(0, unanswered - 1),   # the last may be in flight
+        'estimator missed_ticks': counter('estimator', 'missed_ticks'),
+        'estimator idle_ticks': counter('estimator', 'idle_ticks'),
+        'estimator truth_timeouts': counter('estimator', 'truth_timeouts'),
+        'controller stale': counter('controller', 'stale'),
+        'controller bad_input': counter('controller', 'bad_input'),
+        'controller out_of_order': counter('controller', 'out_of_order'),
+        'plant torque_timeouts': counter('plant', 'torque_timeouts'),
+        'plant late_ticks': counter('plant', 'late_ticks'),
+    }
+    total = sum(v for v in counts.values() if v is not None)
+    print('missed periods: %d (target none: %s) of %d expected; %s' % (
+        total, 'met' if total == 0 else 'MISSED', expected,
+        ', '.join('%s %s' % (k, v) for k, v in counts.items())))
+    print('sampling (not a missed period): estimator truth_repeats %s (ticks that sampled '
+          'the same plant state again); age of the sampled truth %s'
+          % (counter('estimator', 'truth_repeats'),
+             src_text(src('estimator', 'truth_age'))))
     cpu = {n: 100.0 * (cpu1[n] - cpu0[n]) / elapsed for n in NODES}
     print('CPU per node process over %.1f s: %s' % (
         elapsed, ', '.join('%s %.1f %%' % (n, cpu[n]) for n in NODES)))

@@ -112,3 +112,15 @@ def test_every_parameter_is_documented():
         section = doc.split('#### /%s' % node)[1].split('####')[0]
         for s in specs:
             assert '`%s`' % s.name in section, (node, s.name)
+
+
+def test_rolling_stats_nearest_rank_over_the_window():
+    """The /diagnostics timing figures: nearest-rank p50 / p99 and max of the last n
+    samples (ns in, ms out)."""
+    from attitude_ftc.nodes.diagnostics import RollingStats
+    st = RollingStats(n=100)
+    assert st.values('x') == {}
+    for ns in range(1, 201):            # only 101..200 stay in the window
+        st.add(ns * 1_000_000)
+    assert len(st) == 100 and st.count == 200
+    assert st.values('x') == {'x_p50_ms': 150.0, 'x_p99_ms': 199.0, 'x_max_ms': 200.0}

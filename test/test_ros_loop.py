@@ -141,6 +141,87 @@ def test_realtime_mode(ros):
     assert ctl.counters['out_of_order'] == 0
 
 
+def _realtime_loop(ros, plant_period=None):
+    """Plant, estimator, controller in real time on one executor, and a listener that
+    records the stamps of estimate/attitude and cmd/torque."""
+    path = str(CONFIG / 'fig1_regulation.yaml')
+    ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'lockstep:=false',
+                       '-p', 'use_sim_time:=false'])
+    ex = ros.executor(ctx)
+    over = [Parameter('control_period', value=plant_period)] if plant_period else []
+    plant = ros.add(ex, Plant(context=ctx, parameter_overrides=over))
+    est = ros.add(ex, Estimator(context=ctx))
+    ctl = ros.add(ex, Controller(context=ctx))
+    seen = {'est': [], 'u': []}
+    probe = ros.add(ex, Node('probe', context=ctx))
+    probe.create_subscription(QuaternionStamped, 'estimate/attitude',
+                              lambda m: seen['est'].append(stamp_ns(m.header.stamp)),
+                              qos.RECORD)
+    probe.create_subscription(Vector3Stamped, 'cmd/torque',
+                              lambda m: seen['u'].append(stamp_ns(m.header.stamp)),
+                              qos.RECORD)
+    return ex, plant, est, ctl, seen
+
+
+def test_realtime_estimator_is_the_sample_clock(ros):
+    """Real time with a plant stepping at 50 Hz and the estimator at 100 Hz: every
+    estimator tick still publishes one estimate, stamped with its own sample time (not a
+    truth stamp), about half the ticks see the same plant state again (counted), and
+    the controller answers every estimate; the timing figures are in /diagnostics."""
+    ex, plant, est, ctl, seen = _realtime_loop(ros, plant_period=0.02)
+    ros.spin_until(ex, lambda: est.counters['estimates'] >= 100 and len(seen['u']) >= 80)
+    stamps = np.array(seen['est'])
+    assert np.all(np.diff(stamps) > 0)                  # one new stamp per estimate
+    truth = set(plant.trajectory()['t_ns'].tolist())
+    assert not truth & set(stamps.tolist())             # sample times, not truth stamps
+    n = est.counters['estimates']
+    assert 0.3 * n <= est.counters['truth_repeats'] <= 0.7 * n, est.counters
+    assert est.counters['idle_ticks'] <= 2 and est.counters['truth_timeouts'] == 0
+    assert set(seen['u']) <= set(stamps.tolist())         # torques carry those stamps
+    assert ctl.counters['updates'] >= len(seen['u']) - 1
+    _, _, e_diag = est._diagnostics()
+    for key in ('timer_jitter_p99_ms', 'truth_age_p50_ms', 'truth_age_max_ms'):
+        assert key in e_diag, key
+    # the sampled truth is never newer than the sample and at most a plant period old
+    # plus the scheduling delay of this shared executor
+    assert 0.0 <= e_diag['truth_age_p50_ms'] <= 20.0 + 10.0, e_diag
+    _, _, c_diag = ctl._diagnostics()
+    assert 0.0 <= c_diag['latency_p50_ms'] <= c_diag['latency_max_ms']
+    assert 'sample_to_torque_p99_ms' in c_diag
+    _, _, p_diag = plant._diagnostics()
+    assert p_diag['torque_age_p50_ms'] >= 0.0
+
+
+def test_realtime_dead_plant_makes_the_controller_stale(ros):
+    """Real time: when the plant stops (removed from the executor), the estimator stops
+    publishing after truth_timeout instead of re-sampling the last state forever, so
+    the controller's stale watchdog publishes zero torque."""
+    ex, plant, est, ctl, seen = _realtime_loop(ros)
+    ros.spin_until(ex, lambda: ctl.counters['updates'] >= 30)
+    ex.remove_node(plant)
+    ros.spin_until(ex, lambda: ctl.status()['stale'], timeout=10.0)
+    n = est.counters['estimates']
+    ros.spin_until(ex, lambda: est.counters['truth_timeouts'] >= 5)
+    assert est.counters['estimates'] == n
+    assert ctl.counters['watchdog_zero'] == 1
+
+
+def test_realtime_plant_running_forever_keeps_no_history(ros, tmp_path):
+    """duration 0 and no record_path in real time: no trajectory kept (bounded memory);
+    setting record_path at run time starts the history at the current state."""
+    ctx = ros.context(['--ros-args', '-p', 'lockstep:=false', '-p', 'duration:=0.0'])
+    ex = ros.executor(ctx)
+    plant = ros.add(ex, Plant(context=ctx))
+    ros.spin_until(ex, lambda: plant.k >= 10)
+    assert len(plant.trajectory()['t']) == 0
+    plant.set_parameters([Parameter('record_path', value=str(tmp_path / 'rec.npz'))])
+    k0 = plant.k
+    ros.spin_until(ex, lambda: plant.k >= k0 + 5)
+    traj = plant.trajectory()
+    assert len(traj['t']) == plant.k - k0 + 1 and len(traj['u']) == plant.k - k0
+    assert np.all(np.diff(traj['t_ns']) > 0)
+
+
 def test_namespace_moves_the_whole_loop(ros, tmp_path):
     """Relative topic names: `-r __ns:=/sat1` moves every loop topic (the params file
     then names the nodes /sat1/plant, ... as `ros2 param dump` would)."""

@@ -17,10 +17,15 @@ clock) is not acted on. In both modes a watchdog publishes zero torque once if n
 estimate arrived for stale_timeout (node clock) and reports it in the status.
 
 Status: ``~/status`` (std_msgs/String, one JSON object per control update; keys in
-README.md) and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz wall time).
+README.md) and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz wall time), which
+also carries the controller's own timing over the last 6000 updates: ``latency_*``
+(the estimate complete -> its torque published, steady clock) and, in real time,
+``sample_to_torque_*`` (the estimate's stamp, i.e. the estimator's sample time -> the
+torque published, node clock), p50 / p99 / max in ms.
 """
 import json
 import math
+import time
 
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
@@ -32,7 +37,7 @@ from . import qos
 from .conversions import (grid_seconds, msg_to_vec, ns_to_sec, ns_to_stamp, period_ns,
                           quat_msg_to_sigma, vec_to_msg)
 from .defaults import DEFAULTS
-from .diagnostics import OK, WARN, publish_periodically
+from .diagnostics import OK, WARN, RollingStats, publish_periodically
 from .entry import run
 from .input_guard import InputGuard
 from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
@@ -163,6 +168,11 @@ class Controller(Node):
         self._ref_latest = None
         self._sat_n = 0                 # saturated / all updates of the current maneuver
         self._upd_n = 0
+        # timing of the last 6000 updates: complete estimate -> torque published (steady
+        # clock), and (real time) estimate stamp -> torque published (node clock)
+        self._rx_mono = None
+        self._latency = RollingStats()
+        self._sample_age = RollingStats()
 
         self._pub_u = self.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
         self._pub_status = self.create_publisher(String, '~/status', qos.MONITOR)
@@ -218,6 +228,7 @@ class Controller(Node):
             del d[min(d)]
 
     def _on_estimate(self, ns, parts):
+        self._rx_mono = time.monotonic_ns()
         self._last_rx = self.get_clock().now().nanoseconds
         if self._stale:                 # data is back: a new maneuver from the current state
             self._stale = False
@@ -300,6 +311,10 @@ class Controller(Node):
         self._upd_n += 1
         self._sat_n += bool(out.saturated)
         self._pub_u.publish(msg)
+        if self._rx_mono is not None:
+            self._latency.add(time.monotonic_ns() - self._rx_mono)
+            if not self._lockstep:
+                self._sample_age.add(self.get_clock().now().nanoseconds - ns)
         self._publish_status(ns_to_sec(ns), out)
 
     def status(self, t=None, out=None):
@@ -377,6 +392,8 @@ class Controller(Node):
         values.update(st['counters'])
         inputs, recent = self.guard.diagnostic_values()
         values.update(inputs)
+        values.update(self._latency.values('latency'))
+        values.update(self._sample_age.values('sample_to_torque'))
         if self._stale:
             return WARN, 'STALE: no estimate for stale_timeout, zero torque', values
         if recent:

@@ -1,4 +1,7 @@
 """/diagnostics (diagnostic_msgs/DiagnosticArray) publication shared by the nodes."""
+import collections
+import math
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 
@@ -40,3 +43,35 @@ def publish_periodically(node, report, period=1.0):
         pub.publish(msg)
 
     return node.create_timer(period, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+class RollingStats:
+    """p50 / p99 / max of the last ``n`` samples of a duration (integer ns in, ms out)
+    for /diagnostics: timer jitter, latencies, sample ages. O(1) per sample; the
+    percentiles are computed only when reported."""
+
+    __slots__ = ('_x', 'count')
+
+    def __init__(self, n=6000):
+        self._x = collections.deque(maxlen=n)
+        self.count = 0                  # all samples ever added
+
+    def add(self, ns):
+        self._x.append(ns)
+        self.count += 1
+
+    def __len__(self):
+        return len(self._x)
+
+    def values(self, prefix):
+        """{prefix_p50_ms, prefix_p99_ms, prefix_max_ms} (nearest-rank percentiles of
+        the samples held), or {} while there are none."""
+        if not self._x:
+            return {}
+        x = sorted(self._x)
+        n = len(x)
+
+        def rank(q):                    # nearest rank: the smallest x with >= q n at or below
+            return x[min(n - 1, max(0, math.ceil(q * n) - 1))] * 1e-6
+        return {prefix + '_p50_ms': rank(0.50), prefix + '_p99_ms': rank(0.99),
+                prefix + '_max_ms': x[-1] * 1e-6}

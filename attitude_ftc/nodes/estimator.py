@@ -18,12 +18,22 @@ the grid of period 1/rate_hz: i * h as in the headless simulator), plus the extr
 backend). The online estimators of :mod:`attitude_ftc.estimators` (e.g. the MEKF) have
 exactly that interface.
 
-lockstep = true: exactly one estimate per truth sample, immediately (a repeated truth
-stamp gets the same estimate again, older stamps are ignored). lockstep = false: a
-timer at rate_hz on the node clock publishes the estimate of the newest truth sample
-(ticks without a new sample are counted as ``idle_ticks``).
+lockstep = true: exactly one estimate per truth sample, immediately, stamped with the
+truth stamp (a repeated truth stamp gets the same estimate again, older stamps are
+ignored).
+
+lockstep = false (real time): the node is the sensor's sample clock. A timer at rate_hz
+samples the plant's output, i.e. the newest truth sample (held between plant steps),
+and publishes its estimate stamped with the sample time (the node clock at the tick),
+so every period yields exactly one new estimate whatever the phase between the plant's
+timer and this one. How old the sampled truth was (sample time - truth stamp) is in
+/diagnostics (``truth_age_*``), with ``truth_repeats``: ticks that found the same plant
+state as the tick before (a plant stepping slower than rate_hz, or late). A tick
+publishes nothing while there is no truth yet (``idle_ticks``) or when the newest truth
+arrived more than ``truth_timeout`` ago (``truth_timeouts``: the plant is gone, so the
+controller's stale watchdog takes over). ``missed_ticks`` counts timer periods that
+passed without a tick (the process was late by more than half a period).
 """
-import collections
 import time
 
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
@@ -31,10 +41,10 @@ from rclpy.node import Node
 
 from ..estimators import PaperNoiseEstimator
 from . import qos
-from .conversions import (grid_seconds, msg_to_vec, period_ns, quat_msg_to_sigma,
-                          sigma_to_quat_msg, vec_to_msg)
+from .conversions import (grid_seconds, msg_to_vec, ns_to_stamp, period_ns,
+                          quat_msg_to_sigma, sigma_to_quat_msg, vec_to_msg)
 from .defaults import DEFAULTS
-from .diagnostics import OK, WARN, publish_periodically
+from .diagnostics import OK, WARN, RollingStats, publish_periodically
 from .entry import run
 from .input_guard import InputGuard
 from .params import INF, ParamGlue, Spec, lockstep_spec
@@ -116,7 +126,12 @@ def _specs():
         Spec('seed', _D['seed'], 'Seed of the noise generator (reproducible runs)',
              range=(0, 2 ** 63 - 1)),
         lockstep_spec(_D['lockstep'], 'true: one estimate per truth sample (sim time, plant '
-                      'owns time); false: timer at rate_hz'),
+                      'owns time); false: timer at rate_hz samples the newest truth, '
+                      'estimates stamped with the sample time'),
+        Spec('truth_timeout', 0.1,
+             'Real time: a tick publishes no estimate when the newest truth arrived longer '
+             'ago than this (s, steady clock; the plant is gone), counted as truth_timeouts',
+             range=(1e-3, INF)),
     ] + [spec for _, extra in BACKENDS.values() for spec in extra]
 
 
@@ -135,13 +150,18 @@ class Estimator(Node):
         self._h_ns = period_ns(self._h)
         self._t0_ns = None
         self.counters = {'estimates': 0, 'repeated': 0, 'out_of_order': 0, 'bad_truth': 0,
-                         'idle_ticks': 0}
+                         'idle_ticks': 0, 'truth_repeats': 0, 'truth_timeouts': 0,
+                         'missed_ticks': 0}
         self._last_ns = None            # stamp of the last estimate
         self._cache = None              # (att, rate) messages of the last estimate
-        self._latest = None             # newest truth (real-time mode)
-        self._tick_ns = None            # real time: the timer's last tick (monotonic ns)
+        # real time: newest truth (stamp ns, parts, monotonic arrival ns), the truth stamp
+        # sampled by the last tick, the timer's last tick (monotonic ns), and statistics
+        self._latest = None
+        self._sampled_ns = None
+        self._tick_ns = None
         self._tick_period_ns = None
-        self._tick_jitter = collections.deque(maxlen=6000)
+        self._tick_jitter = RollingStats()
+        self._truth_age = RollingStats()
         self._pub_att = self.create_publisher(QuaternionStamped, 'estimate/attitude',
                                               qos.LOOP)
         self._pub_rate = self.create_publisher(Vector3Stamped, 'estimate/angular_velocity',
@@ -149,6 +169,7 @@ class Estimator(Node):
         # every truth message is checked first (NaN/Inf, quaternion norm, stamps)
         self.guard = InputGuard(self, self._h, self._lockstep)
         self.guard.subscribe_synced('truth', STATE_TOPICS, self._on_truth, qos.LOOP)
+        self._truth_timeout_ns = int(v['truth_timeout'] * 1e9)
         if not self._lockstep:
             self._tick_period_ns = int(round(1e9 / v['rate_hz']))
             self.create_timer(1.0 / v['rate_hz'], self._on_tick)
@@ -164,6 +185,7 @@ class Estimator(Node):
         return entry[0](v)
 
     def _apply(self, v, changed):
+        self._truth_timeout_ns = int(v['truth_timeout'] * 1e9)
         if changed & ({'mode', 'attitude_noise_std', 'rate_noise_std', 'seed'}
                       | {spec.name for spec in _MEKF_SPECS}):
             self._backend = self._build(v)
@@ -172,21 +194,37 @@ class Estimator(Node):
     # -- loop ---------------------------------------------------------------------------
     def _on_truth(self, ns, parts):
         if not self._lockstep:
-            self._latest = (ns, parts)
+            self._latest = (ns, parts, time.monotonic_ns())
             return
         self._process(ns, parts)
 
     def _on_tick(self):
+        """Real time: sample the newest truth now; the estimate is stamped with the
+        sample time (node clock)."""
         now = time.monotonic_ns()              # the timer's own period, for diagnostics
         if self._tick_ns is not None:
-            self._tick_jitter.append(abs(now - self._tick_ns - self._tick_period_ns))
+            dt = now - self._tick_ns
+            self._tick_jitter.add(abs(dt - self._tick_period_ns))
+            # a timer late by more than half a period has skipped ticks: count them
+            p = self._tick_period_ns
+            self.counters['missed_ticks'] += max(0, (dt + p // 2) // p - 1)
         self._tick_ns = now
-        if self._latest is None or self._latest[0] == self._last_ns:
+        if self._latest is None:
             self.counters['idle_ticks'] += 1
             return
-        self._process(*self._latest)
+        truth_ns, parts, arrived = self._latest
+        if now - arrived > self._truth_timeout_ns:
+            self.counters['truth_timeouts'] += 1
+            return
+        stamp = self.get_clock().now().nanoseconds
+        if truth_ns == self._sampled_ns:
+            self.counters['truth_repeats'] += 1
+        self._sampled_ns = truth_ns
+        self._truth_age.add(stamp - truth_ns)
+        self._process(stamp, parts)
 
     def _process(self, ns, parts):
+        """Estimate the truth ``parts`` and publish it stamped ``ns``."""
         if self._last_ns is not None:
             if ns == self._last_ns:         # the plant published the state again
                 self.counters['repeated'] += 1
@@ -197,10 +235,13 @@ class Estimator(Node):
                 self.counters['out_of_order'] += 1
                 return
         att_in, rate_in = parts
+        stamp = ns_to_stamp(ns)
         att = QuaternionStamped()
-        att.header = att_in.header
+        att.header.stamp = stamp
+        att.header.frame_id = att_in.header.frame_id
         rate = Vector3Stamped()
-        rate.header = rate_in.header
+        rate.header.stamp = stamp
+        rate.header.frame_id = rate_in.header.frame_id
         try:
             sigma = quat_msg_to_sigma(att_in.quaternion)
             omega = msg_to_vec(rate_in.vector)
@@ -219,17 +260,19 @@ class Estimator(Node):
         self._pub_att.publish(att)
         self._pub_rate.publish(rate)
 
-    def _timer_jitter(self):
-        """p50 / p99 / max of |period - 1/rate_hz| (ms) over the last 6000 timer ticks."""
-        if len(self._tick_jitter) < 2:
+    def _timer_figures(self):
+        """Real time: |period - 1/rate_hz| of the timer (timer_jitter_*) and the age of
+        the truth each tick sampled (truth_age_*), p50 / p99 / max in ms over the last
+        6000 ticks."""
+        if not self._tick_jitter:
             return {}
-        j = sorted(self._tick_jitter)
-        pick = lambda q: j[min(len(j) - 1, int(q * len(j)))] * 1e-6  # noqa: E731
-        return {'timer_ticks': len(j), 'timer_jitter_p50_ms': pick(0.50),
-                'timer_jitter_p99_ms': pick(0.99), 'timer_jitter_max_ms': j[-1] * 1e-6}
+        out = {'timer_ticks': len(self._tick_jitter)}
+        out.update(self._tick_jitter.values('timer_jitter'))
+        out.update(self._truth_age.values('truth_age'))
+        return out
 
     def _diagnostics(self):
-        extra = self._timer_jitter()
+        extra = self._timer_figures()
         status = getattr(self._backend, 'status', None)
         if status is not None and self._params.values['mode'] != 'noise':
             extra.update({'filter_' + k: v for k, v in status().items() if k != 'mode'})

@@ -17,7 +17,10 @@ subscribes or no controller publishes yet it counts and logs that it is waiting
 lockstep = false (real time): a timer every control period on the node clock advances
 the state to the clock's now (the elapsed time, at most 5 periods; late ticks counted)
 with the latest torque received held (zero torque, counted, if that torque is older than
-``torque_timeout``), and stamps it with that time.
+``torque_timeout``), and stamps it with that time. /diagnostics reports ``torque_age_*``
+(p50 / p99 / max in ms over the last 6000 torques: arrival time - stamp, i.e. from the
+estimator's sample to the actuator). Running forever (duration 0) without a
+``record_path``, it keeps no trajectory history (memory stays bounded).
 """
 import math
 import os
@@ -35,7 +38,7 @@ from . import qos
 from .conversions import (msg_to_vec, ns_to_stamp, period_ns, sigma_to_quat_msg, stamp_ns,
                           vec_to_msg, wire)
 from .defaults import DEFAULTS
-from .diagnostics import OK, WARN, publish_periodically
+from .diagnostics import OK, WARN, RollingStats, publish_periodically
 from .entry import run
 from .input_guard import InputGuard, reader_qos
 from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
@@ -110,6 +113,11 @@ class Plant(Node):
                          'late_ticks': 0, 'saturated': 0}
         self._history = []              # (ns, sigma, omega) per state; u per step
         self._u_history = []
+        # A real-time plant that runs forever (duration 0) without a record_path keeps no
+        # history: it would grow without bound (trajectory() is then empty).
+        self._keep_history = self._wants_history(v)
+        self._k0 = 0                    # step at which the history starts
+        self._torque_age = RollingStats()   # real time: torque stamp -> its arrival
         self._u = (0.0, 0.0, 0.0)
         self._u_rx = None               # monotonic time of the last torque (real time)
         self._last_pub = None           # monotonic time of the last state publication
@@ -135,7 +143,16 @@ class Plant(Node):
             self.create_timer(self._h, self._on_tick)
 
     # -- parameters ---------------------------------------------------------------------
+    def _wants_history(self, v):
+        return bool(self._lockstep or v['duration'] > 0.0 or v['record_path'])
+
     def _apply(self, v, changed):
+        keep = self._wants_history(v)
+        if keep != self._keep_history:  # real time: recording switched on or off
+            self._keep_history = keep
+            self._history, self._u_history, self._k0 = [], [], self.k
+            if keep and self.t0_ns is not None:
+                self._history.append((self._state_ns, self.sigma, self.omega))
         if 'inertia' in changed:
             self._body = RigidBody(v['inertia'])
         self._d = v['disturbance']
@@ -165,6 +182,8 @@ class Plant(Node):
         if not self._lockstep:
             if verdict == 'duplicate':  # the same command again: not a fresh one
                 return
+            self._torque_age.add(self.get_clock().now().nanoseconds -
+                                 stamp_ns(msg.header.stamp))
             self._u = u
             self._u_rx = time.monotonic()
             return
@@ -209,7 +228,8 @@ class Plant(Node):
                 f = lim / n
                 u = (u[0] * f, u[1] * f, u[2] * f)
                 self.counters['saturated'] += 1
-        self._u_history.append(u)
+        if self._keep_history:
+            self._u_history.append(u)
         d = self._d
         self.sigma, self.omega = self._body.step_t(
             self.sigma, self.omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]),
@@ -236,7 +256,7 @@ class Plant(Node):
         rate.header.stamp = stamp
         rate.header.frame_id = 'body'
         vec_to_msg(self.omega, rate.vector)
-        if len(self._history) == self.k:
+        if self._keep_history and len(self._history) == self.k - self._k0:
             self._history.append((ns, self.sigma, self.omega))
         self._pub_att.publish(att)
         self._pub_rate.publish(rate)
@@ -282,7 +302,8 @@ class Plant(Node):
     # -- output -------------------------------------------------------------------------
     def trajectory(self):
         """dict of numpy arrays: t (N+1,), sigma (N+1, 3), omega (N+1, 3) of the states
-        published, u (N, 3) of the torques held over each period."""
+        published, u (N, 3) of the torques held over each period (empty for a real-time
+        plant without duration and record_path, which keeps no history)."""
         t = np.array([h[0] for h in self._history], dtype=np.int64)
         return {
             't_ns': t,
@@ -308,6 +329,7 @@ class Plant(Node):
         values['saturation_time'] = self.counters['saturated'] * self._h
         inputs, recent = self.guard.diagnostic_values()
         values.update(inputs)
+        values.update(self._torque_age.values('torque_age'))
         level = WARN if self.counters['torque_timeouts'] or recent else OK
         return level, 'done' if self.done.done() else 'stepping', values
 
