@@ -23,11 +23,13 @@ Reported:
   ``latency_*`` (estimate complete -> torque published) and ``sample_to_torque_*``
   (estimate stamp = the estimator's sample time -> torque published), plus the plant's
   ``torque_age_*`` (sample -> torque arrival at the actuator). Target <= 1 ms.
-* missed periods (target none): estimates expected in the window minus received, gaps
-  of more than 1.5 periods between estimate stamps, estimates never answered with a
-  torque, and the window deltas of the nodes' counters (estimator missed_ticks,
-  idle_ticks, truth_timeouts; controller stale, bad_input, out_of_order; plant
-  torque_timeouts, late_ticks). Reported beside them, not a missed period: the
+* missed periods (target none): control periods the estimate stamps skipped (a gap of
+  g periods skips round(g) - 1), other estimates expected in the window but not
+  received, estimates never answered with a torque, and the window deltas of the
+  nodes' loop counters (estimator idle_ticks, truth_timeouts; controller stale,
+  bad_input, out_of_order; plant torque_timeouts). The same stalls seen at the source
+  are printed beside them (estimator missed_ticks, plant late_ticks). Not a missed
+  period, reported too: the
   estimator's truth_repeats (ticks that sampled the same plant state as the tick before:
   the plant's 100 Hz timer against the estimator's) and the age of the sampled truth.
 * CPU % of each node process (utime + stime from /proc/<pid>/stat over the window).
@@ -124,6 +126,9 @@ def main(argv=None):
     ap.add_argument('--fifo', type=int, default=0, metavar='PRIO',
                     help='run the node processes and the listener under SCHED_FIFO with '
                          'this priority (chrt; needs root or CAP_SYS_NICE); 0 = normal')
+    ap.add_argument('--nice', type=int, default=0, metavar='N',
+                    help='run the node processes and the listener at this nice value '
+                         '(negative values need root or CAP_SYS_NICE); 0 = unchanged')
     ap.add_argument('--logs', default=None, help='keep the node logs in this directory')
     ap.add_argument('--bare', type=float, default=20.0,
                     help='seconds of the bare 100 Hz timer anchor per executor (0: skip)')
@@ -143,9 +148,12 @@ def main(argv=None):
             'ROS_DOMAIN_ID %s' % os.environ['ROS_DOMAIN_ID']])
     if a.fifo:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(a.fifo))
+    if a.nice:
+        os.nice(a.nice)
     print('real time, 100 Hz, one process per node, node executor %s; window %g s; %s'
           % (a.executor, a.window, 'SCHED_FIFO priority %d' % a.fifo if a.fifo
-             else 'normal scheduling (SCHED_OTHER)'))
+             else 'normal scheduling (SCHED_OTHER%s)' % (', nice %d' % a.nice if a.nice
+                                                        else '')))
     env = dict(os.environ, ATTITUDE_FTC_EXECUTOR=a.executor, PYTHONUNBUFFERED='1')
 
     ctx = Context()
@@ -189,6 +197,8 @@ def main(argv=None):
                 if name == 'plant':
                     args += ['-p', 'duration:=0.0']
                 rt = ['chrt', '-f', str(a.fifo)] if a.fifo else []
+                if a.nice:
+                    rt = ['nice', '-n', str(a.nice)] + rt
                 procs[name] = subprocess.Popen(
                     rt + [sys.executable, '-m', 'attitude_ftc.nodes.' + name] + args, env=env,
                     stdin=subprocess.DEVNULL, stdout=open(os.path.join(wd, name + '.log'),
@@ -286,28 +296,31 @@ def main(argv=None):
             return int(diag[full][key]) - int(diag0.get(full, {}).get(key, 0))
         except (KeyError, ValueError):
             return None
-    gaps = int(np.sum(dstamp > 3 * H_NS // 2))
+    # periods the estimate stamps skipped (a gap of g periods skips round(g) - 1)
+    skipped = int(np.sum(np.maximum(0, np.rint(dstamp / H_NS) - 1)))
     unanswered = len(in_window - answered)
-    counts = {
-        'estimates not received': max(0, expected - len(est)),
-        'estimate stamp gaps > 1.5 periods': gaps,
+    loop = {
+        'estimate periods skipped (stamp gaps)': skipped,
+        'estimates not received': max(0, expected - len(est) - skipped),
         'estimates without a torque': max(0, unanswered - 1),   # the last may be in flight
-        'estimator missed_ticks': counter('estimator', 'missed_ticks'),
         'estimator idle_ticks': counter('estimator', 'idle_ticks'),
         'estimator truth_timeouts': counter('estimator', 'truth_timeouts'),
         'controller stale': counter('controller', 'stale'),
         'controller bad_input': counter('controller', 'bad_input'),
         'controller out_of_order': counter('controller', 'out_of_order'),
         'plant torque_timeouts': counter('plant', 'torque_timeouts'),
-        'plant late_ticks': counter('plant', 'late_ticks'),
     }
-    total = sum(v for v in counts.values() if v is not None)
+    total = sum(v for v in loop.values() if v is not None)
     print('missed periods: %d (target none: %s) of %d expected; %s' % (
         total, 'met' if total == 0 else 'MISSED', expected,
-        ', '.join('%s %s' % (k, v) for k, v in counts.items())))
+        ', '.join('%s %s' % (k, v) for k, v in loop.items())))
+    print('  the same stalls seen at the source: estimator missed_ticks %s (timer periods '
+          'skipped), plant late_ticks %s (plant ticks > 1.5 periods apart)'
+          % (counter('estimator', 'missed_ticks'), counter('plant', 'late_ticks')))
     print('sampling (not a missed period): estimator truth_repeats %s (ticks that sampled '
-          'the same plant state again); age of the sampled truth %s'
-          % (counter('estimator', 'truth_repeats'),
+          'the same plant state again), sample clock realigned %s times in the window; '
+          'age of the sampled truth %s'
+          % (counter('estimator', 'truth_repeats'), counter('estimator', 'realigned'),
              src_text(src('estimator', 'truth_age'))))
     cpu = {n: 100.0 * (cpu1[n] - cpu0[n]) / elapsed for n in NODES}
     print('CPU per node process over %.1f s: %s' % (

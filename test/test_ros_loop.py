@@ -177,6 +177,8 @@ def test_realtime_estimator_is_the_sample_clock(ros):
     n = est.counters['estimates']
     assert 0.3 * n <= est.counters['truth_repeats'] <= 0.7 * n, est.counters
     assert est.counters['idle_ticks'] <= 2 and est.counters['truth_timeouts'] == 0
+    # aligned once to the first truth; a plant at half the rate does not make it hunt
+    assert est.counters['realigned'] == 1
     assert set(seen['u']) <= set(stamps.tolist())         # torques carry those stamps
     assert ctl.counters['updates'] >= len(seen['u']) - 1
     _, _, e_diag = est._diagnostics()
@@ -190,6 +192,19 @@ def test_realtime_estimator_is_the_sample_clock(ros):
     assert 'sample_to_torque_p99_ms' in c_diag
     _, _, p_diag = plant._diagnostics()
     assert p_diag['torque_age_p50_ms'] >= 0.0
+
+
+def test_realtime_sample_clock_locks_half_a_period_after_the_truth(ros):
+    """Plant and estimator both at 100 Hz: the estimator's ticks are phase-locked half a
+    period after the truth arrivals, so each tick samples a new plant state (no repeats,
+    no race with the delivery) that is about h/2 old, whatever the two timers' start
+    times."""
+    ex, plant, est, ctl, seen = _realtime_loop(ros)
+    ros.spin_until(ex, lambda: est.counters['estimates'] >= 150)
+    assert est.counters['realigned'] == 1
+    assert est.counters['truth_repeats'] <= 2, est.counters
+    _, _, d = est._diagnostics()
+    assert 3.0 <= d['truth_age_p50_ms'] <= 8.0, d
 
 
 def test_realtime_dead_plant_makes_the_controller_stale(ros):

@@ -1,6 +1,5 @@
 """/diagnostics (diagnostic_msgs/DiagnosticArray) publication shared by the nodes."""
 import collections
-import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -71,7 +70,7 @@ class RollingStats:
         x = sorted(self._x)
         n = len(x)
 
-        def rank(q):                    # nearest rank: the smallest x with >= q n at or below
-            return x[min(n - 1, max(0, math.ceil(q * n) - 1))] * 1e-6
-        return {prefix + '_p50_ms': rank(0.50), prefix + '_p99_ms': rank(0.99),
+        def rank(percent):              # nearest rank: ceil(percent / 100 * n), 1-based
+            return x[max(0, -(-percent * n // 100) - 1)] * 1e-6
+        return {prefix + '_p50_ms': rank(50), prefix + '_p99_ms': rank(99),
                 prefix + '_max_ms': x[-1] * 1e-6}

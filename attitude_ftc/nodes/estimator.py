@@ -26,7 +26,11 @@ lockstep = false (real time): the node is the sensor's sample clock. A timer at 
 samples the plant's output, i.e. the newest truth sample (held between plant steps),
 and publishes its estimate stamped with the sample time (the node clock at the tick),
 so every period yields exactly one new estimate whatever the phase between the plant's
-timer and this one. How old the sampled truth was (sample time - truth stamp) is in
+timer and this one. The sample clock is phase-locked to the plant: it starts half a
+period after the first truth arrival, and restarts there (``realigned``) when 10 ticks in
+a row find the newest truth less than a quarter or more than three quarters of a period
+old (a restarted plant, or a plant stepping at another rate), so a tick does not race the
+truth delivery. How old the sampled truth was (sample time - truth stamp) is in
 /diagnostics (``truth_age_*``), with ``truth_repeats``: ticks that found the same plant
 state as the tick before (a plant stepping slower than rate_hz, or late). A tick
 publishes nothing while there is no truth yet (``idle_ticks``) or when the newest truth
@@ -51,6 +55,9 @@ from .params import INF, ParamGlue, Spec, lockstep_spec
 from .sync import STATE_TOPICS
 
 _D = DEFAULTS['estimator']
+# Real time: realign the sample clock after this many ticks in a row that found the
+# newest truth outside [1/4, 3/4] of a period old (since its arrival).
+ALIGN_AFTER = 10
 
 
 def _noise_backend(v):
@@ -151,13 +158,14 @@ class Estimator(Node):
         self._t0_ns = None
         self.counters = {'estimates': 0, 'repeated': 0, 'out_of_order': 0, 'bad_truth': 0,
                          'idle_ticks': 0, 'truth_repeats': 0, 'truth_timeouts': 0,
-                         'missed_ticks': 0}
+                         'missed_ticks': 0, 'realigned': 0}
         self._last_ns = None            # stamp of the last estimate
         self._cache = None              # (att, rate) messages of the last estimate
         # real time: newest truth (stamp ns, parts, monotonic arrival ns), the truth stamp
         # sampled by the last tick, the timer's last tick (monotonic ns), and statistics
         self._latest = None
         self._sampled_ns = None
+        self._truth_dt = 0              # real time: interval of the last truth arrivals
         self._tick_ns = None
         self._tick_period_ns = None
         self._tick_jitter = RollingStats()
@@ -170,9 +178,12 @@ class Estimator(Node):
         self.guard = InputGuard(self, self._h, self._lockstep)
         self.guard.subscribe_synced('truth', STATE_TOPICS, self._on_truth, qos.LOOP)
         self._truth_timeout_ns = int(v['truth_timeout'] * 1e9)
+        self._misaligned = 0
         if not self._lockstep:
             self._tick_period_ns = int(round(1e9 / v['rate_hz']))
-            self.create_timer(1.0 / v['rate_hz'], self._on_tick)
+            self._timer = self.create_timer(1.0 / v['rate_hz'], self._on_tick)
+            self._aligner = None
+            self._misaligned = ALIGN_AFTER      # align to the first truth arrivals
         publish_periodically(self, self._diagnostics)
 
     # -- parameters ---------------------------------------------------------------------
@@ -194,9 +205,28 @@ class Estimator(Node):
     # -- loop ---------------------------------------------------------------------------
     def _on_truth(self, ns, parts):
         if not self._lockstep:
-            self._latest = (ns, parts, time.monotonic_ns())
+            now = time.monotonic_ns()
+            if self._latest is not None:
+                self._truth_dt = now - self._latest[2]
+            self._latest = (ns, parts, now)
+            if self._misaligned >= ALIGN_AFTER and self._aligner is None:
+                # sample half a period after this arrival from now on: a one-shot timer
+                # restarts the periodic one then (rcl timers keep the phase of their start)
+                self._aligner = self.create_timer(0.5 * self._h, self._on_align)
             return
         self._process(ns, parts)
+
+    def _on_align(self):
+        self._aligner.cancel()
+        self.destroy_timer(self._aligner)
+        self._aligner = None
+        self._timer.cancel()
+        self.destroy_timer(self._timer)
+        self._timer = self.create_timer(self._h, self._on_tick)
+        self.counters['realigned'] += 1
+        self._misaligned = 0
+        self._tick_ns = None                # this tick's interval is not a timer period
+        self._on_tick()
 
     def _on_tick(self):
         """Real time: sample the newest truth now; the estimate is stamped with the
@@ -216,6 +246,13 @@ class Estimator(Node):
         if now - arrived > self._truth_timeout_ns:
             self.counters['truth_timeouts'] += 1
             return
+        # phase: the newest truth should have arrived about half a period ago; after
+        # ALIGN_AFTER ticks in a row outside [h/4, 3h/4] the sample clock is realigned
+        since, p = now - arrived, self._tick_period_ns
+        if self._truth_dt > 3 * p // 4 and (since < p // 4 or since > 3 * p // 4):
+            self._misaligned += 1       # (a plant stepping faster: any phase is fine)
+        else:
+            self._misaligned = 0
         stamp = self.get_clock().now().nanoseconds
         if truth_ns == self._sampled_ns:
             self.counters['truth_repeats'] += 1
