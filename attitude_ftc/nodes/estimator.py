@@ -27,7 +27,7 @@ samples the plant's output, i.e. the newest truth sample (held between plant ste
 and publishes its estimate stamped with the sample time (the node clock at the tick),
 so every period yields exactly one new estimate whatever the phase between the plant's
 timer and this one. The sample clock is phase-locked to the plant: it starts half a
-period after the first truth arrival, and restarts there (``realigned``) when 10 ticks in
+period after the 11th truth arrival, and restarts there (``realigned``) when 10 ticks in
 a row find the newest truth less than a quarter or more than three quarters of a period
 old (a restarted plant, or a plant stepping at another rate), so a tick does not race the
 truth delivery. How old the sampled truth was (sample time - truth stamp) is in
@@ -166,6 +166,7 @@ class Estimator(Node):
         self._latest = None
         self._sampled_ns = None
         self._truth_dt = 0              # real time: interval of the last truth arrivals
+        self._truths = 0                # real time: truth samples received
         self._tick_ns = None
         self._tick_period_ns = None
         self._tick_jitter = RollingStats()
@@ -179,11 +180,12 @@ class Estimator(Node):
         self.guard.subscribe_synced('truth', STATE_TOPICS, self._on_truth, qos.LOOP)
         self._truth_timeout_ns = int(v['truth_timeout'] * 1e9)
         self._misaligned = 0
+        self._align_pending = False
         if not self._lockstep:
             self._tick_period_ns = int(round(1e9 / v['rate_hz']))
             self._timer = self.create_timer(1.0 / v['rate_hz'], self._on_tick)
             self._aligner = None
-            self._misaligned = ALIGN_AFTER      # align to the first truth arrivals
+            self._align_pending = True          # align to the truth arrivals once
         publish_periodically(self, self._diagnostics)
 
     # -- parameters ---------------------------------------------------------------------
@@ -209,7 +211,9 @@ class Estimator(Node):
             if self._latest is not None:
                 self._truth_dt = now - self._latest[2]
             self._latest = (ns, parts, now)
-            if self._misaligned >= ALIGN_AFTER and self._aligner is None:
+            self._truths += 1
+            # (not on the very first arrivals: they are late while the processes start)
+            if self._align_pending and self._truths > ALIGN_AFTER and self._aligner is None:
                 # sample half a period after this arrival from now on: a one-shot timer
                 # restarts the periodic one then (rcl timers keep the phase of their start)
                 self._aligner = self.create_timer(0.5 * self._h, self._on_align)
@@ -225,6 +229,7 @@ class Estimator(Node):
         self._timer = self.create_timer(self._h, self._on_tick)
         self.counters['realigned'] += 1
         self._misaligned = 0
+        self._align_pending = False
         self._tick_ns = None                # this tick's interval is not a timer period
         self._on_tick()
 
@@ -251,6 +256,8 @@ class Estimator(Node):
         since, p = now - arrived, self._tick_period_ns
         if self._truth_dt > 3 * p // 4 and (since < p // 4 or since > 3 * p // 4):
             self._misaligned += 1       # (a plant stepping faster: any phase is fine)
+            if self._misaligned >= ALIGN_AFTER:
+                self._align_pending = True
         else:
             self._misaligned = 0
         stamp = self.get_clock().now().nanoseconds
