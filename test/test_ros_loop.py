@@ -36,6 +36,12 @@ def run_loop(ros, scenario, *args):
     return nodes
 
 
+def record_stamps(node, msg_type, topic, into):
+    """Append the header stamp (ns) of every ``topic`` message ``node`` receives."""
+    node.create_subscription(msg_type, topic,
+                             lambda m: into.append(stamp_ns(m.header.stamp)), qos.RECORD)
+
+
 def rel_err(a, b):
     """max |a - b| / max |b| over a whole signal."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
@@ -78,12 +84,8 @@ def test_lockstep_timing_semantics(ros):
     ex = ros.executor(ctx)
     probe = ros.add(ex, Node('probe', context=ctx))
     seen = {'truth': [], 'estimate': [], 'torque': []}
-    probe.create_subscription(QuaternionStamped, 'truth/attitude',
-                              lambda m: seen['truth'].append(stamp_ns(m.header.stamp)),
-                              qos.RECORD)
-    probe.create_subscription(QuaternionStamped, 'estimate/attitude',
-                              lambda m: seen['estimate'].append(stamp_ns(m.header.stamp)),
-                              qos.RECORD)
+    record_stamps(probe, QuaternionStamped, 'truth/attitude', seen['truth'])
+    record_stamps(probe, QuaternionStamped, 'estimate/attitude', seen['estimate'])
     probe.create_subscription(
         Vector3Stamped, 'cmd/torque',
         lambda m: seen['torque'].append((stamp_ns(m.header.stamp),
@@ -154,12 +156,8 @@ def _realtime_loop(ros, plant_period=None):
     ctl = ros.add(ex, Controller(context=ctx))
     seen = {'est': [], 'u': []}
     probe = ros.add(ex, Node('probe', context=ctx))
-    probe.create_subscription(QuaternionStamped, 'estimate/attitude',
-                              lambda m: seen['est'].append(stamp_ns(m.header.stamp)),
-                              qos.RECORD)
-    probe.create_subscription(Vector3Stamped, 'cmd/torque',
-                              lambda m: seen['u'].append(stamp_ns(m.header.stamp)),
-                              qos.RECORD)
+    record_stamps(probe, QuaternionStamped, 'estimate/attitude', seen['est'])
+    record_stamps(probe, Vector3Stamped, 'cmd/torque', seen['u'])
     return ex, plant, est, ctl, seen
 
 
