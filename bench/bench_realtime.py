@@ -3,35 +3,35 @@
 Run from the repository root after ``. scripts/bootstrap``::
 
     python bench/bench_realtime.py [--window 60] [--executor events|single] [--bare 20]
+                                   [--listener] [--fifo PRIO | --nice N]
 
 The plant, estimator and controller run as separate processes with the Fig. 1 params
-file and ``lockstep:=false use_sim_time:=false`` (wall-clock timers at 100 Hz). After a
-warm-up (until every node has reported on /diagnostics), a listener node in this process
-records, for ``--window`` seconds, the arrival time (CLOCK_MONOTONIC) and header stamp of
-every estimate (attitude and angular velocity) and cmd/torque message, and /diagnostics.
-Reported:
+file and ``lockstep:=false use_sim_time:=false`` (wall-clock timers at 100 Hz), each with
+a ``timing_record_path``: every node records (stamp, CLOCK_MONOTONIC) of each estimate
+published / torque published / torque accepted, and writes it at shutdown. CLOCK_MONOTONIC
+is one clock for all processes, so joining the records by stamp gives per-sample figures
+across processes with nothing else in the loop (this process only reads /diagnostics, 1
+Hz). After a warm-up (until every node has reported on /diagnostics) the window lasts
+``--window`` seconds. Reported:
 
-* estimator period jitter |period - 10 ms| p50 / p99 / max, at the source (the
-  estimator's ``timer_jitter_*`` in /diagnostics: its timer callback's steady clock) and,
-  as an upper bound that adds the DDS hop and the listener's own wake-up, of the
-  estimate arrivals at the listener. Target p99 <= 0.5 ms.
-* estimate-to-torque latency p50 / p99 / max, matched by stamp (the controller stamps its
-  torque with the estimate's stamp): arrival at the listener of cmd/torque minus the
-  arrival of the complete estimate (the later of its two messages; the same listener
-  measures both, so the common transport delay cancels); with the first message of the
-  estimate instead as an upper bound; and at the source, the controller's
-  ``latency_*`` (estimate complete -> torque published) and ``sample_to_torque_*``
-  (estimate stamp = the estimator's sample time -> torque published), plus the plant's
-  ``torque_age_*`` (sample -> torque arrival at the actuator). Target <= 1 ms.
+* estimator period jitter |period - 10 ms| p50 / p99 / max at the source: its timer
+  callback's steady clock (``timer_jitter_*`` in /diagnostics; target p99 <= 0.5 ms), and
+  of its publications (the timing record: adds its processing).
+* estimate-to-torque latency, stamps in -> stamps out: the estimate stamped s published by
+  the estimator -> the torque stamped s published by the controller (target p50 and p99 <=
+  1 ms); the controller's own share (``latency_*``); estimate published -> torque accepted
+  by the plant; sample time -> torque published (``sample_to_torque_*``).
 * missed periods (target none): control periods the estimate stamps skipped (a gap of
   g periods skips round(g) - 1), other estimates expected in the window but not
-  received, estimates never answered with a torque, and the window deltas of the
+  published, estimates never answered with a torque, and the window deltas of the
   nodes' loop counters (estimator idle_ticks, truth_timeouts; controller stale,
   bad_input, out_of_order; plant torque_timeouts). The same stalls seen at the source
   are printed beside them (estimator missed_ticks, plant late_ticks). Not a missed
-  period, reported too: the
-  estimator's truth_repeats (ticks that sampled the same plant state as the tick before:
-  the plant's 100 Hz timer against the estimator's) and the age of the sampled truth.
+  period, reported too: the estimator's truth_repeats (ticks that sampled the same plant
+  state as the tick before) and the age of the sampled truth.
+* with ``--listener``, this process also subscribes to the estimates and torques and
+  reports arrival jitter and arrival-to-arrival latency there (the earlier method; a
+  fourth process waking every period on two cores perturbs what it measures).
 * CPU % of each node process (utime + stime from /proc/<pid>/stat over the window).
   Anchor: rclpy issue 1389, 16 % CPU for a bare 100 Hz timer node with the default
   executor; ``--bare`` seconds of such a node (both executors) are measured here too.
@@ -119,17 +119,33 @@ def pct(x, q):
     return float(np.percentile(x, q)) if len(x) else float('nan')
 
 
+def load_record(path):
+    """stamp ns -> CLOCK_MONOTONIC ns of a node's timing record (first event per stamp)."""
+    if not os.path.exists(path):
+        return {}
+    with np.load(path) as z:
+        out = {}
+        for s_, t in zip(z['stamp_ns'].tolist(), z['monotonic_ns'].tolist()):
+            out.setdefault(s_, t)
+        return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--window', type=float, default=60.0, help='measured seconds')
     ap.add_argument('--executor', choices=('events', 'single'), default='events')
+    ap.add_argument('--listener', action='store_true',
+                    help='also subscribe this process to the estimates and torques and '
+                         'report the figures seen there (a 4th process waking every period: '
+                         'it perturbs the loop it measures)')
     ap.add_argument('--fifo', type=int, default=0, metavar='PRIO',
-                    help='run the node processes and the listener under SCHED_FIFO with '
+                    help='run the node processes and this one under SCHED_FIFO with '
                          'this priority (chrt; needs root or CAP_SYS_NICE); 0 = normal')
     ap.add_argument('--nice', type=int, default=0, metavar='N',
-                    help='run the node processes and the listener at this nice value '
+                    help='run the node processes and this one at this nice value '
                          '(negative values need root or CAP_SYS_NICE); 0 = unchanged')
-    ap.add_argument('--logs', default=None, help='keep the node logs in this directory')
+    ap.add_argument('--logs', default=None,
+                    help='keep the node logs and timing records in this directory')
     ap.add_argument('--bare', type=float, default=20.0,
                     help='seconds of the bare 100 Hz timer anchor per executor (0: skip)')
     a = ap.parse_args(argv)
@@ -150,27 +166,28 @@ def main(argv=None):
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(a.fifo))
     if a.nice:
         os.nice(a.nice)
-    print('real time, 100 Hz, one process per node, node executor %s; window %g s; %s'
+    print('real time, 100 Hz, one process per node, node executor %s; window %g s; %s; %s'
           % (a.executor, a.window, 'SCHED_FIFO priority %d' % a.fifo if a.fifo
              else 'normal scheduling (SCHED_OTHER%s)' % (', nice %d' % a.nice if a.nice
-                                                        else '')))
+                                                        else ''),
+             'with a listener on the loop topics' if a.listener
+             else 'no listener on the loop topics (timing records of the nodes)'))
     env = dict(os.environ, ATTITUDE_FTC_EXECUTOR=a.executor, PYTHONUNBUFFERED='1')
 
     ctx = Context()
     rclpy.init(args=['bench_realtime'], context=ctx)
-    node = Node('bench_listener', context=ctx)
+    node = Node('bench_monitor', context=ctx)
     rec = {'est': [], 'rate': [], 'u': []}
     diag = {}
     clock = time.monotonic_ns
-    node.create_subscription(QuaternionStamped, 'estimate/attitude',
-                             lambda m: rec['est'].append((clock(), stamp_ns(m.header.stamp))),
-                             qos.RECORD)
-    node.create_subscription(Vector3Stamped, 'estimate/angular_velocity',
-                             lambda m: rec['rate'].append((clock(), stamp_ns(m.header.stamp))),
-                             qos.RECORD)
-    node.create_subscription(Vector3Stamped, 'cmd/torque',
-                             lambda m: rec['u'].append((clock(), stamp_ns(m.header.stamp))),
-                             qos.RECORD)
+    if a.listener:
+        for key, msg_type, topic in (('est', QuaternionStamped, 'estimate/attitude'),
+                                     ('rate', Vector3Stamped, 'estimate/angular_velocity'),
+                                     ('u', Vector3Stamped, 'cmd/torque')):
+            node.create_subscription(
+                msg_type, topic,
+                lambda m, into=rec[key]: into.append((clock(), stamp_ns(m.header.stamp))),
+                qos.RECORD)
 
     def on_diag(msg):
         for st in msg.status:
@@ -190,10 +207,12 @@ def main(argv=None):
         os.makedirs(a.logs, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix='bench_rt_') as tmp:
         wd = a.logs or tmp
+        timing = {n: os.path.join(wd, n + '_timing.npz') for n in NODES}
         try:
             for name in NODES:
                 args = ['--ros-args', '--params-file', CONFIG, '-p', 'lockstep:=false',
-                        '-p', 'use_sim_time:=false']
+                        '-p', 'use_sim_time:=false', '-p',
+                        'timing_record_path:=' + timing[name]]
                 if name == 'plant':
                     args += ['-p', 'duration:=0.0']
                 rt = ['chrt', '-f', str(a.fifo)] if a.fifo else []
@@ -207,7 +226,7 @@ def main(argv=None):
             # the counters' window deltas start from a report, not from zero)
             deadline = time.monotonic() + 30.0
             spin_for(3.0)
-            while not (rec['est'] and all('/' + n in diag for n in NODES)):
+            while not all('/' + n in diag for n in NODES):
                 if time.monotonic() > deadline or any(p.poll() is not None
                                                       for p in procs.values()):
                     break
@@ -219,41 +238,21 @@ def main(argv=None):
                 v.clear()
             diag0 = json.loads(json.dumps(diag))
             cpu0 = {n: proc_cpu(p.pid) for n, p in procs.items()}
-            t0 = time.monotonic()
+            t0_ns = time.monotonic_ns()
             spin_for(a.window)
-            elapsed = time.monotonic() - t0
+            t1_ns = time.monotonic_ns()
+            elapsed = (t1_ns - t0_ns) / 1e9
             cpu1 = {n: proc_cpu(p.pid) for n, p in procs.items()}
             spin_for(1.5)                       # one more /diagnostics round
         finally:
             stop(list(procs.values()))
+        records = {n: load_record(timing[n]) for n in NODES}
     ex.shutdown()
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
 
-    est = np.array(rec['est'], dtype=np.int64).reshape(-1, 2)
-    u = np.array(rec['u'], dtype=np.int64).reshape(-1, 2)
-    est = est[est[:, 0] <= est[0, 0] + int(a.window * 1e9)] if len(est) else est
-    period = np.diff(est[:, 0]) / 1e6                       # ms
-    jitter = np.abs(period - 10.0)
-    first, last = {}, {}                    # estimate stamp -> first / complete arrival
-    for t, s_ in list(rec['est']) + list(rec['rate']):
-        s_ = int(s_)
-        first[s_] = min(first.get(s_, t), t)
-        last[s_] = max(last.get(s_, t), t)
-    lat_c, lat_f = [], []
-    answered = set()
-    in_window = set(int(x) for x in est[:, 1])
-    for t, s_ in u:
-        s_ = int(s_)
-        if s_ in in_window and s_ not in answered:
-            answered.add(s_)
-            lat_c.append((t - last[s_]) / 1e6)
-            lat_f.append((t - first[s_]) / 1e6)
-    lat_c, lat_f = np.array(lat_c), np.array(lat_f)
-    dstamp = np.diff(est[:, 1])
-    expected = int(round(a.window * 100))
-
     def fig(x):
+        x = np.asarray(x, dtype=float)
         return 'p50 %.3f ms, p99 %.3f ms, max %.3f ms' % (
             pct(x, 50), pct(x, 99), x.max() if len(x) else float('nan'))
 
@@ -269,40 +268,47 @@ def main(argv=None):
     def verdict(p99, target):
         return 'met' if p99 <= target else 'MISSED'
 
-    jit_src = src('estimator', 'timer_jitter')
-    print('\nestimator period jitter |period - 10 ms|')
-    print('  at the source (estimator /diagnostics, last %s ticks): %s (target p99 <= 0.5 '
-          'ms: %s)' % (diag.get('/estimator', {}).get('timer_ticks'), src_text(jit_src),
-                       verdict(jit_src[1], 0.5) if jit_src else 'n/a'))
-    print('  at the listener (%d estimates, adds the DDS hop and the listener): %s'
-          % (len(est), fig(jitter)))
-    print('estimate-to-torque latency (%d estimates answered, matched by stamp)'
-          % len(lat_c))
-    print('  listener, complete estimate (later of its 2 messages) -> torque: %s (target '
-          'p50 and p99 <= 1 ms: %s)' % (fig(lat_c), verdict(max(pct(lat_c, 50),
-                                                                pct(lat_c, 99)), 1.0)))
-    print('  listener, first message of the estimate -> torque (upper bound): %s'
-          % fig(lat_f))
-    print('  source, controller: estimate complete -> torque published: %s'
-          % src_text(src('controller', 'latency')))
-    print('  source, controller: sample time (estimate stamp) -> torque published: %s'
-          % src_text(src('controller', 'sample_to_torque')))
-    print('  source, plant: sample time -> torque arrival at the actuator: %s'
-          % src_text(src('plant', 'torque_age')))
-
     def counter(node_name, key):
         full = '/' + node_name
         try:
             return int(diag[full][key]) - int(diag0.get(full, {}).get(key, 0))
         except (KeyError, ValueError):
             return None
-    # periods the estimate stamps skipped (a gap of g periods skips round(g) - 1)
-    skipped = int(np.sum(np.maximum(0, np.rint(dstamp / H_NS) - 1)))
-    unanswered = len(in_window - answered)
+
+    # the estimates published in the window, in stamp order, and what became of them
+    est_rec, ctl_rec, plant_rec = records['estimator'], records['controller'], records['plant']
+    window = sorted((s_, t) for s_, t in est_rec.items() if t0_ns <= t <= t1_ns)
+    stamps = np.array([s_ for s_, _ in window], dtype=np.int64)
+    t_est = np.array([t for _, t in window], dtype=np.int64)
+    expected = int(round(a.window * 100))
+    lat = [(ctl_rec[s_] - t) / 1e6 for s_, t in window if s_ in ctl_rec]
+    act = [(plant_rec[s_] - t) / 1e6 for s_, t in window if s_ in plant_rec]
+    pub_jitter = np.abs(np.diff(t_est) / 1e6 - 10.0)
+
+    jit_src = src('estimator', 'timer_jitter')
+    print('\nestimator period jitter |period - 10 ms|')
+    print('  timer, at the source (estimator /diagnostics, last %s ticks): %s (target p99 '
+          '<= 0.5 ms: %s)' % (diag.get('/estimator', {}).get('timer_ticks'),
+                              src_text(jit_src),
+                              verdict(jit_src[1], 0.5) if jit_src else 'n/a'))
+    print('  estimate publications (estimator timing record, %d estimates; adds the '
+          'estimator\'s processing): %s' % (len(t_est), fig(pub_jitter)))
+    print('estimate-to-torque latency, stamps in -> stamps out: estimate published '
+          '(estimator) -> torque with its stamp published (controller), one CLOCK_MONOTONIC '
+          'for both processes, %d of %d estimates answered' % (len(lat), len(window)))
+    print('  %s (target p50 and p99 <= 1 ms: %s)'
+          % (fig(lat), verdict(max(pct(lat, 50), pct(lat, 99)), 1.0) if lat else 'n/a'))
+    print('  the controller\'s share (its /diagnostics: estimate complete -> torque '
+          'published): %s' % src_text(src('controller', 'latency')))
+    print('  estimate published -> torque accepted by the plant (actuation): %s' % fig(act))
+    print('  sample time (estimate stamp) -> torque published (controller /diagnostics): %s'
+          % src_text(src('controller', 'sample_to_torque')))
+
+    skipped = int(np.sum(np.maximum(0, np.rint(np.diff(stamps) / H_NS) - 1)))
     loop = {
         'estimate periods skipped (stamp gaps)': skipped,
-        'estimates not received': max(0, expected - len(est) - skipped),
-        'estimates without a torque': max(0, unanswered - 1),   # the last may be in flight
+        'other estimates not published': max(0, expected - len(window) - skipped),
+        'estimates without a torque': max(0, len(window) - len(lat) - 1),   # last in flight
         'estimator idle_ticks': counter('estimator', 'idle_ticks'),
         'estimator truth_timeouts': counter('estimator', 'truth_timeouts'),
         'controller stale': counter('controller', 'stale'),
@@ -322,6 +328,25 @@ def main(argv=None):
           'age of the sampled truth %s'
           % (counter('estimator', 'truth_repeats'), counter('estimator', 'realigned'),
              src_text(src('estimator', 'truth_age'))))
+
+    if a.listener:
+        est = np.array(rec['est'], dtype=np.int64).reshape(-1, 2)
+        first, last = {}, {}            # estimate stamp -> first / complete arrival
+        for t, s_ in list(rec['est']) + list(rec['rate']):
+            first[s_] = min(first.get(s_, t), t)
+            last[s_] = max(last.get(s_, t), t)
+        lat_c, lat_f, answered = [], [], set()
+        for t, s_ in rec['u']:
+            if s_ in first and s_ not in answered:
+                answered.add(s_)
+                lat_c.append((t - last[s_]) / 1e6)
+                lat_f.append((t - first[s_]) / 1e6)
+        print('listener process (arrivals, CLOCK_MONOTONIC):')
+        print('  estimate arrival jitter (adds the DDS hop and the listener): %s'
+              % fig(np.abs(np.diff(est[:, 0]) / 1e6 - 10.0)))
+        print('  complete estimate (later of its 2 messages) -> torque: %s' % fig(lat_c))
+        print('  first message of the estimate -> torque: %s' % fig(lat_f))
+
     cpu = {n: 100.0 * (cpu1[n] - cpu0[n]) / elapsed for n in NODES}
     print('CPU per node process over %.1f s: %s' % (
         elapsed, ', '.join('%s %.1f %%' % (n, cpu[n]) for n in NODES)))

@@ -143,12 +143,12 @@ def test_realtime_mode(ros):
     assert ctl.counters['out_of_order'] == 0
 
 
-def _realtime_loop(ros, plant_period=None):
+def _realtime_loop(ros, plant_period=None, args=()):
     """Plant, estimator, controller in real time on one executor, and a listener that
     records the stamps of estimate/attitude and cmd/torque."""
     path = str(CONFIG / 'fig1_regulation.yaml')
     ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'lockstep:=false',
-                       '-p', 'use_sim_time:=false'])
+                       '-p', 'use_sim_time:=false'] + list(args))
     ex = ros.executor(ctx)
     over = [Parameter('control_period', value=plant_period)] if plant_period else []
     plant = ros.add(ex, Plant(context=ctx, parameter_overrides=over))
@@ -203,6 +203,30 @@ def test_realtime_sample_clock_locks_half_a_period_after_the_truth(ros):
     assert est.counters['truth_repeats'] <= 2, est.counters
     _, _, d = est._diagnostics()
     assert 3.0 <= d['truth_age_p50_ms'] <= 8.0, d
+
+
+def test_timing_records_join_by_stamp(ros, tmp_path):
+    """timing_record_path: each node writes (stamp, CLOCK_MONOTONIC) of its event at
+    close(); joined by stamp, every torque follows the estimate it answers and precedes
+    its acceptance by the plant (what bench_realtime measures across processes)."""
+    paths = {n: tmp_path / (n + '.npz') for n in ('plant', 'estimator', 'controller')}
+    args = ['-p', 'plant:timing_record_path:=%s' % paths['plant'],
+            '-p', 'estimator:timing_record_path:=%s' % paths['estimator'],
+            '-p', 'controller:timing_record_path:=%s' % paths['controller']]
+    ex, plant, est, ctl, seen = _realtime_loop(ros, args=args)
+    ros.spin_until(ex, lambda: ctl.counters['updates'] >= 50)
+    for node in (plant, est, ctl):
+        node.close()
+    rec = {}
+    for name, path in paths.items():
+        with np.load(path) as z:
+            rec[name] = dict(zip(z['stamp_ns'].tolist(), z['monotonic_ns'].tolist()))
+    assert len(rec['estimator']) >= 50 and len(rec['controller']) >= 50
+    assert set(rec['controller']) <= set(rec['estimator'])
+    assert all(rec['controller'][s] >= rec['estimator'][s] for s in rec['controller'])
+    joined = set(rec['plant']) & set(rec['controller'])
+    assert len(joined) >= 40
+    assert all(rec['plant'][s] >= rec['controller'][s] for s in joined)
 
 
 def test_realtime_dead_plant_makes_the_controller_stale(ros):

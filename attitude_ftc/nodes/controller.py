@@ -37,11 +37,11 @@ from . import qos
 from .conversions import (grid_seconds, msg_to_vec, ns_to_sec, ns_to_stamp, period_ns,
                           quat_msg_to_sigma, vec_to_msg)
 from .defaults import DEFAULTS
-from .diagnostics import OK, WARN, RollingStats, publish_periodically
+from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodically
 from .entry import run
 from .input_guard import InputGuard
 from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
-                     lockstep_spec)
+                     lockstep_spec, timing_record_spec)
 from .sync import REFERENCE_TOPICS, STATE_TOPICS
 
 _D = DEFAULTS['controller']
@@ -59,7 +59,7 @@ REARM = frozenset(('t_f', 'lambda', 'k', 'kappa', 'inertia', 'guard', 'guard_mar
 LIVE = frozenset(('torque_limit', 'pd_K', 'pd_P'))
 # ROS parameter -> ControllerConfig field (all others have the same name).
 FIELD = {'lambda': 'lam'}
-NOT_CONFIG = frozenset(('stale_timeout', 'lockstep'))
+NOT_CONFIG = frozenset(('stale_timeout', 'lockstep', 'timing_record_path'))
 # Control periods of transport delay the guard assumes in real time when guard_delay = -1:
 # the estimator's timer phase against the plant's (< 1) plus publish latency (< 1).
 REALTIME_GUARD_DELAY = 2
@@ -112,6 +112,7 @@ SPECS = [
     lockstep_spec(_D['lockstep'], 'true: one torque per estimate (track mode: per estimate '
                   '+ reference of the same stamp); false: newest reference, stale '
                   'estimates dropped'),
+    timing_record_spec('torque published'),
 ]
 
 
@@ -173,6 +174,7 @@ class Controller(Node):
         self._rx_mono = None
         self._latency = RollingStats()
         self._sample_age = RollingStats()
+        self.timing = TimingRecord(v['timing_record_path'])
 
         self._pub_u = self.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
         self._pub_status = self.create_publisher(String, '~/status', qos.MONITOR)
@@ -311,6 +313,7 @@ class Controller(Node):
         self._upd_n += 1
         self._sat_n += bool(out.saturated)
         self._pub_u.publish(msg)
+        self.timing.add(ns)
         if self._rx_mono is not None:
             self._latency.add(time.monotonic_ns() - self._rx_mono)
             if not self._lockstep:
@@ -402,6 +405,11 @@ class Controller(Node):
             return OK, 'waiting for estimates', values
         return OK, ('mu capped (%s)' % st['cap_reason'] if st.get('mu_capped')
                     else 'mu growing'), values
+
+
+    def close(self):
+        """Called once before the node is destroyed: write the timing record."""
+        self.timing.write()
 
 
 def main(args=None):

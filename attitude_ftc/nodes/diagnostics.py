@@ -1,5 +1,10 @@
-"""/diagnostics (diagnostic_msgs/DiagnosticArray) publication shared by the nodes."""
+"""/diagnostics (diagnostic_msgs/DiagnosticArray) publication shared by the nodes, and
+the nodes' timing figures."""
 import collections
+import os
+import time
+
+import numpy as np
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -74,3 +79,30 @@ class RollingStats:
             return x[max(0, -(-percent * n // 100) - 1)] * 1e-6
         return {prefix + '_p50_ms': rank(50), prefix + '_p99_ms': rank(99),
                 prefix + '_max_ms': x[-1] * 1e-6}
+
+
+class TimingRecord:
+    """(stamp, CLOCK_MONOTONIC) of one event per sample (an estimate published, a torque
+    published or received), kept in memory (the last ``n``) and written as .npz
+    (``stamp_ns``, ``monotonic_ns``) by :meth:`write`. CLOCK_MONOTONIC is one clock for all
+    processes of a machine, so records of different nodes joined by stamp give per-sample
+    latencies across processes without a listener in the loop. Off (no cost but a test)
+    when ``path`` is empty."""
+
+    __slots__ = ('path', '_x')
+
+    def __init__(self, path, n=360_000):
+        self.path = path
+        self._x = collections.deque(maxlen=n) if path else None
+
+    def add(self, stamp_ns):
+        if self._x is not None:
+            self._x.append((stamp_ns, time.monotonic_ns()))
+
+    def write(self):
+        if self._x is None:
+            return
+        a = np.array(self._x, dtype=np.int64).reshape(-1, 2)
+        tmp = self.path + '.tmp.npz'
+        np.savez(tmp, stamp_ns=a[:, 0], monotonic_ns=a[:, 1])
+        os.replace(tmp, self.path)

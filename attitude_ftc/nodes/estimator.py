@@ -48,10 +48,10 @@ from . import qos
 from .conversions import (grid_seconds, msg_to_vec, ns_to_stamp, period_ns,
                           quat_msg_to_sigma, sigma_to_quat_msg, vec_to_msg)
 from .defaults import DEFAULTS
-from .diagnostics import OK, WARN, RollingStats, publish_periodically
+from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodically
 from .entry import run
 from .input_guard import InputGuard
-from .params import INF, ParamGlue, Spec, lockstep_spec
+from .params import INF, ParamGlue, Spec, lockstep_spec, timing_record_spec
 from .sync import STATE_TOPICS
 
 _D = DEFAULTS['estimator']
@@ -139,6 +139,7 @@ def _specs():
              'Real time: a tick publishes no estimate when the newest truth arrived longer '
              'ago than this (s, steady clock; the plant is gone), counted as truth_timeouts',
              range=(1e-3, INF)),
+        timing_record_spec('estimate published'),
     ] + [spec for _, extra in BACKENDS.values() for spec in extra]
 
 
@@ -171,6 +172,7 @@ class Estimator(Node):
         self._tick_period_ns = None
         self._tick_jitter = RollingStats()
         self._truth_age = RollingStats()
+        self.timing = TimingRecord(v['timing_record_path'])
         self._pub_att = self.create_publisher(QuaternionStamped, 'estimate/attitude',
                                               qos.LOOP)
         self._pub_rate = self.create_publisher(Vector3Stamped, 'estimate/angular_velocity',
@@ -303,6 +305,7 @@ class Estimator(Node):
         self.counters['estimates'] += 1
         self._pub_att.publish(att)
         self._pub_rate.publish(rate)
+        self.timing.add(ns)
 
     def _timer_figures(self):
         """Real time: |period - 1/rate_hz| of the timer (timer_jitter_*) and the age of
@@ -326,6 +329,11 @@ class Estimator(Node):
                 'rejected %d malformed inputs in the last period' % recent if recent
                 else 'running', dict(self.counters, mode=self._params.values['mode'],
                                      **extra))
+
+
+    def close(self):
+        """Called once before the node is destroyed: write the timing record."""
+        self.timing.write()
 
 
 def main(args=None):

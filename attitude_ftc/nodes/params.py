@@ -216,5 +216,13 @@ def control_period_spec(default, role):
                 read_only=True)
 
 
+def timing_record_spec(event):
+    return Spec('timing_record_path', '',
+                'If not empty: record (stamp, CLOCK_MONOTONIC time) of every %s and write '
+                'them to this .npz file when the node shuts down (join the nodes\' records '
+                'by stamp for per-sample latencies; the last 360000 kept). Start-up only'
+                % event, read_only=True)
+
+
 def lockstep_spec(default, role):
     return Spec('lockstep', default, '%s. Start-up only' % role, read_only=True)

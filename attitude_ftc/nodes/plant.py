@@ -38,11 +38,11 @@ from . import qos
 from .conversions import (msg_to_vec, ns_to_stamp, period_ns, sigma_to_quat_msg, stamp_ns,
                           vec_to_msg, wire)
 from .defaults import DEFAULTS
-from .diagnostics import OK, WARN, RollingStats, publish_periodically
+from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodically
 from .entry import run
 from .input_guard import InputGuard, reader_qos
 from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
-                     lockstep_spec)
+                     lockstep_spec, timing_record_spec)
 
 _D = DEFAULTS['plant']
 
@@ -78,6 +78,7 @@ SPECS = [
     Spec('record_path', '',
          'If not empty: write the truth trajectory (t, sigma, omega, u) to this .npz '
          'file when the plant stops (duration reached) or shuts down'),
+    timing_record_spec('cmd/torque accepted'),
 ]
 
 
@@ -118,6 +119,7 @@ class Plant(Node):
         self._keep_history = self._wants_history(v)
         self._k0 = 0                    # step at which the history starts
         self._torque_age = RollingStats()   # real time: torque stamp -> its arrival
+        self.timing = TimingRecord(v['timing_record_path'])
         self._u = (0.0, 0.0, 0.0)
         self._u_rx = None               # monotonic time of the last torque (real time)
         self._last_pub = None           # monotonic time of the last state publication
@@ -182,6 +184,7 @@ class Plant(Node):
         if not self._lockstep:
             if verdict == 'duplicate':  # the same command again: not a fresh one
                 return
+            self.timing.add(stamp_ns(msg.header.stamp))
             self._torque_age.add(self.get_clock().now().nanoseconds -
                                  stamp_ns(msg.header.stamp))
             self._u = u
@@ -190,6 +193,7 @@ class Plant(Node):
         if stamp_ns(msg.header.stamp) != self.now_ns:
             self.counters['stale_torques'] += 1
             return
+        self.timing.add(self.now_ns)
         self._step(u)
 
     def _on_tick(self):
@@ -334,9 +338,11 @@ class Plant(Node):
         return level, 'done' if self.done.done() else 'stepping', values
 
     def close(self):
-        """Called once before the node is destroyed: write the record if not yet done."""
+        """Called once before the node is destroyed: write the record if not yet done,
+        and the timing record."""
         if not self.done.done():
             self._write_record()
+        self.timing.write()
 
 
 def main(args=None):
