@@ -21,9 +21,9 @@ Hz). After a warm-up (until every node has reported on /diagnostics) the window 
   the estimator -> the torque stamped s published by the controller (target p50 and p99 <=
   1 ms); the controller's own share (``latency_*``); estimate published -> torque accepted
   by the plant; sample time -> torque published (``sample_to_torque_*``).
-* missed periods (target none): control periods the estimate stamps skipped (a gap of
-  g periods skips round(g) - 1), other estimates expected in the window but not
-  published, estimates never answered with a torque, and the window deltas of the
+* missed periods (target none): 10 ms slots between the first and the last estimate
+  stamp of the window without an estimate (a tick that came late but ran is jitter, not
+  a missed period), estimates never answered with a torque, and the window deltas of the
   nodes' loop counters (estimator idle_ticks, truth_timeouts; controller stale,
   bad_input, out_of_order; plant torque_timeouts). The same stalls seen at the source
   are printed beside them (estimator missed_ticks, plant late_ticks). Not a missed
@@ -304,10 +304,11 @@ def main(argv=None):
     print('  sample time (estimate stamp) -> torque published (controller /diagnostics): %s'
           % src_text(src('controller', 'sample_to_torque')))
 
-    skipped = int(np.sum(np.maximum(0, np.rint(np.diff(stamps) / H_NS) - 1)))
+    # periods without an estimate: the stamps (tick times) span this many 10 ms slots; a
+    # tick that came late but ran fills its slot (jitter), only a skipped one does not
+    slots = int(round((stamps[-1] - stamps[0]) / H_NS)) + 1 if len(stamps) else expected
     loop = {
-        'estimate periods skipped (stamp gaps)': skipped,
-        'other estimates not published': max(0, expected - len(window) - skipped),
+        'periods without an estimate': max(0, slots - len(stamps)),
         'estimates without a torque': max(0, len(window) - len(lat) - 1),   # last in flight
         'estimator idle_ticks': counter('estimator', 'idle_ticks'),
         'estimator truth_timeouts': counter('estimator', 'truth_timeouts'),

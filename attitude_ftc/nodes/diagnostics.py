@@ -51,34 +51,34 @@ def publish_periodically(node, report, period=1.0):
 
 class RollingStats:
     """p50 / p99 / max of the last ``n`` samples of a duration (integer ns in, ms out)
-    for /diagnostics: timer jitter, latencies, sample ages. O(1) per sample; the
-    percentiles are computed only when reported."""
+    for /diagnostics: timer jitter, latencies, sample ages. A numpy ring buffer: O(1) per
+    sample on the control path, and a partial sort (not a Python sort of n objects, which
+    took 1.4 ms per report and held the executor) when reported."""
 
-    __slots__ = ('_x', 'count')
+    __slots__ = ('_a', 'count')
 
     def __init__(self, n=6000):
-        self._x = collections.deque(maxlen=n)
+        self._a = np.zeros(int(n), dtype=np.int64)
         self.count = 0                  # all samples ever added
 
     def add(self, ns):
-        self._x.append(ns)
+        self._a[self.count % len(self._a)] = ns
         self.count += 1
 
     def __len__(self):
-        return len(self._x)
+        return min(self.count, len(self._a))
 
     def values(self, prefix):
         """{prefix_p50_ms, prefix_p99_ms, prefix_max_ms} (nearest-rank percentiles of
         the samples held), or {} while there are none."""
-        if not self._x:
+        n = len(self)
+        if not n:
             return {}
-        x = sorted(self._x)
-        n = len(x)
-
-        def rank(percent):              # nearest rank: ceil(percent / 100 * n), 1-based
-            return x[max(0, -(-percent * n // 100) - 1)] * 1e-6
-        return {prefix + '_p50_ms': rank(50), prefix + '_p99_ms': rank(99),
-                prefix + '_max_ms': x[-1] * 1e-6}
+        # nearest rank: the ceil(percent / 100 * n)-th smallest (1-based)
+        k50, k99 = (max(0, -(-pc * n // 100) - 1) for pc in (50, 99))
+        x = np.partition(self._a[:n], (k50, k99, n - 1))
+        return {prefix + '_p50_ms': int(x[k50]) * 1e-6, prefix + '_p99_ms': int(x[k99]) * 1e-6,
+                prefix + '_max_ms': int(x[n - 1]) * 1e-6}
 
 
 class TimingRecord:

@@ -35,8 +35,9 @@ truth delivery. How old the sampled truth was (sample time - truth stamp) is in
 state as the tick before (a plant stepping slower than rate_hz, or late). A tick
 publishes nothing while there is no truth yet (``idle_ticks``) or when the newest truth
 arrived more than ``truth_timeout`` ago (``truth_timeouts``: the plant is gone, so the
-controller's stale watchdog takes over). ``missed_ticks`` counts timer periods that
-passed without a tick (the process was late by more than half a period).
+controller's stale watchdog takes over). ``missed_ticks`` counts the timer periods rcl
+skipped because a callback came more than a period late (a late tick that still ran is
+jitter, in ``timer_jitter_*``).
 """
 import time
 
@@ -169,6 +170,7 @@ class Estimator(Node):
         self._truth_dt = 0              # real time: interval of the last truth arrivals
         self._truths = 0                # real time: truth samples received
         self._tick_ns = None
+        self._next_call = None          # real time: the timer's next call (node clock ns)
         self._tick_period_ns = None
         self._tick_jitter = RollingStats()
         self._truth_age = RollingStats()
@@ -233,19 +235,28 @@ class Estimator(Node):
         self._misaligned = 0
         self._align_pending = False
         self._tick_ns = None                # this tick's interval is not a timer period
+        self._next_call = None
         self._on_tick()
 
     def _on_tick(self):
         """Real time: sample the newest truth now; the estimate is stamped with the
         sample time (node clock)."""
         now = time.monotonic_ns()              # the timer's own period, for diagnostics
+        stamp = self.get_clock().now().nanoseconds
+        p = self._tick_period_ns
         if self._tick_ns is not None:
-            dt = now - self._tick_ns
-            self._tick_jitter.add(abs(dt - self._tick_period_ns))
-            # a timer late by more than half a period has skipped ticks: count them
-            p = self._tick_period_ns
-            self.counters['missed_ticks'] += max(0, (dt + p // 2) // p - 1)
+            self._tick_jitter.add(abs(now - self._tick_ns - p))
         self._tick_ns = now
+        # rcl moves a timer's next call time on by whole periods and skips the periods a
+        # callback more than one period late has missed: count those (a late tick that
+        # still ran is jitter, not a missed period)
+        until = self._timer.time_until_next_call()
+        if until is not None:
+            next_call = stamp + until
+            if self._next_call is not None:
+                self.counters['missed_ticks'] += max(
+                    0, round((next_call - self._next_call) / p) - 1)
+            self._next_call = next_call
         if self._latest is None:
             self.counters['idle_ticks'] += 1
             return
@@ -255,14 +266,13 @@ class Estimator(Node):
             return
         # phase: the newest truth should have arrived about half a period ago; after
         # ALIGN_AFTER ticks in a row outside [h/4, 3h/4] the sample clock is realigned
-        since, p = now - arrived, self._tick_period_ns
+        since = now - arrived
         if self._truth_dt > 3 * p // 4 and (since < p // 4 or since > 3 * p // 4):
             self._misaligned += 1       # (a plant stepping faster: any phase is fine)
             if self._misaligned >= ALIGN_AFTER:
                 self._align_pending = True
         else:
             self._misaligned = 0
-        stamp = self.get_clock().now().nanoseconds
         if truth_ns == self._sampled_ns:
             self.counters['truth_repeats'] += 1
         self._sampled_ns = truth_ns
