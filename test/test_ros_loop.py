@@ -229,6 +229,27 @@ def test_timing_records_join_by_stamp(ros, tmp_path):
     assert all(rec['plant'][s] >= rec['controller'][s] for s in joined)
 
 
+def test_estimator_counts_skipped_periods_not_late_ticks(ros):
+    """The executor blocked 6.5 ms at a time (a tick that comes late but runs: jitter)
+    never counts as a missed tick; blocked 30 ms (rcl skips the periods the callback
+    missed) it does."""
+    import time
+    ex, plant, est, ctl, seen = _realtime_loop(ros)
+    ros.spin_until(ex, lambda: est.counters['realigned'] == 1 and
+                   est.counters['estimates'] >= 20)
+    blocker = ros.add(ex, Node('blocker', context=plant.context))
+    block = {'s': 0.0065}
+    blocker.create_timer(0.0137, lambda: time.sleep(block['s']))   # drifts over the phase
+    n0, m0 = est.counters['estimates'], est.counters['missed_ticks']   # (start-up aside)
+    ros.spin_until(ex, lambda: est.counters['estimates'] >= n0 + 300)
+    assert est.counters['missed_ticks'] == m0, est.counters
+    assert est._tick_jitter.values('j')['j_max_ms'] >= 2.0     # ticks did come late
+    block['s'] = 0.030
+    n0 = est.counters['estimates']
+    ros.spin_until(ex, lambda: est.counters['estimates'] >= n0 + 20)
+    assert est.counters['missed_ticks'] >= m0 + 1, est.counters
+
+
 def test_realtime_dead_plant_makes_the_controller_stale(ros):
     """Real time: when the plant stops (removed from the executor), the estimator stops
     publishing after truth_timeout instead of re-sampling the last state forever, so
