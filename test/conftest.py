@@ -73,6 +73,19 @@ class RosSession:
             raise AssertionError('gave up waiting after %.0f s' % timeout)
         return future.result()
 
+    def dispose(self, ctx):
+        """Tear down ``ctx`` with its executors and nodes now (e.g. a finished loop whose
+        transient-local samples must not reach the next loop of the same test)."""
+        import rclpy
+        for ex in [e for e in self.executors if e.context is ctx]:
+            ex.shutdown()
+            self.executors.remove(ex)
+        for node in [n for n in self.nodes if n.context is ctx]:
+            node.destroy_node()
+            self.nodes.remove(node)
+        rclpy.try_shutdown(context=ctx)
+        self.contexts.remove(ctx)
+
     def close(self):
         import rclpy
         for ex in self.executors:

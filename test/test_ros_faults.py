@@ -279,7 +279,10 @@ BASILISK_PD_PEAK = 28.7           # N m, the peak |u| of that run
 
 def _fig1_through_the_nodes(ros, *params):
     """Fig. 1 in lockstep, all four nodes on one executor, with ``-p`` overrides; returns
-    (plant, controller, the controller's status messages)."""
+    (plant, controller, the controller's status messages). The loop is torn down before
+    returning: its transient-local samples (the final state at t = 30 s, /clock) would
+    otherwise reach the nodes of the next loop of the same test, whose estimator then
+    rejects the new t = 0 state as older (a race that hung this test once)."""
     args = ['--ros-args', '--params-file', str(CONFIG / 'fig1_regulation.yaml')]
     for p in params:
         args += ['-p', p]
@@ -289,7 +292,9 @@ def _fig1_through_the_nodes(ros, *params):
     plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
     ros.wait(ex, plant.done, timeout=300.0)
     ros.spin_until(ex, lambda: probe.status and probe.status[-1]['t'] >= 29.99 - 1e-9)
-    return plant, ctl, probe.status
+    status = list(probe.status)
+    ros.dispose(ctx)
+    return plant, ctl, status
 
 
 def test_torque_limited_finite_time_beats_pd_by_1e6_through_the_nodes(ros):
