@@ -171,7 +171,6 @@ class Estimator(Node):
         self._truths = 0                # real time: truth samples received
         self._tick_ns = None
         self._next_call = None          # real time: the timer's next call (node clock ns)
-        self._tick_period_ns = None
         self._tick_jitter = RollingStats()
         self._truth_age = RollingStats()
         self.timing = TimingRecord(v['timing_record_path'])
@@ -186,8 +185,7 @@ class Estimator(Node):
         self._misaligned = 0
         self._align_pending = False
         if not self._lockstep:
-            self._tick_period_ns = int(round(1e9 / v['rate_hz']))
-            self._timer = self.create_timer(1.0 / v['rate_hz'], self._on_tick)
+            self._timer = self.create_timer(self._h, self._on_tick)
             self._aligner = None
             self._align_pending = True          # align to the truth arrivals once
         publish_periodically(self, self._diagnostics)
@@ -243,7 +241,7 @@ class Estimator(Node):
         sample time (node clock)."""
         now = time.monotonic_ns()              # the timer's own period, for diagnostics
         stamp = self.get_clock().now().nanoseconds
-        p = self._tick_period_ns
+        p = self._h_ns
         if self._tick_ns is not None:
             self._tick_jitter.add(abs(now - self._tick_ns - p))
         self._tick_ns = now
