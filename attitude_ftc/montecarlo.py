@@ -26,7 +26,7 @@ versions differ by an ulp), so each run of a batch is bit-identical to its singl
 through ``simulate_sampled`` (test/test_montecarlo.py checks it). Batches go to worker
 processes (``engine='local'``) or to a Dask cluster (``engine='dask'``).
 
-    python -m attitude_ftc.montecarlo --scenario fig4_fft --runs 1000 --seed 1 --workers 2
+    python -m attitude_ftc.montecarlo --scenario fig4_noise_fft --runs 1000 --seed 1 --workers 2
 """
 import argparse
 import math
@@ -598,7 +598,7 @@ def _tolerance(text):
 def add_campaign_arguments(p):
     """Options shared by the montecarlo and sweep commands."""
     d = Dispersion()
-    p.add_argument('--scenario', default='fig4_fft', choices=sorted(scen_mod.SCENARIOS))
+    p.add_argument('--scenario', default='fig4_noise_fft', choices=sorted(scen_mod.SCENARIOS))
     p.add_argument('--seed', type=int, default=0, help='campaign seed (>= 0)')
     p.add_argument('--tolerance', type=_tolerance, default=(1e-4, 1e-3),
                    help='|delta sigma|[,|delta omega| rad/s] to meet from t_f on '

@@ -8,14 +8,18 @@ lambda = 8 and k = 1 /s everywhere (lambda = 8 is the value that also rejects
 disturbances; k = 1 brings Fig. 1 to machine zero just after 20 s as the paper's plot
 shows, and gives |sigma(t_f)| = 5.9e-12 in Fig. 2 where the paper reports 3.62e-12).
 
-* fig1      regulation, perfect measurements, kappa = 0.995.
-* fig2      as fig1 with the constant disturbance d = [1, 1, 1] N m.
-* fig3      tracking the torque-free tumbling reference of Eq. 54 from the printed
-            sigma_d(0) = -[1, 1, 1]/sqrt(3), omega_d(0) = [0.01, 0.01, 0.01] rad/s.
-            (sigma_d(0) is the shadow set of sigma(0): the initial attitude error is zero,
-            Eq. 5's denominator vanishes there and :func:`mrp.compose_t` handles it.)
-* fig4_fkm  noisy 100 Hz measurements (2 arcsec, 0.002 rad/s), fixed kappa = 0.85.
-* fig4_fft  the same noise, mu capped by the FFT heuristic (256 samples, 10 Hz).
+* fig1_regulation   regulation, perfect measurements, kappa = 0.995.
+* fig2_disturbance  as fig1_regulation with the constant disturbance d = [1, 1, 1] N m.
+* fig3_tracking     tracking the torque-free tumbling reference of Eq. 54 from the printed
+                    sigma_d(0) = -[1, 1, 1]/sqrt(3), omega_d(0) = [0.01, 0.01, 0.01] rad/s.
+                    (sigma_d(0) is the shadow set of sigma(0): the initial attitude error
+                    is zero, Eq. 5's denominator vanishes there and :func:`mrp.compose_t`
+                    handles it.)
+* fig4_noise_fkm    noisy 100 Hz measurements (2 arcsec, 0.002 rad/s), fixed kappa = 0.85.
+* fig4_noise_fft    the same noise, mu capped by the FFT heuristic (256 samples, 10 Hz).
+
+These names are the only names of the scenarios: the params files config/<name>.yaml, the
+launch file, scripts/demo, simulate, montecarlo and sweep all take them.
 """
 import math
 from dataclasses import dataclass, replace
@@ -60,18 +64,22 @@ def _ctl(**kw):
 
 
 SCENARIOS = {
-    'fig1': Scenario('fig1', 'Fig. 1: regulation, perfect measurements, kappa = 0.995',
-                     _ctl(kappa=0.995)),
-    'fig2': Scenario('fig2', 'Fig. 2: regulation with d = [1, 1, 1] N m, lambda = 8',
-                     _ctl(kappa=0.995), disturbance=(1.0, 1.0, 1.0)),
-    'fig3': Scenario('fig3', 'Fig. 3: tracking the torque-free reference of Eq. 54',
-                     _ctl(kappa=0.995, mode='track'), reference=(SIGMA_D0, OMEGA_D0)),
-    'fig4_fkm': Scenario('fig4_fkm', 'Fig. 4 (FKM): noisy measurements, fixed kappa = 0.85',
-                         _ctl(kappa=0.85), attitude_std=PAPER_ATTITUDE_STD,
-                         rate_std=PAPER_RATE_STD),
-    'fig4_fft': Scenario('fig4_fft', 'Fig. 4 (FFT): noisy measurements, FFT mu cap',
-                         _ctl(kappa=0.995, mu_cap='fft'), attitude_std=PAPER_ATTITUDE_STD,
-                         rate_std=PAPER_RATE_STD),
+    'fig1_regulation': Scenario(
+        'fig1_regulation', 'Fig. 1: regulation, perfect measurements, kappa = 0.995',
+        _ctl(kappa=0.995)),
+    'fig2_disturbance': Scenario(
+        'fig2_disturbance', 'Fig. 2: regulation with d = [1, 1, 1] N m, lambda = 8',
+        _ctl(kappa=0.995), disturbance=(1.0, 1.0, 1.0)),
+    'fig3_tracking': Scenario(
+        'fig3_tracking', 'Fig. 3: tracking the torque-free reference of Eq. 54',
+        _ctl(kappa=0.995, mode='track'), reference=(SIGMA_D0, OMEGA_D0)),
+    'fig4_noise_fkm': Scenario(
+        'fig4_noise_fkm', 'Fig. 4 (FKM): noisy measurements, fixed kappa = 0.85',
+        _ctl(kappa=0.85), attitude_std=PAPER_ATTITUDE_STD, rate_std=PAPER_RATE_STD),
+    'fig4_noise_fft': Scenario(
+        'fig4_noise_fft', 'Fig. 4 (FFT): noisy measurements, FFT mu cap',
+        _ctl(kappa=0.995, mu_cap='fft'), attitude_std=PAPER_ATTITUDE_STD,
+        rate_std=PAPER_RATE_STD),
 }
 
 

@@ -12,7 +12,7 @@ Two ways to close the loop:
   the mu-cap time, and the results are sampled every h for output. Perfect measurements
   only; the guard is off (there is no sample period).
 
-``python -m attitude_ftc.simulate --scenario fig2`` runs a scenario, prints a summary
+``python -m attitude_ftc.simulate --scenario fig2_disturbance`` runs a scenario, prints a summary
 table and writes log-scale plots of |sigma|, |omega| and |u| (PNG).
 """
 import argparse
@@ -351,7 +351,7 @@ def plot(results, path, title=None):
 def main(argv=None):
     p = argparse.ArgumentParser(prog='python -m attitude_ftc.simulate', description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--scenario', default='fig1', choices=sorted(scen_mod.SCENARIOS))
+    p.add_argument('--scenario', default='fig1_regulation', choices=sorted(scen_mod.SCENARIOS))
     p.add_argument('--continuous', action='store_true',
                    help='law inside an adaptive integrator (as the paper); default sampled')
     p.add_argument('--both', action='store_true', help='continuous and sampled side by side')

@@ -7,7 +7,7 @@ inertia, disturbance and noise seed at every point (common random numbers: diffe
 between points come from the gains, not from the draws). The simulated time is
 ``--duration-factor`` x t_f, so "terminal" means at t_f by default.
 
-    python -m attitude_ftc.sweep --scenario fig4_fkm --t-f 20,30,45 --k 0.5,1,2 \\
+    python -m attitude_ftc.sweep --scenario fig4_noise_fkm --t-f 20,30,45 --k 0.5,1,2 \\
         --kappa 0.8,0.85,0.9,0.95 --runs 32 --out out/sweep
 
 writes ``<out>/sweep_<scenario>.csv`` (one row per grid point: percentiles of terminal
@@ -140,7 +140,7 @@ def main(argv=None):
                    help='simulated time = factor x t_f (default 1: terminal = at t_f)')
     p.add_argument('--out', default='out', help='directory for the CSV and PNG')
     mc.add_campaign_arguments(p)
-    p.set_defaults(scenario='fig4_fkm')
+    p.set_defaults(scenario='fig4_noise_fkm')
     a = p.parse_args(argv)
     if a.duration is not None:
         p.error('--duration does not apply to a sweep; use --duration-factor')

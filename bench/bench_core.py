@@ -12,8 +12,8 @@ x(t) = (sigma(t), omega(t)) at the 3001 sample times:
     pointwise max_t |x(t) - x_ref(t)|_2 / |x_ref(t)|_2  (over all samples; x_ref != 0)
 Target: both <= 1e-9.
 
-Time. ``simulate('fig1')`` end to end (controller construction with its sampled-data
-guard, the loop, the result arrays), then its two parts separately; one evaluation of
+Time. ``simulate('fig1_regulation')`` end to end (controller construction with its
+sampled-data guard, the loop, the result arrays), then its two parts separately; one evaluation of
 laws.regulation_torque_t and of FiniteTimeController.update_t (blocks of 2000 calls).
 Targets: 30 s of Fig. 1 <= 0.1 s; one law evaluation <= 20 us (median).
 Anchor: Basilisk's C++ core, about 0.3 s for the same 30 s with its MRP PD law at 1 kHz;
@@ -34,7 +34,7 @@ BASILISK_S = 0.3          # s for 30 s simulated, MRP PD at 1 kHz (C++ core)
 
 
 def accuracy():
-    base = S.get('fig1')
+    base = S.get('fig1_regulation')
     run = lambda k: simulate_sampled(base.replace(substeps=k))        # noqa: E731
     X = lambda r: np.hstack([r.sigma, r.omega])                       # noqa: E731
     x, ref, ref2 = X(run(1)), X(run(64)), X(run(128))
@@ -50,7 +50,7 @@ def main(argv=None):
     ap.add_argument('--runs', type=int, default=20, help='repetitions of each timing')
     a = ap.parse_args(argv)
     header()
-    scn = S.get('fig1')
+    scn = S.get('fig1_regulation')
 
     glob, pw, conv, npts = accuracy()
     print('\naccuracy of Fig. 1 (100 Hz, 1 RK4 step per period) vs 64 sub-steps:')
@@ -60,9 +60,9 @@ def main(argv=None):
           % (pw, npts, 'met' if pw <= 1e-9 else 'MISSED'))
     print('  reference converged: 64 vs 128 sub-steps, global %.1e' % conv)
 
-    simulate('fig1')                                            # warm up imports
-    wall, cpu, res = repeat(lambda: simulate('fig1'), a.runs)
-    print('\nsimulate("fig1"): 30 s simulated, 3001 samples, sampled 100 Hz + guard')
+    simulate('fig1_regulation')                                            # warm up imports
+    wall, cpu, res = repeat(lambda: simulate('fig1_regulation'), a.runs)
+    print('\nsimulate("fig1_regulation"): 30 s simulated, 3001 samples, sampled 100 Hz + guard')
     print('  wall  ' + spread(wall))
     print('  cpu   ' + spread(cpu))
     med = float(np.median(wall))

@@ -155,7 +155,7 @@ def decompose(step_s):
     from attitude_ftc import scenarios as S
     from attitude_ftc.nodes.conversions import ns_to_stamp, sigma_to_quat_msg, vec_to_msg
     from attitude_ftc.simulate import simulate_sampled
-    scn = S.get('fig1')
+    scn = S.get('fig1_regulation')
     w = min(timeit.repeat(lambda: simulate_sampled(scn), number=1, repeat=5))
     core = w / 3001
     s, v = (0.1, 0.2, 0.3), (0.01, 0.02, 0.03)

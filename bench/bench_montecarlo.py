@@ -5,7 +5,7 @@ Run from the repository root after ``. scripts/bootstrap``::
     python bench/bench_montecarlo.py [--runs 1000] [--repeats 3] [--workers 2] [--no-dask]
 
 Times ``run_campaign`` (the same as ``python -m attitude_ftc.montecarlo --scenario
-fig4_fft --runs 1000 --seed 1 --workers 2``) ``--repeats`` times, then the same campaign
+fig4_noise_fft --runs 1000 --seed 1 --workers 2``) ``--repeats`` times, then the same campaign
 on a Dask LocalCluster of ``--workers`` processes (loopback), and checks that both give
 identical per-run statistics. For scale: the single-run loop (simulate_sampled, one
 process) on 20 of the dispersed scenarios, and one in-process batch of 500.
@@ -36,7 +36,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     import dask
     header(['dask %s' % dask.__version__])
-    camp = mc.Campaign(S.get('fig4_fft'), a.runs, a.seed)
+    camp = mc.Campaign(S.get('fig4_noise_fft'), a.runs, a.seed)
     print('campaign: %s, %d runs x %g s at 100 Hz, seed %d, %s'
           % (camp.scenario.name, a.runs, camp.scenario.duration, a.seed, camp.dispersion))
 

@@ -29,7 +29,7 @@ def main():
     t0 = time.time()
     print('| figure | paper | continuous (DOP853) | 100 Hz sampled + guard |')
     print('|---|---|---|---|')
-    r1c, r1s = simulate('fig1', sampled=False), simulate('fig1')
+    r1c, r1s = simulate('fig1_regulation', sampled=False), simulate('fig1_regulation')
     print('| Fig. 1: errors < 1e-14 from | "after 20 s" | %s s | %s s |'
           % (fmt(r1c.first_below(1e-14)), fmt(r1s.first_below(1e-14))))
     print('| Fig. 1: max \\|u\\| for t >= 22 s | -> 0 | %.2e N m | %.2e N m |'
@@ -37,14 +37,14 @@ def main():
     print('| Fig. 1: mu cap | kappa = 0.995 (mu 200 at 29.85 s) | %s (%.4g at %.2f s) | '
           '%s (%.4g at %.2f s) |' % (r1c.cap_reason, r1c.mu.max(), r1c.cap_time,
                                      r1s.cap_reason, r1s.mu.max(), r1s.cap_time))
-    r2c, r2s = simulate('fig2', sampled=False), simulate('fig2')
+    r2c, r2s = simulate('fig2_disturbance', sampled=False), simulate('fig2_disturbance')
     print('| Fig. 2: \\|sigma(t_f)\\| | 3.62e-12 | %.3g | %.3g |'
           % (r2c.norms()[0][-1], r2s.norms()[0][-1]))
     print('| Fig. 2: \\|omega(t_f)\\| | machine zero before t_f | %.2g rad/s | %.2g rad/s |'
           % (r2c.norms()[1][-1], r2s.norms()[1][-1]))
     print('| Fig. 2: u(t_f) | -> [-1, -1, -1] | [%.7f, %.7f, %.7f] | [%.7f, %.7f, %.7f] |'
           % (*r2c.u[-1], *r2s.u[-1]))
-    r3c, r3s = simulate('fig3', sampled=False), simulate('fig3')
+    r3c, r3s = simulate('fig3_tracking', sampled=False), simulate('fig3_tracking')
     print('| Fig. 3: errors < 1e-14 from | "after about 20 s" | %s s | %s s (floor %.1e) |'
           % (fmt(r3c.first_below(1e-14)), fmt(r3s.first_below(1e-14)),
              r3s.norms()[1][r3s.t >= 22].max()))
@@ -52,9 +52,9 @@ def main():
           % (bool(np.isnan(r3c.u).any()), bool(np.isnan(r3s.u).any())))
     fft, fkm, mekf = [], [], []
     for seed in range(a.seeds):
-        fft.append(simulate('fig4_fft', seed=seed).summary())
-        fkm.append(simulate('fig4_fkm', seed=seed).summary())
-        mekf.append(simulate('fig4_fft', seed=seed, estimator=MekfEstimator(seed=seed))
+        fft.append(simulate('fig4_noise_fft', seed=seed).summary())
+        fkm.append(simulate('fig4_noise_fkm', seed=seed).summary())
+        mekf.append(simulate('fig4_noise_fft', seed=seed, estimator=MekfEstimator(seed=seed))
                     .summary())
     caps = np.array([x['cap_time'] for x in fft])
     m = lambda rows, k: np.mean([x[k] for x in rows])  # noqa: E731

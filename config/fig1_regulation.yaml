@@ -1,5 +1,5 @@
 # Fig. 1: set-point regulation to the origin, perfect measurements, kappa = 0.995
-# Generated from attitude_ftc.scenarios.SCENARIOS['fig1'] by
+# Generated from attitude_ftc.scenarios.SCENARIOS['fig1_regulation'] by
 #   python -m attitude_ftc.nodes.defaults config
 # Load with:  ros2 run attitude_ftc sim --ros-args --params-file <this file>
 # or pass it to each of plant, estimator, controller, reference.

@@ -1,5 +1,5 @@
 # Fig. 2: regulation with the constant disturbance d = [1, 1, 1] N m, lambda = 8, kappa = 0.995
-# Generated from attitude_ftc.scenarios.SCENARIOS['fig2'] by
+# Generated from attitude_ftc.scenarios.SCENARIOS['fig2_disturbance'] by
 #   python -m attitude_ftc.nodes.defaults config
 # Load with:  ros2 run attitude_ftc sim --ros-args --params-file <this file>
 # or pass it to each of plant, estimator, controller, reference.

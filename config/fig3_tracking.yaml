@@ -1,5 +1,5 @@
 # Fig. 3: tracking the torque-free tumbling reference of Eq. 54, perfect measurements, kappa = 0.995
-# Generated from attitude_ftc.scenarios.SCENARIOS['fig3'] by
+# Generated from attitude_ftc.scenarios.SCENARIOS['fig3_tracking'] by
 #   python -m attitude_ftc.nodes.defaults config
 # Load with:  ros2 run attitude_ftc sim --ros-args --params-file <this file>
 # or pass it to each of plant, estimator, controller, reference.

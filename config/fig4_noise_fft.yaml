@@ -1,5 +1,5 @@
 # Fig. 4 (red): noisy star tracker / gyro at 100 Hz, mu capped by the FFT heuristic (256 samples, 10 Hz)
-# Generated from attitude_ftc.scenarios.SCENARIOS['fig4_fft'] by
+# Generated from attitude_ftc.scenarios.SCENARIOS['fig4_noise_fft'] by
 #   python -m attitude_ftc.nodes.defaults config
 # Load with:  ros2 run attitude_ftc sim --ros-args --params-file <this file>
 # or pass it to each of plant, estimator, controller, reference.

@@ -1,5 +1,5 @@
 # Fig. 4 (blue): noisy star tracker / gyro at 100 Hz, mu capped at the fixed kappa = 0.85 (FKM)
-# Generated from attitude_ftc.scenarios.SCENARIOS['fig4_fkm'] by
+# Generated from attitude_ftc.scenarios.SCENARIOS['fig4_noise_fkm'] by
 #   python -m attitude_ftc.nodes.defaults config
 # Load with:  ros2 run attitude_ftc sim --ros-args --params-file <this file>
 # or pass it to each of plant, estimator, controller, reference.

@@ -9,8 +9,8 @@ from attitude_ftc.star_gyro import StarTrackerConfig
 
 
 def test_paper_noise_estimator_equals_the_simulators_noise_path():
-    a = simulate('fig4_fft', seed=5)
-    b = simulate('fig4_fft', seed=5, estimator=PaperNoiseEstimator(seed=5))
+    a = simulate('fig4_noise_fft', seed=5)
+    b = simulate('fig4_noise_fft', seed=5, estimator=PaperNoiseEstimator(seed=5))
     np.testing.assert_array_equal(a.sigma, b.sigma)
     np.testing.assert_array_equal(a.u, b.u)
 
@@ -19,8 +19,8 @@ def test_paper_noise_estimator_equals_the_simulators_noise_path():
 def loops():
     out = []
     for seed in range(5):
-        out.append((simulate('fig4_fft', seed=seed).summary(),
-                    simulate('fig4_fft', seed=seed,
+        out.append((simulate('fig4_noise_fft', seed=seed).summary(),
+                    simulate('fig4_noise_fft', seed=seed,
                              estimator=MekfEstimator(seed=seed)).summary()))
     return out
 
@@ -37,7 +37,7 @@ def test_mekf_closed_loop_beats_the_paper_noise_model(loops):
 def test_mekf_loop_survives_star_tracker_dropout_and_initial_error():
     est = MekfEstimator(star=StarTrackerConfig(dropout_windows=((12.0, 17.0),)), seed=3,
                         initial_error_rad=np.radians(30.0))
-    r = simulate('fig4_fft', seed=3, estimator=est)
+    r = simulate('fig4_noise_fft', seed=3, estimator=est)
     ns, nw, nu = r.norms()
     assert np.all(np.isfinite(nu))
     assert est.filter.stats.acquired >= 1

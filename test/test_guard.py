@@ -65,7 +65,7 @@ def test_guard_scales_with_sample_period():
 
 
 def test_paper_kappa_diverges_at_100hz_without_guard_and_converges_with_it():
-    scn = scenarios.get('fig1')
+    scn = scenarios.get('fig1_regulation')
     bad = simulate(scn, guard=False)
     ns, nw, nu = bad.norms()
     assert not np.all(np.isfinite(nu)) or nu[-1] > 1e3 or ns.max() > 1.0 + 1e-12 \
@@ -80,7 +80,7 @@ def test_paper_kappa_diverges_at_100hz_without_guard_and_converges_with_it():
 
 @pytest.mark.parametrize('kappa', [0.5, 0.9, 0.95, 0.99, 0.995, 0.9999])
 def test_no_kappa_makes_the_guarded_100hz_loop_diverge(kappa):
-    scn = scenarios.get('fig1')
+    scn = scenarios.get('fig1_regulation')
     scn = scn.replace(controller=scn.controller.replace(kappa=kappa), duration=40.0)
     r = simulate(scn, guard=True)
     ns, nw, nu = r.norms()
@@ -128,7 +128,7 @@ def test_guard_with_transport_delay_agrees_with_brute_force(delay):
 
 def delayed_fig1(delay, guard_delay, duration=30.0):
     """Fig. 1 (kappa = 0.995) at 100 Hz whose torque uses the state ``delay`` periods old."""
-    scn = scenarios.get('fig1')
+    scn = scenarios.get('fig1_regulation')
     body = RigidBody(J)
     ctl = FiniteTimeController(scn.controller.replace(control_period=H,
                                                       guard_delay=guard_delay))

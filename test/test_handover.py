@@ -12,7 +12,7 @@ from attitude_ftc.simulate import simulate
 
 
 def test_off_by_default_changes_nothing():
-    scn = scenarios.get('fig4_fkm')
+    scn = scenarios.get('fig4_noise_fkm')
     a = simulate(scn, sampled=True)
     b = simulate(scn.replace(controller=scn.controller.replace(pd_handover=False)),
                  sampled=True)
@@ -40,7 +40,7 @@ def test_switches_to_pd_at_kappa_t_f_and_stays_there():
 def test_fft_cap_triggers_the_handover_and_noise_stays_bounded():
     """Fig. 4 with the FFT cap: the switch comes when the FFT heuristic fires; with noise
     the PD law then holds a residual set (finite, small) for 3 t_f."""
-    scn = scenarios.get('fig4_fft')
+    scn = scenarios.get('fig4_noise_fft')
     ctl_cfg = scn.controller.replace(pd_handover=True, control_period=scn.h, guard=True)
     ctl = FiniteTimeController(ctl_cfg)
     r = simulate(scn.replace(duration=90.0), sampled=True, controller=ctl)

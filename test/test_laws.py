@@ -210,7 +210,7 @@ def test_lyapunov_bound_along_noise_free_trajectories_and_after_the_cap():
     from attitude_ftc import scenarios
     body = RigidBody(J)
     sch = GainSchedule(30.0, 0.995)
-    for name in ('fig1', 'fig3'):
+    for name in ('fig1_regulation', 'fig3_tracking'):
         r = simulate(name, sampled=False)
         scn = scenarios.get(name)
         checked = 0

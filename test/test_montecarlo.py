@@ -36,7 +36,7 @@ def _assert_batch_equals_single(scns, guard=True):
 
 @pytest.mark.slow
 def test_fft_batch_equals_single_runs():
-    b = _assert_batch_equals_single(_dispersed('fig4_fft', 3, duration=14.0))
+    b = _assert_batch_equals_single(_dispersed('fig4_noise_fft', 3, duration=14.0))
     assert np.all(np.isfinite(b.fft_time))                    # the detector fired in all
     assert np.all(b.cap_code == mc.CAP_REASONS.index('fft'))
     assert np.all(b.cap_time > b.fft_time)                    # capped from the next sample
@@ -44,41 +44,41 @@ def test_fft_batch_equals_single_runs():
 
 @pytest.mark.slow
 def test_kappa_and_guard_caps_batch_equals_single_runs():
-    b = _assert_batch_equals_single(_dispersed('fig4_fkm', 2))
+    b = _assert_batch_equals_single(_dispersed('fig4_noise_fkm', 2))
     assert np.all(b.cap_code == mc.CAP_REASONS.index('kappa'))
-    b = _assert_batch_equals_single(_dispersed('fig2', 2))
+    b = _assert_batch_equals_single(_dispersed('fig2_disturbance', 2))
     assert np.all(b.cap_code == mc.CAP_REASONS.index('guard'))
 
 
 def test_tracking_pd_and_torque_limit_batch_equals_single_runs():
-    fig3 = S.get('fig3')
-    _assert_batch_equals_single(_dispersed('fig3', 2, duration=4.0))
+    fig3 = S.get('fig3_tracking')
+    _assert_batch_equals_single(_dispersed('fig3_tracking', 2, duration=4.0))
     _assert_batch_equals_single(_dispersed(
-        'fig3', 2, duration=3.0,
+        'fig3_tracking', 2, duration=3.0,
         controller=fig3.controller.replace(mode='pd', torque_limit=20.0)))
     b = _assert_batch_equals_single(_dispersed(
-        'fig2', 2, duration=3.0,
-        controller=S.get('fig2').controller.replace(torque_limit=40.0)))
+        'fig2_disturbance', 2, duration=3.0,
+        controller=S.get('fig2_disturbance').controller.replace(torque_limit=40.0)))
     peak = np.linalg.norm(b.u, axis=2).max()
     assert 40.0 * (1 - 1e-12) <= peak <= 40.0 * (1 + 1e-12)      # the limit was active
 
 
 @pytest.mark.slow
 def test_tracking_with_noise_and_fft_cap_batch_equals_single_runs():
-    fig3, fig4 = S.get('fig3'), S.get('fig4_fft')
+    fig3, fig4 = S.get('fig3_tracking'), S.get('fig4_noise_fft')
     b = _assert_batch_equals_single(_dispersed(
-        'fig3', 2, duration=13.0, attitude_std=fig4.attitude_std, rate_std=fig4.rate_std,
+        'fig3_tracking', 2, duration=13.0, attitude_std=fig4.attitude_std, rate_std=fig4.rate_std,
         controller=fig3.controller.replace(mu_cap='fft')))
     assert np.all(np.isfinite(b.fft_time))       # fired on |delta omega|
 
 
 def test_substeps_and_no_noise_batch_equals_single_runs():
-    _assert_batch_equals_single(_dispersed('fig1', 2, duration=2.0, substeps=3))
+    _assert_batch_equals_single(_dispersed('fig1_regulation', 2, duration=2.0, substeps=3))
 
 
 @pytest.mark.slow
 def test_diverged_runs_are_flagged_like_single_runs():
-    scns = _dispersed('fig1', 2)
+    scns = _dispersed('fig1_regulation', 2)
     b = mc.simulate_batch(scns, guard=False)          # no guard: unstable at 100 Hz
     assert b.diverged.all() and not b.met.any()
     for scn in scns:
@@ -91,7 +91,7 @@ def test_diverged_runs_are_flagged_like_single_runs():
 
 @pytest.fixture(scope='module')
 def campaign():
-    return mc.Campaign(S.get('fig4_fft').replace(duration=13.0), 5, seed=11)
+    return mc.Campaign(S.get('fig4_noise_fft').replace(duration=13.0), 5, seed=11)
 
 
 @pytest.fixture(scope='module')
@@ -129,7 +129,7 @@ def test_campaign_equals_single_runs_of_its_dispersed_scenarios(campaign, refere
 
 
 def test_run_scenario_depends_only_on_seed_and_index():
-    base = S.get('fig4_fft')
+    base = S.get('fig4_noise_fft')
     small, large = mc.Campaign(base, 3, seed=4), mc.Campaign(base, 1000, seed=4)
     assert small.run_scenario(2) == large.run_scenario(2)
     assert small.run_scenario(1) != small.run_scenario(2)
@@ -144,7 +144,7 @@ def test_run_scenario_depends_only_on_seed_and_index():
 
 
 def test_dispersion_statistics():
-    base = S.get('fig1')
+    base = S.get('fig1_regulation')
     d = mc.Dispersion(attitude_std=0.05, rate_std=0.01, inertia_std=0.05,
                       disturbance_std=0.2)
     camp = mc.Campaign(base, 4000, seed=9, dispersion=d)
@@ -180,7 +180,7 @@ def test_summary_and_csv(tmp_path, reference_result):
 
 def test_command_line(tmp_path, capsys):
     out = tmp_path / 'runs.csv'
-    assert mc.main(['--scenario', 'fig4_fkm', '--runs', '3', '--seed', '2', '--duration',
+    assert mc.main(['--scenario', 'fig4_noise_fkm', '--runs', '3', '--seed', '2', '--duration',
                     '1.0', '--workers', '1', '--tolerance', '1,1', '--csv', str(out)]) == 0
     text = capsys.readouterr().out
     assert '3 runs, seed 2' in text and '100.0 % (3/3)' in text
@@ -188,7 +188,7 @@ def test_command_line(tmp_path, capsys):
 
 
 def test_validation():
-    base = S.get('fig1')
+    base = S.get('fig1_regulation')
     with pytest.raises(ValueError):
         mc.run_campaign(mc.Campaign(base, 0))
     with pytest.raises(ValueError):
@@ -202,7 +202,7 @@ def test_validation():
 
 
 def test_batch_refuses_the_pd_handover_it_does_not_model():
-    scn = S.get('fig4_fkm')
+    scn = S.get('fig4_noise_fkm')
     scn = scn.replace(controller=scn.controller.replace(pd_handover=True), duration=1.0)
     with pytest.raises(ValueError, match='pd_handover'):
         mc.simulate_batch([scn])

@@ -11,7 +11,7 @@ from attitude_ftc import scenarios as S
 
 @pytest.mark.slow
 def test_dask_campaign_equals_local_run():
-    camp = mc.Campaign(S.get('fig4_fft').replace(duration=13.0), 6, seed=21)
+    camp = mc.Campaign(S.get('fig4_noise_fft').replace(duration=13.0), 6, seed=21)
     local = mc.run_campaign(camp, workers=1, batch_size=6)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   host='127.0.0.1', dashboard_address=None) as cluster, \

@@ -21,7 +21,7 @@ def after(res, t0):
 
 @pytest.mark.parametrize('sampled', [False, True], ids=['continuous', 'sampled100Hz'])
 def test_fig1_regulation_reaches_machine_zero_by_22s(sampled):
-    r = run('fig1', sampled)
+    r = run('fig1_regulation', sampled)
     ns, nw, nu = r.norms()
     m = after(r, 22.0)
     assert ns[m].max() < 1e-14 and nw[m].max() < 1e-14
@@ -34,7 +34,7 @@ def test_fig1_regulation_reaches_machine_zero_by_22s(sampled):
 
 
 def test_fig2_disturbance_rejection_continuous():
-    r = run('fig2', False)
+    r = run('fig2_disturbance', False)
     ns, nw, nu = r.norms()
     assert ns[-1] <= 1e-10                # paper: |sigma(t_f)| = 3.62e-12
     assert ns[-1] > 1e-13                 # ... and not exactly zero: a disturbance remains
@@ -46,7 +46,7 @@ def test_fig2_disturbance_rejection_continuous():
 def test_fig2_sampled_is_limited_by_the_guard():
     """At 100 Hz mu may not exceed the guard cap (~9.7), so the residual attitude error
     is the fixed-gain one, d / (gain mu^4): bounded, small, reported in the README."""
-    r = run('fig2', True)
+    r = run('fig2_disturbance', True)
     ns, nw, nu = r.norms()
     assert r.cap_reason == 'guard'
     assert 1e-8 < ns[-1] < 1e-5
@@ -56,8 +56,8 @@ def test_fig2_sampled_is_limited_by_the_guard():
 
 @pytest.mark.parametrize('sampled', [False, True], ids=['continuous', 'sampled100Hz'])
 def test_fig3_tracking(sampled):
-    r = run('fig3', sampled)
-    scn = scenarios.get('fig3')
+    r = run('fig3_tracking', sampled)
+    scn = scenarios.get('fig3_tracking')
     # exactly the printed initial state
     np.testing.assert_array_equal(scn.reference[0], -np.ones(3) / np.sqrt(3))
     np.testing.assert_array_equal(scn.reference[1], [0.01, 0.01, 0.01])
@@ -75,7 +75,7 @@ def test_fig3_tracking(sampled):
 
 
 def test_continuous_and_sampled_agree_before_the_gains_grow():
-    for name in ('fig1', 'fig3'):
+    for name in ('fig1_regulation', 'fig3_tracking'):
         a, b = run(name, False), run(name, True)
         i = a.at(5.0)
         ea = np.linalg.norm(a.dsigma[i] - b.dsigma[i])
@@ -89,8 +89,8 @@ N_SEEDS = 20
 def fig4():
     out = {'fft': [], 'fkm': []}
     for seed in range(N_SEEDS):
-        out['fft'].append(simulate('fig4_fft', seed=seed))
-        out['fkm'].append(simulate('fig4_fkm', seed=seed))
+        out['fft'].append(simulate('fig4_noise_fft', seed=seed))
+        out['fkm'].append(simulate('fig4_noise_fkm', seed=seed))
     return out
 
 

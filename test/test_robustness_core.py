@@ -17,7 +17,7 @@ BASILISK_PD_PEAK = 28.7           # N m, peak torque of that run
 
 
 def test_pd_baseline_reproduces_basilisk():
-    scn = scenarios.get('fig1')
+    scn = scenarios.get('fig1_regulation')
     pd = simulate(scn.replace(controller=scn.controller.replace(mode='pd')))
     ns, nw, nu = pd.norms()
     assert ns[-1] == pytest.approx(BASILISK_PD_SIGMA_30, rel=0.1)
@@ -25,7 +25,7 @@ def test_pd_baseline_reproduces_basilisk():
 
 
 def test_saturated_finite_time_beats_pd_by_1e6():
-    scn = scenarios.get('fig1')
+    scn = scenarios.get('fig1_regulation')
     ctl = scn.controller.replace(torque_limit=BASILISK_PD_PEAK)
     r = simulate(scn.replace(controller=ctl))
     ns, nw, nu = r.norms()
@@ -103,7 +103,7 @@ def test_reference_jump_is_followed_without_nan():
 
 def test_stable_for_ten_times_t_f_after_t_f_with_noise():
     """After t_f mu stays at its cap; with noise the loop stays in its residual set."""
-    scn = scenarios.get('fig4_fft')
+    scn = scenarios.get('fig4_noise_fft')
     r = simulate(scn.replace(duration=330.0), seed=7)
     ns, nw, nu = r.norms()
     late = r.t > 30.0

@@ -25,14 +25,14 @@ def _plain(v):
 
 
 def test_every_scenario_has_a_config_file():
-    assert sorted(s for s, _ in defaults.CONFIG_FILES.values()) == sorted(SCENARIOS)
+    assert sorted(defaults.CONFIG_FILES) == sorted(SCENARIOS)
     assert sorted(p.stem for p in CONFIG.glob('*.yaml')) == sorted(defaults.CONFIG_FILES)
 
 
 @pytest.mark.parametrize('name', sorted(defaults.CONFIG_FILES))
 def test_config_equals_scenario(name):
     """yaml == scenarios: every value the core scenario defines, and nothing else."""
-    scen = SCENARIOS[defaults.CONFIG_FILES[name][0]]
+    scen = SCENARIOS[name]
     data = _load(name)
     assert sorted(data) == ['/controller', '/estimator', '/plant', '/reference']
     want = defaults.scenario_params(scen)

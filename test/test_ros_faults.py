@@ -16,7 +16,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
-from attitude_ftc.nodes import defaults, qos
+from attitude_ftc.nodes import qos
 from attitude_ftc.nodes.conversions import ns_to_stamp, stamp_ns
 from attitude_ftc.nodes.estimator import Estimator
 from attitude_ftc.nodes.reference import Reference
@@ -29,7 +29,6 @@ from fault_matrix import record, worst
 pytestmark = pytest.mark.ros
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
-FILE = {scen: name for name, (scen, _) in defaults.CONFIG_FILES.items()}
 H_NS = 10_000_000
 
 QUAT_TOPICS = ('truth/attitude', 'estimate/attitude', 'reference/attitude')
@@ -134,7 +133,7 @@ def test_rogue_publisher_on_every_input_topic_changes_nothing(ros):
     a duplicate, ignored) with a counter in status and /diagnostics and throttled
     warnings, and the trajectory is the headless one exactly: none of it reached the
     loop."""
-    path = str(CONFIG / (FILE['fig3'] + '.yaml'))
+    path = str(CONFIG / 'fig3_tracking.yaml')
     ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'torque_timeout:=0.05'])
     ex = ros.executor(ctx)
     probe = ros.add(ex, Probe(ctx))
@@ -149,7 +148,7 @@ def test_rogue_publisher_on_every_input_topic_changes_nothing(ros):
         int(probe.diag.get('/' + n, (0, '', {}))[2].get('inputs_rejected', 0)) > 0
         for n in guards))
 
-    res = simulate(SCENARIOS['fig3'], sampled=True)
+    res = simulate(SCENARIOS['fig3_tracking'], sampled=True)
     traj = plant.trajectory()
     assert len(traj['t']) == len(res.t)
     for key in ('sigma', 'omega', 'u'):
@@ -354,7 +353,7 @@ def test_pd_handover_after_the_residual_set_through_the_nodes(ros):
     the headless one with the same controller bit for bit; the torque after the switch
     drops to the PD level."""
     from attitude_ftc.control import FiniteTimeController
-    path = str(CONFIG / (FILE['fig4_fkm'] + '.yaml'))
+    path = str(CONFIG / 'fig4_noise_fkm.yaml')
     ctx = ros.context(['--ros-args', '--params-file', path, '-p',
                        'controller:pd_handover:=true'])
     ex = ros.executor(ctx)
@@ -365,7 +364,7 @@ def test_pd_handover_after_the_residual_set_through_the_nodes(ros):
     st = probe.status[-1]
     assert st['handover_time'] == pytest.approx(25.5) and st['law'] == 'pd'
     assert st['mode'] == 'regulate'                 # the configured mode
-    scn = SCENARIOS['fig4_fkm']
+    scn = SCENARIOS['fig4_noise_fkm']
     core = FiniteTimeController(scn.controller.replace(pd_handover=True,
                                                        control_period=scn.h, guard=True))
     res = simulate(scn, sampled=True, controller=core)

@@ -10,7 +10,7 @@ from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from attitude_ftc.nodes import defaults, qos
+from attitude_ftc.nodes import qos
 from attitude_ftc.nodes.conversions import stamp_ns
 from attitude_ftc.nodes.controller import Controller
 from attitude_ftc.nodes.estimator import Estimator
@@ -22,13 +22,12 @@ from attitude_ftc.simulate import simulate
 pytestmark = pytest.mark.ros
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
-FILE = {scen: name for name, (scen, _) in defaults.CONFIG_FILES.items()}
 
 
 def run_loop(ros, scenario, *args):
     """All four nodes of ``scenario``'s params file on one executor, until the plant's
     duration; returns the nodes (plant, estimator, controller, reference)."""
-    path = str(CONFIG / (FILE[scenario] + '.yaml'))
+    path = str(CONFIG / (scenario + '.yaml'))
     ctx = ros.context(['--ros-args', '--params-file', path] + list(args))
     ex = ros.executor(ctx)
     nodes = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
@@ -60,7 +59,7 @@ def compare_with_headless(traj, scenario):
     return res, errs
 
 
-@pytest.mark.parametrize('scenario', ['fig1', 'fig3', 'fig4_fft'])
+@pytest.mark.parametrize('scenario', ['fig1_regulation', 'fig3_tracking', 'fig4_noise_fft'])
 def test_lockstep_equals_headless_sampled_simulation(ros, scenario):
     plant, est, ctl, ref = run_loop(ros, scenario)
     traj = plant.trajectory()
@@ -72,7 +71,7 @@ def test_lockstep_equals_headless_sampled_simulation(ros, scenario):
     assert ctl.counters['updates'] == n and est.counters['estimates'] >= n
     assert plant.counters['torque_timeouts'] == 0
     assert plant.counters['stale_torques'] == 0
-    if scenario == 'fig3':
+    if scenario == 'fig3_tracking':
         assert ref.counters['published'] >= n
 
 

@@ -12,11 +12,12 @@ pytestmark = pytest.mark.ros
 
 
 def test_mekf_mode_in_lockstep_equals_headless_mekf_loop(ros):
-    plant, est, ctl, ref = run_loop(ros, 'fig4_fft', '-p', 'estimator:mode:=mekf', '-p', 'estimator:seed:=4',
+    plant, est, ctl, ref = run_loop(ros, 'fig4_noise_fft', '-p', 'estimator:mode:=mekf',
+                                    '-p', 'estimator:seed:=4',
                                     '-p', 'estimator:mekf_star_dropout_windows:=[12.0, 17.0]')
     assert est._params.values['mode'] == 'mekf'
     traj = plant.trajectory()
-    headless = simulate('fig4_fft', seed=4, estimator=MekfEstimator(
+    headless = simulate('fig4_noise_fft', seed=4, estimator=MekfEstimator(
         star=StarTrackerConfig(dropout_windows=((12.0, 17.0),)), seed=4))
     np.testing.assert_array_equal(np.asarray(traj['sigma']), headless.sigma)
     np.testing.assert_array_equal(np.asarray(traj['omega']), headless.omega)

@@ -53,8 +53,8 @@ def check_against_headless(rec, scenario):
     return res
 
 
-@pytest.mark.parametrize('scenario,config', [('fig1', 'fig1_regulation'),
-                                             ('fig4_fft', 'fig4_noise_fft')])
+@pytest.mark.parametrize('scenario,config', [('fig1_regulation', 'fig1_regulation'),
+                                             ('fig4_noise_fft', 'fig4_noise_fft')])
 def test_separate_processes_regulate(ros_processes, tmp_path, scenario, config):
     record = str(tmp_path / 'record.npz')
     rec, logs = run_processes(ros_processes, config, ['estimator', 'controller', 'plant'],
@@ -66,7 +66,7 @@ def test_separate_processes_regulate(ros_processes, tmp_path, scenario, config):
     final_sigma = np.linalg.norm(rec['sigma'][-1])
     final_omega = np.linalg.norm(rec['omega'][-1])
     assert final_sigma == pytest.approx(np.linalg.norm(res.sigma[-1]), rel=1e-6, abs=1e-15)
-    if scenario == 'fig1':
+    if scenario == 'fig1_regulation':
         # perfect measurements: driven to (numerically) zero before t_f
         assert final_sigma < 1e-10 and final_omega < 1e-10
     else:
@@ -84,7 +84,7 @@ def test_separate_processes_track_from_the_papers_initial_state(ros_processes, t
     np.testing.assert_allclose(mrp.C(rec['sigma'][0]), mrp.C(e * math.tan(math.pi / 4)),
                                atol=1e-15)
     np.testing.assert_array_equal(rec['omega'][0], [-0.03, 0.04, -0.05])
-    check_against_headless(rec, 'fig3')
+    check_against_headless(rec, 'fig3_tracking')
 
 
 def test_sim_executable_runs_the_scenario_and_exits(ros_processes, tmp_path):
@@ -101,4 +101,4 @@ def test_sim_executable_runs_the_scenario_and_exits(ros_processes, tmp_path):
     log = ros_processes.log(p)
     assert p.returncode == 0, log
     assert 'Traceback' not in log
-    check_against_headless(dict(np.load(record)), 'fig3')
+    check_against_headless(dict(np.load(record)), 'fig3_tracking')

@@ -272,7 +272,7 @@ def test_sigkill_controller_lockstep_holds_time(ros, ros_processes, tmp_path,
     t = rec['t']
     np.testing.assert_allclose(np.diff(t), 0.01, rtol=0, atol=1e-12)   # no gap, no skip
     # up to the kill: the headless Fig. 1 run, bit for bit
-    res = simulate(SCENARIOS['fig1'], sampled=True)
+    res = simulate(SCENARIOS['fig1_regulation'], sampled=True)
     k = min(int(round(t_held / 1e7)), len(res.t) - 1)
     assert np.array_equal(rec['sigma'][:k + 1], res.sigma[:k + 1])
     fig = worst(rec)

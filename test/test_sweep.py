@@ -9,7 +9,7 @@ from attitude_ftc import sweep
 
 
 def test_grid_campaigns_order_and_common_draws():
-    camps = sweep.grid_campaigns(S.get('fig4_fkm'), [20.0, 30.0], [1.0], [0.8, 0.9], 3, 7,
+    camps = sweep.grid_campaigns(S.get('fig4_noise_fkm'), [20.0, 30.0], [1.0], [0.8, 0.9], 3, 7,
                                  mc.Dispersion(), (1e-4, 1e-3), duration_factor=0.5)
     got = [(c.scenario.controller.t_f, c.scenario.controller.kappa, c.scenario.duration)
            for c in camps]
@@ -24,12 +24,12 @@ def test_sweep_command_writes_csv_and_png(tmp_path, capsys):
                        '--workers', '1', '--seed', '3', '--out', str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert '2 grid points x 2 runs' in out
-    rows = list(csv.DictReader(open(tmp_path / 'sweep_fig4_fkm.csv')))
+    rows = list(csv.DictReader(open(tmp_path / 'sweep_fig4_noise_fkm.csv')))
     assert [(float(r['k']), float(r['kappa'])) for r in rows] == [(1.0, 0.8), (2.0, 0.8)]
-    png = (tmp_path / 'sweep_fig4_fkm.png').read_bytes()
+    png = (tmp_path / 'sweep_fig4_noise_fkm.png').read_bytes()
     assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 10000
     # a row is the campaign's own statistics
-    camp = sweep.grid_campaigns(S.get('fig4_fkm'), [2.0], [2.0], [0.8], 2, 3,
+    camp = sweep.grid_campaigns(S.get('fig4_noise_fkm'), [2.0], [2.0], [0.8], 2, 3,
                                 mc.Dispersion(), (1e-4, 1e-3))[0]
     res = mc.run_campaign(camp)
     assert float(rows[1]['peak_torque_p50']) == float(

@@ -15,18 +15,18 @@ import numpy as np
 
 from ..scenarios import SCENARIOS
 
-# config file -> scenario name, with the one-line description written in its header.
+# scenario name (= config/<name>.yaml) -> the one-line description written in its header.
 CONFIG_FILES = {
-    'fig1_regulation': ('fig1', 'Fig. 1: set-point regulation to the origin, perfect '
-                                'measurements, kappa = 0.995'),
-    'fig2_disturbance': ('fig2', 'Fig. 2: regulation with the constant disturbance '
-                                 'd = [1, 1, 1] N m, lambda = 8, kappa = 0.995'),
-    'fig3_tracking': ('fig3', 'Fig. 3: tracking the torque-free tumbling reference of '
-                              'Eq. 54, perfect measurements, kappa = 0.995'),
-    'fig4_noise_fkm': ('fig4_fkm', 'Fig. 4 (blue): noisy star tracker / gyro at 100 Hz, '
-                                   'mu capped at the fixed kappa = 0.85 (FKM)'),
-    'fig4_noise_fft': ('fig4_fft', 'Fig. 4 (red): noisy star tracker / gyro at 100 Hz, mu '
-                                   'capped by the FFT heuristic (256 samples, 10 Hz)'),
+    'fig1_regulation': 'Fig. 1: set-point regulation to the origin, perfect measurements, '
+                       'kappa = 0.995',
+    'fig2_disturbance': 'Fig. 2: regulation with the constant disturbance d = [1, 1, 1] N m, '
+                        'lambda = 8, kappa = 0.995',
+    'fig3_tracking': 'Fig. 3: tracking the torque-free tumbling reference of Eq. 54, perfect '
+                     'measurements, kappa = 0.995',
+    'fig4_noise_fkm': 'Fig. 4 (blue): noisy star tracker / gyro at 100 Hz, mu capped at the '
+                      'fixed kappa = 0.85 (FKM)',
+    'fig4_noise_fft': 'Fig. 4 (red): noisy star tracker / gyro at 100 Hz, mu capped by the '
+                      'FFT heuristic (256 samples, 10 Hz)',
 }
 
 NODES = ('plant', 'estimator', 'controller', 'reference')
@@ -132,7 +132,7 @@ def _without(d, *keys):
 
 # Node defaults: the Fig. 1 scenario, lockstep (use_sim_time is rclpy's own parameter).
 DEFAULTS = {n: _without(p, 'use_sim_time')
-            for n, p in scenario_params(SCENARIOS['fig1']).items()}
+            for n, p in scenario_params(SCENARIOS['fig1_regulation']).items()}
 
 
 # -- params files -------------------------------------------------------------------------
@@ -148,7 +148,7 @@ def params_file_data(sc, lockstep=True):
 
 def params_file_text(name):
     import yaml
-    scen, title = CONFIG_FILES[name]
+    scen, title = name, CONFIG_FILES[name]
     header = ('# %s\n'
               '# Generated from attitude_ftc.scenarios.SCENARIOS[%r] by\n'
               '#   python -m attitude_ftc.nodes.defaults config\n'

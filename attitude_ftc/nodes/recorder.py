@@ -6,7 +6,7 @@ stream (mu, cap reason, V) and, once the plant's record appears, prints a conver
 summary and writes log-scale plots of |sigma|, |omega|, |u| and mu versus t.
 
     python -m attitude_ftc.nodes.recorder --record out/plant.npz --out out \\
-        [--name fig4_fft] [--scenario fig4_fft] [--ros-args ...]
+        [--name fig4_noise_fft] [--scenario fig4_noise_fft] [--ros-args ...]
 
 ``--scenario`` also runs the headless core simulation of that scenario and reports the
 largest difference to it (lockstep reproduces it to round-off).
