@@ -1,10 +1,18 @@
-"""The finite-time attitude controller as one stateful object.
+"""The finite-time attitude controller as one stateful object, for one run or a batch.
 
 :class:`FiniteTimeController` owns everything the control law needs between samples:
 the maneuver clock (armed at t0, so the maneuver time is tau = t - t0), the gain schedule
 mu(tau) with the kappa cap (Eq. 52), the FFT noise heuristic, the sampled-data guard, the
-torque limit and counters. The ROS controller node and the headless simulator both call
-:meth:`FiniteTimeController.update`, so the two loops compute the same torques.
+torque limit, the hand-over to PD and counters. The ROS controller node, the headless
+simulator and the Monte Carlo batch all call :meth:`FiniteTimeController.update_t`, so
+they compute the same torques.
+
+One run (``runs=None``): the state components are Python floats (the cheap path of the
+ROS node and of one headless run). A batch (``runs=N``): every component is a numpy array
+over the N runs (:mod:`attitude_ftc.vec3`), the per-run state (the FFT detector's window,
+the mu it froze, the cap time, the hand-over time, the saturation and invalid-input
+counters) is an array too, and the same arithmetic makes run j of the batch bit-identical
+to its own single run.
 
 Modes: ``regulate`` (Eq. 35, target sigma = omega = 0), ``track`` (Eq. 51 corrected, the
 reference sigma_d, omega_d, omega_d_dot given each sample) and ``pd`` (the MRP PD
@@ -16,6 +24,11 @@ With ``pd_handover`` the controller instead switches to the PD law (pd_K, pd_P) 
 once the paper's residual-set indicators say the maneuver is done (Practical
 Considerations): at maneuver time kappa t_f, or when the FFT heuristic fires. The switch
 is latched until the next :meth:`FiniteTimeController.arm`.
+
+Bad input: a sample whose components (state and reference) are not all finite (their
+sum is not) is not acted on: zero torque, ``valid`` False, counted in ``n_invalid``; a
+torque that comes out non-finite is replaced by zero the same way. The torque on the
+wire is always finite.
 """
 import math
 from dataclasses import dataclass, replace
@@ -23,13 +36,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from . import guard as guard_mod
+from .constants import PAPER_INERTIA
+from .dynamics import _check_inertia
 from .fft_cap import FFTCapDetector
 from .laws import LawGains, law_t, lyapunov_t
-from .dynamics import _check_inertia
-from .schedule import GainSchedule
-from .vec3 import as_tuple, mat_as_tuple
-
-PAPER_INERTIA = ((95.0, -0.69, 0.18), (-0.69, 190.0, 0.12), (0.18, 0.12, 142.5))  # Eq. 53
+from .schedule import CAP_REASONS, GainSchedule
+from .vec3 import as_tuple, dot, mat_as_tuple, sqrt
 
 MODES = ('regulate', 'track', 'pd')
 MU_CAPS = ('kappa', 'fft')
@@ -103,27 +115,66 @@ class ControllerConfig:
         return replace(self, **changes)
 
 
+def saturate_t(u, limit):
+    """The torque limit on the vector norm (direction kept): ``(u, saturated)`` with u
+    scaled to |u| = limit where |u| > limit > 0. One run: floats and a bool; a batch:
+    arrays and a bool array (False when no run saturates). The controller, the
+    controller node's cached torque and the plant node's actuator all use it."""
+    if not limit > 0.0:
+        return u, False
+    n = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+    if isinstance(n, np.ndarray):
+        sat = n > limit
+        if not sat.any():
+            return u, False
+        f = limit / n
+        return tuple(np.where(sat, c * f, c) for c in u), sat
+    if n > limit:
+        f = limit / n
+        return (u[0] * f, u[1] * f, u[2] * f), True
+    return u, False
+
+
 class ControlOutput:
-    """One sample's torque and the controller's internal state."""
+    """One sample's torque and the controller's internal state (floats for one run,
+    arrays over the runs for a batch)."""
 
-    __slots__ = ('u', 'mu', 'mu_dot', 'tau', 't_go', 'V', 'mu_capped', 'cap_reason',
-                 'mu_limit', 'delta_sigma', 'delta_omega', 'mode', 'saturated', 'valid')
+    __slots__ = ('u', 'mu', 'mu_dot', 'tau', 't_go', 'cap_code', 'mu_limit', 'delta_sigma',
+                 'delta_omega', 'mode', 'saturated', 'valid', 'evaluated', 'gains')
 
-    def as_dict(self):
-        d = {s: getattr(self, s) for s in self.__slots__}
-        for key in ('u', 'delta_sigma', 'delta_omega'):
-            d[key] = [float(x) for x in d[key]]
-        return d
+    @property
+    def mu_capped(self):
+        return self.cap_code != 0
+
+    @property
+    def cap_reason(self):
+        """Why mu stopped growing ('' while it grows): kappa, guard or fft."""
+        c = self.cap_code
+        return np.array(CAP_REASONS)[c] if isinstance(c, np.ndarray) else CAP_REASONS[c]
+
+    @property
+    def V(self):
+        """V of Eq. 31 on the errors the law acted on (NaN where the input was invalid)."""
+        ok = self.evaluated
+        if ok is False:
+            return math.nan
+        v = lyapunov_t(self.gains, self.delta_sigma, self.delta_omega, self.mu)
+        return v if ok is True else np.where(ok, v, np.nan)
 
 
 _ZERO = (0.0, 0.0, 0.0)
 
 
 class FiniteTimeController:
-    """Stateful finite-time controller; see the module docstring."""
+    """Stateful finite-time controller for one run (``runs=None``) or a batch of
+    ``runs`` runs sharing its configuration; see the module docstring."""
 
-    def __init__(self, config=None):
+    def __init__(self, config=None, runs=None):
         self.config = (config or ControllerConfig()).validate()
+        if runs is not None and not (isinstance(runs, int) and not isinstance(runs, bool)
+                                     and runs >= 1):
+            raise ValueError('runs must be an integer >= 1 (or None for one run)')
+        self.runs = runs
         c = self.config
         self.J_t = mat_as_tuple(c.inertia)
         self.gains = LawGains(self.J_t, c.lam, c.k, c.t_f)
@@ -134,15 +185,52 @@ class FiniteTimeController:
         else:
             self.guard_result = None
         # The FFT heuristic runs only when it is the selected mu-cap method.
-        self.fft = (FFTCapDetector(c.fft_window, c.fft_split_hz, 1.0 / c.control_period)
+        self.fft = (FFTCapDetector(c.fft_window, c.fft_split_hz, 1.0 / c.control_period, runs)
                     if c.control_period > 0.0 and c.mu_cap == 'fft' else None)
         self.t0 = None
         self.n_updates = 0
-        self.n_saturated = 0
-        self.n_invalid = 0
-        self.fft_time = None           # maneuver time at which the FFT detector fired
-        self.handover_time = None      # maneuver time of the switch to PD (pd_handover)
+        self.n_saturated = self._per_run(0, np.int64)
+        self.n_invalid = self._per_run(0, np.int64)
         self.schedule = None
+        self._maneuver_state()
+
+    def _per_run(self, value, dtype=float):
+        return value if self.runs is None else np.full(self.runs, value, dtype)
+
+    def _maneuver_state(self):
+        """Per-run state of a maneuver (NaN: not yet)."""
+        self._fft_time = self._per_run(math.nan)      # when the FFT detector fired
+        self._handover = self._per_run(math.nan)      # when the law switched to PD
+        self._cap_time = self._per_run(math.nan)      # first sample with mu capped
+        self._cap_code = self._per_run(0, np.int64)   # ... and why (schedule.CAP_REASONS)
+        self._all_capped = False
+        self._all_handed = False
+
+    def _public(self, x):
+        """One run: a float, or None for 'never'; a batch: the array (NaN = never)."""
+        if self.runs is None:
+            return None if x != x else x
+        return x.copy()
+
+    @property
+    def fft_time(self):
+        """Maneuver time at which the FFT detector fired."""
+        return self._public(self._fft_time)
+
+    @property
+    def handover_time(self):
+        """Maneuver time of the switch to PD (pd_handover)."""
+        return self._public(self._handover)
+
+    @property
+    def cap_time(self):
+        """Maneuver time of the first sample at which mu was capped."""
+        return self._public(self._cap_time)
+
+    @property
+    def cap_code(self):
+        """Why mu was first capped, as a code into schedule.CAP_REASONS (0: not yet)."""
+        return self._cap_code if self.runs is None else self._cap_code.copy()
 
     # -- maneuver clock ---------------------------------------------------------------
     @property
@@ -152,24 +240,18 @@ class FiniteTimeController:
     def arm(self, t0):
         """Start (or restart) the maneuver at time t0: tau = t - t0, fresh mu(t)."""
         self.t0 = float(t0)
-        self.schedule = GainSchedule(self.config.t_f, self.config.kappa, self.mu_ceiling,
-                                     'guard')
+        self.schedule = GainSchedule(self.config.t_f, self.config.kappa, self.mu_ceiling)
         if self.fft is not None:
             self.fft.reset()
-        self.fft_time = None
-        self.handover_time = None
+        self._maneuver_state()
 
     @property
     def armed(self):
         return self.t0 is not None
 
-    def mu(self, t):
-        """(mu, mu_dot, cap_reason) at absolute time t."""
-        return self.schedule.evaluate(t - self.t0)
-
     # -- the law ------------------------------------------------------------------------
     def update(self, t, sigma, omega, sigma_d=None, omega_d=None, omega_d_dot=None):
-        """Torque for the measured state at time t (numpy or sequences in)."""
+        """Torque for the measured state at time t (one run; numpy or sequences in)."""
         ref = None
         if sigma_d is not None:
             ref = (as_tuple(sigma_d), as_tuple(omega_d if omega_d is not None else _ZERO),
@@ -179,61 +261,121 @@ class FiniteTimeController:
         return out
 
     def update_t(self, t, sigma, omega, ref=None):
-        """Fast path: tuples of floats in; ``ref`` = (sigma_d, omega_d, omega_d_dot)."""
+        """The torque for the measured state at time t (the same t for every run):
+        ``sigma``, ``omega`` and ``ref`` = (sigma_d, omega_d, omega_d_dot) or None as
+        tuples of floats (one run) or of arrays over the runs (a batch)."""
         if self.t0 is None:
             self.arm(t)
         c = self.config
         g = self.gains
+        one = self.runs is None
         self.n_updates += 1
-        out = ControlOutput()
         tau = t - self.t0
-        mode = c.mode
-        if c.pd_handover:               # residual set reached: the PD law from now on
-            if self.handover_time is None and (tau >= c.kappa * c.t_f
-                                               or self.fft_time is not None):
-                self.handover_time = tau
-            if self.handover_time is not None:
-                mode = 'pd'
-        out.mode = mode
+        pd = self._handed_over(tau) if c.pd_handover else False
+        mu, mu_dot, code = self.schedule.evaluate(tau)
+        if not self._all_capped and (code.__class__ is not int or code):
+            self._note_cap(tau, code)
+        out = ControlOutput()
+        out.gains = g
         out.tau = tau
         out.t_go = c.t_f - tau
-        mu, mu_dot, reason = self.schedule.evaluate(tau)
-        out.mu, out.mu_dot, out.cap_reason = mu, mu_dot, reason
-        out.mu_capped = reason != ''
+        out.mu, out.mu_dot, out.cap_code = mu, mu_dot, code
         out.mu_limit = self.mu_ceiling
-        out.saturated = False
-        vals = sigma + omega + (ref[0] + ref[1] + ref[2] if ref is not None else ())
-        if not all(map(math.isfinite, vals)):
-            self.n_invalid += 1
-            out.valid = False
-            out.u = _ZERO
-            out.delta_sigma = out.delta_omega = _ZERO
-            out.V = math.nan
-            return out
-        out.valid = True
-        u, ds, dw = law_t(g, mode, c.pd_K, c.pd_P, sigma, omega, ref, mu, mu_dot)
+        out.mode = ('pd' if pd is True else c.mode if pd is False
+                    else np.where(pd, 'pd', c.mode))
+        tot = sigma[0] + sigma[1] + sigma[2] + omega[0] + omega[1] + omega[2]
+        if ref is not None:
+            for v in ref:
+                tot = tot + v[0] + v[1] + v[2]
+        if one:
+            ok = math.isfinite(tot)
+            if not ok:
+                self.n_invalid += 1
+                out.valid = out.evaluated = out.saturated = False
+                out.u = out.delta_sigma = out.delta_omega = _ZERO
+                return out
+        else:
+            ok = np.isfinite(tot)
+            if ok.all():
+                ok = True
+        out.evaluated = ok
+        if pd is True or pd is False:
+            u, ds, dw = law_t(g, 'pd' if pd else c.mode, c.pd_K, c.pd_P, sigma, omega, ref,
+                              mu, mu_dot)
+        else:                           # a batch in which only some runs handed over
+            u, ds, dw = law_t(g, c.mode, c.pd_K, c.pd_P, sigma, omega, ref, mu, mu_dot)
+            u_pd = law_t(g, 'pd', c.pd_K, c.pd_P, sigma, omega, ref, mu, mu_dot)[0]
+            u = tuple(np.where(pd, a, b) for a, b in zip(u_pd, u))
+        if ok is not True:
+            ds = tuple(np.where(ok, x, 0.0) for x in ds)
+            dw = tuple(np.where(ok, x, 0.0) for x in dw)
         out.delta_sigma = ds
         out.delta_omega = dw
-        out.V = lyapunov_t(g, ds, dw, mu)
         if self.fft is not None:
-            wn = math.sqrt(dw[0] * dw[0] + dw[1] * dw[1] + dw[2] * dw[2])
-            if self.fft.update(wn):
-                self.fft_time = tau
-                self.schedule.freeze(mu, tau, 'fft')
-        if not all(map(math.isfinite, u)):
-            self.n_invalid += 1
-            out.valid = False
-            u = _ZERO
-        lim = c.torque_limit
-        if lim > 0.0:
-            n = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
-            if n > lim:
-                f = lim / n
-                u = (u[0] * f, u[1] * f, u[2] * f)
-                out.saturated = True
-                self.n_saturated += 1
+            fired = self.fft.update(sqrt(dot(dw, dw)), ok)
+            if fired is not None:
+                if one:
+                    self._fft_time = tau
+                    self.schedule.freeze(mu)
+                else:
+                    self._fft_time[fired] = tau
+                    self.schedule.freeze(mu, fired)
+        tot = u[0] + u[1] + u[2]
+        if one:
+            good = math.isfinite(tot)
+            if not good:
+                self.n_invalid += 1
+                u = _ZERO
+        else:
+            good = ok & np.isfinite(tot)
+            if good.all():
+                good = True
+            else:
+                self.n_invalid += ~good
+                u = tuple(np.where(good, x, 0.0) for x in u)
+        out.valid = good
+        sat = False
+        if c.torque_limit > 0.0:
+            u, sat = saturate_t(u, c.torque_limit)
+            if sat is not False:
+                self.n_saturated += sat
+        out.saturated = sat
         out.u = u
         return out
+
+    def _handed_over(self, tau):
+        """Latch the hand-over to PD (at kappa t_f or once the FFT fired); True where
+        handed over (a bool, or for a batch a bool array while only some runs are)."""
+        c = self.config
+        h = self._handover
+        if self.runs is None:
+            if h != h and (tau >= c.kappa * c.t_f or self._fft_time == self._fft_time):
+                self._handover = h = tau
+            return h == h
+        if self._all_handed:
+            return True
+        new = np.isnan(h) & ((tau >= c.kappa * c.t_f) | ~np.isnan(self._fft_time))
+        if new.any():
+            h[new] = tau
+        done = ~np.isnan(h)
+        if done.all():
+            self._all_handed = True
+            return True
+        return done if done.any() else False
+
+    def _note_cap(self, tau, code):
+        """Remember the first sample at which mu is capped, and why."""
+        if not isinstance(code, np.ndarray):
+            if not code:
+                return
+            if self.runs is None:
+                self._cap_time, self._cap_code, self._all_capped = tau, code, True
+                return
+        new = (self._cap_code == 0) & (code != 0)
+        if new.any():
+            self._cap_time[new] = tau
+            self._cap_code[new] = np.broadcast_to(code, new.shape)[new]
+            self._all_capped = bool(np.all(self._cap_code != 0))
 
     def status(self):
         """Counters and cap information for status/diagnostics."""
@@ -248,4 +390,5 @@ class FiniteTimeController:
         }
 
 
-__all__ = ['ControllerConfig', 'ControlOutput', 'FiniteTimeController', 'PAPER_INERTIA']
+__all__ = ['ControllerConfig', 'ControlOutput', 'FiniteTimeController', 'MODES', 'MU_CAPS',
+           'saturate_t']

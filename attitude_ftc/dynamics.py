@@ -6,12 +6,15 @@
 :class:`RigidBody` integrates them with a fixed-step classical Runge-Kutta 4 scheme. The
 torque is held constant over each call (zero-order hold, the sampled-data loop), and the
 MRP is switched to its shadow set after every sub-step (|sigma| <= 1), as is usual for
-MRP propagation: the switch changes the representation, not the rotation.
+MRP propagation: the switch changes the representation, not the rotation. It is the
+package's one rigid-body integrator: the plant, the tumbling reference of Eq. 54 and the
+truth of the sensor streams (:mod:`attitude_ftc.sensor_stream`) all step with it, one body
+or many at once (components as arrays, :mod:`attitude_ftc.vec3`).
 """
 import numpy as np
 
 from .mrp import shadow_t
-from .vec3 import as_tuple, mat_as_tuple, mat_inverse
+from .vec3 import as_tuple, component, mat_as_tuple, mat_inverse
 
 
 def _check_inertia(inertia):
@@ -27,10 +30,22 @@ def _check_inertia(inertia):
 
 
 class RigidBody:
-    """Rigid body with inertia J (kg m^2, body frame, symmetric positive definite)."""
+    """Rigid body with inertia J (kg m^2, body frame, symmetric positive definite).
+
+    ``inertia`` is one 3x3 matrix (9 values), or an (N, 3, 3) stack for N bodies stepped
+    together: the components of J and J^-1 are then arrays over the bodies (a float where
+    all bodies agree), each body's J^-1 the one its own RigidBody would have, so body j
+    of the stack moves bit for bit as RigidBody(inertia[j]) does."""
 
     def __init__(self, inertia):
-        self.J = _check_inertia(inertia)
+        J = np.asarray(inertia, dtype=float)
+        if J.ndim == 3:
+            bodies = [RigidBody(Jj) for Jj in J]
+            self.J = np.array([b.J for b in bodies])
+            self.J_t = tuple(component(c) for c in zip(*(b.J_t for b in bodies)))
+            self.Jinv_t = tuple(component(c) for c in zip(*(b.Jinv_t for b in bodies)))
+            return
+        self.J = _check_inertia(J)
         self.J_t = mat_as_tuple(self.J)
         self.Jinv_t = mat_inverse(self.J_t)
 

@@ -12,14 +12,18 @@ above ``split_hz`` with the energy at or below it:
 
 The first time E_high > E_low it fires; the controller then caps mu at its current value.
 Paper values: window = 256 samples at 100 Hz (2.56 s), split = 10 Hz.
+
+One detector serves one run or a batch of ``runs`` (one window per run, one rfft over the
+rows of the runs still listening): a single run is the batch of one, so a run of a batch
+fires exactly when its single run does.
 """
 import numpy as np
 
 
 class FFTCapDetector:
-    """Detects when noise dominates |omega|; ``update`` returns True the first time."""
+    """Detects when noise dominates |omega|; :meth:`update` says which runs fire."""
 
-    def __init__(self, window=256, split_hz=10.0, sample_rate_hz=100.0):
+    def __init__(self, window=256, split_hz=10.0, sample_rate_hz=100.0, runs=None):
         window = int(window)
         if window < 8:
             raise ValueError('fft_window must be >= 8 samples')
@@ -29,29 +33,54 @@ class FFTCapDetector:
         self.window = window
         self.split_hz = float(split_hz)
         self.fs = float(sample_rate_hz)
+        self.runs = runs
         freqs = np.fft.rfftfreq(window, d=1.0 / self.fs)
         self._low = (freqs > 0.0) & (freqs <= self.split_hz)
         self._high = freqs > self.split_hz
         self.reset()
 
     def reset(self):
-        self.buf = np.zeros(self.window)
-        self.n = 0
-        self.fired = False
-        self.ratio = 0.0            # E_high / E_low of the last full window
+        rows = 1 if self.runs is None else int(self.runs)
+        self.buf = np.zeros((rows, self.window))   # ring buffer per run
+        self.fired = np.zeros(rows, bool)
+        self._listening = np.arange(rows)           # runs that have not fired
+        self._count = 0          # samples of every run, while all runs got every sample
+        self.n = None            # samples per run, once some run skipped one
 
-    def update(self, value):
-        """Add one |omega| sample; True exactly once, when high frequencies first dominate."""
-        self.buf[self.n % self.window] = value
-        self.n += 1
-        if self.fired or self.n < self.window:
-            return False
-        x = self.buf - self.buf.mean()       # order within the window does not change |X|
-        p = np.abs(np.fft.rfft(x)) ** 2
-        lo = float(p[self._low].sum())
-        hi = float(p[self._high].sum())
-        self.ratio = hi / lo if lo > 0.0 else (np.inf if hi > 0.0 else 0.0)
-        if hi > lo:
-            self.fired = True
+    def update(self, value, valid=True):
+        """Add one |omega| sample per run (a float for one run, an array for a batch) to
+        the runs where ``valid`` (True, or a bool array). Returns None when no run fires
+        now, else True (one run) or the bool array of the runs that fired."""
+        W = self.window
+        if valid is True and self.n is None:
+            self.buf[:, self._count % W] = value
+            self._count += 1
+            if self._count < W:
+                return None
+            cand = self._listening
+        else:
+            if self.n is None:
+                self.n = np.full(len(self.fired), self._count)
+            rows = np.nonzero(np.broadcast_to(valid, self.fired.shape))[0]
+            self.buf[rows, self.n[rows] % W] = np.broadcast_to(value, self.fired.shape)[rows]
+            self.n[rows] += 1
+            ok = np.zeros(len(self.fired), bool)
+            ok[rows] = True
+            cand = np.nonzero(ok & ~self.fired & (self.n >= W))[0]
+        if cand.size == 0:
+            return None
+        x = self.buf[cand]
+        x = x - x.mean(axis=1, keepdims=True)   # order within the window does not change |X|
+        p = np.abs(np.fft.rfft(x, axis=1)) ** 2
+        lo = np.ascontiguousarray(p[:, self._low]).sum(axis=1)
+        hi = np.ascontiguousarray(p[:, self._high]).sum(axis=1)
+        fire = cand[hi > lo]
+        if fire.size == 0:
+            return None
+        self.fired[fire] = True
+        self._listening = np.nonzero(~self.fired)[0]
+        if self.runs is None:
             return True
-        return False
+        mask = np.zeros(len(self.fired), bool)
+        mask[fire] = True
+        return mask

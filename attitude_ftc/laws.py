@@ -28,26 +28,8 @@ Eq. 35 exactly.
 Lyapunov function (31): V = mu^lambda ln(1 + s^T s) + 1/2 mu^4 w_e^T J w_e; along the
 closed loop V_dot <= -k mu^2 V + 1/2 mu^2 d_bar^2 (37).
 """
-import math
-from itertools import repeat
-
-import numpy as np
-
 from .mrp import dcm_vec_t, kinematics_t, relative_t
-from .vec3 import cross, dot, matvec
-
-
-def power(x, e):
-    """x ** e, with the same bits for a float and for every element of a numpy array.
-
-    numpy's SIMD ``power`` (AVX-512 builds) can differ from libm's ``pow`` by an ulp, so
-    a batch of runs (:mod:`attitude_ftc.montecarlo`) evaluating ``mu ** (lambda - 4)``
-    with numpy would drift from the single-run float path. Arrays therefore go through
-    ``math.pow`` element by element (what ``float ** float`` calls)."""
-    if isinstance(x, np.ndarray):
-        return np.fromiter(map(math.pow, x.ravel().tolist(), repeat(e)), float,
-                           x.size).reshape(x.shape)
-    return x ** e
+from .vec3 import cross, dot, log1p, matvec, power
 
 
 class LawGains:
@@ -69,25 +51,33 @@ class LawGains:
         self.K = tuple(K)                                                      # Eq. 35
 
 
-def regulation_torque_t(g, sigma, omega, mu, mu_dot):
-    """Eq. 35 with Eqs. 20 and 36 (tuples in, tuple out)."""
+def _backstepping_t(g, ds, dw, omega, mu, mu_dot, trans=None, cwdd=None):
+    """Eq. 35 on the errors (ds, dw) = (sigma, omega) with Eqs. 20 and 36; given the
+    tracking terms trans = dw x C(ds) omega_d and cwdd = C(ds) omega_d_dot, Eq. 51
+    (corrected) with Eqs. 47-50: they join omega_r_dot inside the one product with J."""
     phi = g.phi
     J = g.J
-    K = g.K
     m2 = mu * mu
     a = phi * m2
-    we = (omega[0] + a * sigma[0], omega[1] + a * sigma[1], omega[2] + a * sigma[2])
-    sd = kinematics_t(sigma, omega)
+    we = (dw[0] + a * ds[0], dw[1] + a * ds[1], dw[2] + a * ds[2])
+    sd = kinematics_t(ds, dw)
     b = 2.0 * phi * mu * mu_dot
-    wrd = (-(b * sigma[0] + a * sd[0]), -(b * sigma[1] + a * sd[1]), -(b * sigma[2] + a * sd[2]))
-    Jw = matvec(J, omega)
-    gyro = cross(omega, Jw)
-    Kwe = matvec(K, we)
+    wrd = (-(b * ds[0] + a * sd[0]), -(b * ds[1] + a * sd[1]), -(b * ds[2] + a * sd[2]))
+    if trans is not None:
+        wrd = (wrd[0] - trans[0] + cwdd[0], wrd[1] - trans[1] + cwdd[1],
+               wrd[2] - trans[2] + cwdd[2])
     Jwrd = matvec(J, wrd)
+    gyro = cross(omega, matvec(J, omega))
+    Kwe = matvec(g.K, we)
     c = 0.5 * power(mu, g.lam - 4.0)
-    return (-m2 * Kwe[0] - c * sigma[0] + gyro[0] + Jwrd[0],
-            -m2 * Kwe[1] - c * sigma[1] + gyro[1] + Jwrd[1],
-            -m2 * Kwe[2] - c * sigma[2] + gyro[2] + Jwrd[2])
+    return (-m2 * Kwe[0] - c * ds[0] + gyro[0] + Jwrd[0],
+            -m2 * Kwe[1] - c * ds[1] + gyro[1] + Jwrd[1],
+            -m2 * Kwe[2] - c * ds[2] + gyro[2] + Jwrd[2])
+
+
+def regulation_torque_t(g, sigma, omega, mu, mu_dot):
+    """Eq. 35 with Eqs. 20 and 36 (tuples in, tuple out)."""
+    return _backstepping_t(g, sigma, omega, omega, mu, mu_dot)
 
 
 def tracking_errors_t(sigma, omega, sigma_d, omega_d):
@@ -106,37 +96,19 @@ def tracking_torque_t(g, sigma, omega, sigma_d, omega_d, omega_d_dot, mu, mu_dot
 
 def tracking_torque_from_errors_t(g, ds, dw, omega, wdb, omega_d_dot, mu, mu_dot):
     """Eq. 51 (corrected) given ds, dw, omega and w_d^B = C(ds) omega_d."""
-    phi = g.phi
-    J = g.J
-    m2 = mu * mu
-    a = phi * m2
-    dwe = (dw[0] + a * ds[0], dw[1] + a * ds[1], dw[2] + a * ds[2])
-    dsd = kinematics_t(ds, dw)
-    b = 2.0 * phi * mu * mu_dot
-    dwrd = (-(b * ds[0] + a * dsd[0]), -(b * ds[1] + a * dsd[1]), -(b * ds[2] + a * dsd[2]))
-    cwdd = dcm_vec_t(ds, omega_d_dot)
-    trans = cross(dw, wdb)
-    # J (dw_r_dot - dw^* C w_d + C w_d_dot) in one product
-    inner = (dwrd[0] - trans[0] + cwdd[0], dwrd[1] - trans[1] + cwdd[1],
-             dwrd[2] - trans[2] + cwdd[2])
-    Jin = matvec(J, inner)
-    gyro = cross(omega, matvec(J, omega))
-    Kwe = matvec(g.K, dwe)
-    c = 0.5 * mu ** (g.lam - 4.0)
-    return (-m2 * Kwe[0] - c * ds[0] + gyro[0] + Jin[0],
-            -m2 * Kwe[1] - c * ds[1] + gyro[1] + Jin[1],
-            -m2 * Kwe[2] - c * ds[2] + gyro[2] + Jin[2])
+    return _backstepping_t(g, ds, dw, omega, mu, mu_dot, cross(dw, wdb),
+                           dcm_vec_t(ds, omega_d_dot))
 
 
 def lyapunov_t(g, ds, dw, mu):
     """V of Eq. 31 on the (tracking) errors; ds = sigma, dw = omega when regulating."""
     a = g.phi * mu * mu
     we = (dw[0] + a * ds[0], dw[1] + a * ds[1], dw[2] + a * ds[2])
-    return (mu ** g.lam * math.log1p(dot(ds, ds))
-            + 0.5 * mu ** 4 * dot(we, matvec(g.J, we)))
+    return (power(mu, g.lam) * log1p(dot(ds, ds))
+            + 0.5 * power(mu, 4.0) * dot(we, matvec(g.J, we)))
 
 
-def pd_torque_t(J, K, P, ds, dw, omega, wdb=None, omega_d_dot=None, sigma_d=None):
+def pd_torque_t(J, K, P, ds, dw, omega, wdb=None, omega_d_dot=None):
     """MRP PD law (Basilisk MRP_Feedback with Ki = 0, no known torque):
     u = -K ds - P dw + omega^* J omega (+ J (C w_d_dot - dw^* C w_d) when tracking)."""
     gyro = cross(omega, matvec(J, omega))
@@ -164,4 +136,4 @@ def law_t(g, mode, pd_K, pd_P, sigma, omega, ref, mu, mu_dot):
             ds, dw, wdb = tracking_errors_t(sigma, omega, ref[0], ref[1])
             return pd_torque_t(g.J, pd_K, pd_P, ds, dw, omega, wdb, ref[2]), ds, dw
         return pd_torque_t(g.J, pd_K, pd_P, sigma, omega, omega), sigma, omega
-    return regulation_torque_t(g, sigma, omega, mu, mu_dot), sigma, omega
+    return _backstepping_t(g, sigma, omega, omega, mu, mu_dot), sigma, omega

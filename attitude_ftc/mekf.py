@@ -34,46 +34,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import gammainccinv
 
-__all__ = ['MekfConfig', 'InnovationRecord', 'Mekf', 'discrete_phi', 'discrete_q',
-           'quat_mul', 'quat_exp', 'quat_log']
+from . import quaternion as quat
+from .constants import DEG_PER_H
+from .sensors import GyroConfig, StarTrackerConfig
 
+__all__ = ['MekfConfig', 'InnovationRecord', 'Mekf', 'discrete_phi', 'discrete_q']
 
-# --------------------------------------------------------------------------- quaternions
-# Scalar-float helpers: on 4 floats plain Python is several times cheaper than numpy.
-
-def quat_mul(p, q):
-    """Hamilton product ``p (x) q`` of xyzw quaternions (tuples or arrays of 4)."""
-    px, py, pz, pw = p
-    qx, qy, qz, qw = q
-    return (pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-            pw * qw - px * qx - py * qy - pz * qz)
-
-
-def quat_exp(v):
-    """Unit quaternion of the rotation vector ``v`` (rad): ``[sin(|v|/2) v/|v|, cos(|v|/2)]``."""
-    vx, vy, vz = v
-    a = math.sqrt(vx * vx + vy * vy + vz * vz)
-    h = 0.5 * a
-    s = math.sin(h) / a if a > 1e-8 else 0.5 - a * a / 48.0
-    return (s * vx, s * vy, s * vz, math.cos(h))
-
-
-def quat_log(q):
-    """Rotation vector (rad) of a unit quaternion, the short way round (|angle| <= pi)."""
-    x, y, z, w = q
-    if w < 0.0:
-        x, y, z, w = -x, -y, -z, -w
-    n = math.sqrt(x * x + y * y + z * z)
-    k = 2.0 * math.atan2(n, w) / n if n > 1e-12 else 2.0 / w
-    return (k * x, k * y, k * z)
-
-
-def _normalised(q):
-    x, y, z, w = q
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    return (x / n, y / n, z / n, w / n)
+_GYRO, _STAR = GyroConfig(), StarTrackerConfig()
 
 
 # --------------------------------------------------------------------------- Phi and Q
@@ -148,8 +115,8 @@ def chi2_quantile(p_false_alarm, dof=3):
 
 @dataclass(frozen=True)
 class MekfConfig:
-    """MEKF tuning, SI units. The defaults match the sensor defaults of
-    :mod:`attitude_ftc.star_gyro` (see :meth:`from_sensors`).
+    """MEKF tuning, SI units. The defaults are those of the default sensors of
+    :mod:`attitude_ftc.sensors` (see :meth:`from_sensors`).
 
     sigma_v, sigma_u
         gyro angle random walk (rad/sqrt(s)) and rate random walk (rad/s^1.5) densities.
@@ -178,11 +145,11 @@ class MekfConfig:
         ``~ accel n dt``, so the attitude variance is raised to cover an error growing
         as ``accel (n dt)^2 / 2``.
     """
-    sigma_v: float = 0.003 * math.pi / 180.0 / 60.0                # 0.003 deg/sqrt(h)
-    sigma_u: float = 0.004 * math.pi / 180.0 / 3600.0 / 60.0       # 0.004 deg/h/sqrt(h)
-    star_sigma: float | tuple[float, float, float] = 2.0 * math.pi / 180.0 / 3600.0
+    sigma_v: float = _GYRO.sigma_v
+    sigma_u: float = _GYRO.sigma_u
+    star_sigma: float | tuple[float, float, float] = tuple(float(s) for s in _STAR.sigma)
     p0_att_sigma: float = math.radians(1.0)
-    p0_bias_sigma: float = 5.0 * math.pi / 180.0 / 3600.0          # 5 deg/h
+    p0_bias_sigma: float = 5.0 * DEG_PER_H
     gate_false_alarm: float = 1e-6
     acquire_on_first_fix: bool = True
     reacquire_after: int = 20
@@ -193,8 +160,8 @@ class MekfConfig:
 
     @classmethod
     def from_sensors(cls, star, gyro, **overrides) -> 'MekfConfig':
-        """Filter matched to :class:`~attitude_ftc.star_gyro.StarTrackerConfig` and
-        :class:`~attitude_ftc.star_gyro.GyroConfig` (any object with ``sigma``,
+        """Filter matched to :class:`~attitude_ftc.sensors.StarTrackerConfig` and
+        :class:`~attitude_ftc.sensors.GyroConfig` (any object with ``sigma``,
         ``sigma_v`` and ``sigma_u``)."""
         return cls(sigma_v=gyro.sigma_v, sigma_u=gyro.sigma_u,
                    star_sigma=tuple(float(s) for s in star.sigma), **overrides)
@@ -337,7 +304,8 @@ class Mekf:
         bx, by, bz = self._bt
         wx, wy, wz = gx - bx, gy - by, gz - bz
         # attitude: exact for a constant rate over dt
-        self._q = _normalised(quat_mul(self._q, quat_exp((wx * dt, wy * dt, wz * dt))))
+        self._q = quat.normalise_t(quat.mul_t(self._q,
+                                              quat.exp_t((wx * dt, wy * dt, wz * dt))))
         # covariance
         if dt != self._q_dt:
             self._Q = discrete_q(self.config.sigma_v, self.config.sigma_u, dt)
@@ -380,7 +348,7 @@ class Mekf:
         if self._need_fix:
             return self._reset_to(qm, 'acquired', normalised, gap)
 
-        r = quat_log(quat_mul((-self._q[0], -self._q[1], -self._q[2], self._q[3]), qm))
+        r = quat.log_t(quat.mul_t(quat.conj_t(self._q), qm))
         res = tuple(float(x) for x in r)
         r = np.array(res)
         P = self._P
@@ -401,7 +369,7 @@ class Mekf:
         P = ikh @ P @ ikh.T + K @ self._R @ K.T                # Joseph form
         # reset the error into the global state
         dth = dx[:3]
-        self._q = _normalised(quat_mul(self._q, quat_exp(dth)))
+        self._q = quat.normalise_t(quat.mul_t(self._q, quat.exp_t(dth)))
         self._set_bias(self._b + dx[3:])
         T = self._eye6.copy()
         T[:3, :3] -= 0.5 * np.array([[0.0, -dth[2], dth[1]],
@@ -414,7 +382,7 @@ class Mekf:
 
     def _reset_to(self, qm, reason, normalised, gap, nis=math.nan) -> InnovationRecord:
         """Attitude := measurement, attitude covariance := R, no attitude/bias correlation."""
-        r = quat_log(quat_mul((-self._q[0], -self._q[1], -self._q[2], self._q[3]), qm))
+        r = quat.log_t(quat.mul_t(quat.conj_t(self._q), qm))
         self._q = qm
         P = self._P.copy()
         P[:3, :3] = self._R

@@ -11,20 +11,22 @@ order whatever is enabled, so switching one off does not change the others):
     initial attitude  sigma0 <- d (x) sigma0, d the MRP of a rotation vector N(0, s^2 I)
     initial rate      omega0 <- omega0 + N(0, s^2 I)
     plant inertia     J <- D J0 D, D = diag(sqrt(1 + e)), e ~ N(0, s^2 I): each principal
-                      moment scaled by (1 + e_i); the controller keeps the nominal J0
+                      moment scaled by (1 + e_i); a stated model mismatch
+                      (``inertia_mismatch``): the controller and the reference body keep
+                      the nominal J0
     disturbance       d <- d0 + N(0, s^2 I) (constant body torque)
     noise seed        a fresh measurement-noise seed per run
 
-How it is fast: :func:`simulate_batch` runs the loop of
-:func:`attitude_ftc.simulate.simulate_sampled` once for all runs of a batch, with numpy
-arrays as the components of every vector (the :mod:`attitude_ftc.vec3` kernels, the
-laws, :meth:`RigidBody.step_t` and the MRP algebra all accept them). The gain schedule,
-the FFT noise detector (one batched rfft over the runs whose detector has not fired),
-the noise and the torque limit are written here for a batch. Every operation is
-elementwise IEEE arithmetic or a per-run libm call (``tan``, ``pow``: numpy's SIMD
-versions differ by an ulp), so each run of a batch is bit-identical to its single run
-through ``simulate_sampled`` (test/test_montecarlo.py checks it). Batches go to worker
-processes (``engine='local'``) or to a Dask cluster (``engine='dask'``).
+How it is fast: :func:`simulate_batch` runs :func:`attitude_ftc.simulate.closed_loop`, the
+loop of :func:`attitude_ftc.simulate.simulate_sampled`, once for all runs of a batch, with
+numpy arrays over the runs as the components of every vector: the same controller
+(:class:`~attitude_ftc.control.FiniteTimeController` with ``runs``: schedule, caps, FFT
+detector, laws, torque limit, hand-over), the same plant (:class:`RigidBody` of the
+stacked inertias), the same noise model, reference and wire round trip. Every operation
+is elementwise IEEE arithmetic or a per-element libm call (:mod:`attitude_ftc.vec3`), so
+each run of a batch is bit-identical to its single run through ``simulate_sampled``
+(test/test_batch_equals_single.py checks it). Batches go to worker processes
+(``engine='local'``) or to a Dask cluster (``engine='dask'``).
 
     python -m attitude_ftc.montecarlo --scenario fig4_noise_fft --runs 1000 --seed 1 --workers 2
 """
@@ -40,17 +42,15 @@ import numpy as np
 from . import scenarios as scen_mod
 from .control import FiniteTimeController
 from .dynamics import RigidBody
-from .laws import law_t, tracking_errors_t
-from .mrp import compose_t, shadow_t, to_quat_t
-from .schedule import GainSchedule
-from .sensors import NoiseModel, rotation_vector_to_mrp_t
-from .simulate import wire_t
-from .vec3 import as_tuple
+from .estimators import PaperNoiseEstimator
+from .mrp import compose_t, from_rotation_vector_t
+from .quaternion import wire_t
+from .schedule import CAP_REASONS
+from .simulate import closed_loop, reference_of
+from .vec3 import as_tuple, component
 
-CAP_REASONS = ('', 'kappa', 'guard', 'fft')     # cap_code -> reason ('' = never capped)
 METRICS = ('terminal_sigma', 'terminal_omega', 'peak_torque', 'mean_torque', 'cap_time',
-           'fft_time', 'settle_time')
-_ZERO = (0.0, 0.0, 0.0)
+           'fft_time', 'handover_time', 'settle_time')
 
 
 # ---------------------------------------------------------------------------------
@@ -92,15 +92,16 @@ def disperse(scn, dispersion, seed, i):
     ds = dispersion
     changes = {}
     if ds.attitude_std > 0.0:
-        d = rotation_vector_to_mrp_t(tuple(ds.attitude_std * x for x in r[0:3]))
+        d = from_rotation_vector_t(tuple(ds.attitude_std * x for x in r[0:3]))
         changes['sigma0'] = compose_t(d, as_tuple(scn.sigma0))
     if ds.rate_std > 0.0:
         changes['omega0'] = tuple(w + ds.rate_std * x
                                   for w, x in zip(as_tuple(scn.omega0), r[3:6]))
     if ds.inertia_std > 0.0:
         D = np.diag(np.sqrt(1.0 + ds.inertia_std * np.array(r[6:9])))
-        J = D @ np.asarray(scn.inertia, dtype=float) @ D
+        J = D @ np.reshape(scn.plant_inertia, (3, 3)) @ D
         changes['inertia'] = tuple(tuple(float(x) for x in row) for row in J)
+        changes['inertia_mismatch'] = True      # the controller keeps its nominal J
     if ds.disturbance_std > 0.0:
         changes['disturbance'] = tuple(a + ds.disturbance_std * x
                                        for a, x in zip(as_tuple(scn.disturbance), r[9:12]))
@@ -145,56 +146,51 @@ class Campaign:
 # The batched loop
 # ---------------------------------------------------------------------------------
 
-def _component(values):
-    """One component over the runs: a float when all runs hold the same bits (cheaper,
-    same results), else an array."""
-    a = np.array(values, dtype=float)
-    return float(a[0]) if np.all(a.view(np.int64) == a.view(np.int64)[0]) else a
-
-
-class _BatchBody(RigidBody):
-    """RigidBody whose inertia components are arrays over the runs (same inverse as each
-    run's own RigidBody)."""
-
-    def __init__(self, inertias):   # not super().__init__: that checks one 3x3 J
-        bodies = [RigidBody(J) for J in inertias]
-        self.J_t = tuple(_component(c) for c in zip(*(b.J_t for b in bodies)))
-        self.Jinv_t = tuple(_component(c) for c in zip(*(b.Jinv_t for b in bodies)))
-
-
-def _wire(sigma):
-    """:func:`attitude_ftc.simulate.wire_t` for arrays (from_quat_t without its checks)."""
-    x, y, z, w = to_quat_t(sigma)
-    n = np.sqrt(x * x + y * y + z * z + w * w)
-    n = np.where(w < 0.0, -n, n)
-    r = 1.0 / (n + w)
-    return (x * r, y * r, z * r)
-
-
 def _norm(v):
     """|v| as numpy's norm(axis=1) computes it: sqrt((v0^2 + v1^2) + v2^2)."""
     return np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
-def _noise(scns, n):
-    """Per-sample attitude-error MRPs and rate noise of each run, shaped (n+1, 3, N)."""
-    s0 = scns[0]
-    z = np.stack([NoiseModel(s.attitude_std, s.rate_std, s.seed).block(n + 1)
-                  for s in scns], axis=-1)                       # (n+1, 6, N)
-    dmrp = None
-    if s0.attitude_std > 0.0:
-        th = s0.attitude_std * z[:, 0:3, :]
-        nn = np.sqrt(th[:, 0] * th[:, 0] + th[:, 1] * th[:, 1] + th[:, 2] * th[:, 2])
-        tan = np.fromiter(map(math.tan, (0.25 * nn).ravel().tolist()), float, nn.size)
-        with np.errstate(invalid='ignore', divide='ignore'):
-            f = tan.reshape(nn.shape) / nn
-            dmrp = np.where(nn[:, None, :] == 0.0, 0.0, f[:, None, :] * th)
-    dw = s0.rate_std * z[:, 3:6, :] if s0.rate_std > 0.0 else None
-    return dmrp, dw
-
-
+# what the runs of a batch must share (the loop's clock, the controller, the noise model
+# and the reference are common); they may differ in sigma0, omega0, the plant's inertia,
+# the disturbance and the noise seed
 _SHARED = ('controller', 'duration', 'h', 'substeps', 'attitude_std', 'rate_std',
-           'reference')
+           'reference', 'reference_body_inertia')
+HISTORIES = ('sigma', 'omega', 'u', 'dsigma', 'domega')
+
+
+class _BatchRecord:
+    """The per-sample norms of a batch (the statistics need no more) and, with
+    ``histories``, everything simulate_sampled records, per run."""
+
+    def __init__(self, n, runs, histories, tracking):
+        # NaN: the samples after the loop stopped (every run diverged)
+        self.NS, self.NW, self.NU = (np.full((n + 1, runs), np.nan) for _ in range(3))
+        self.i = 0
+        self.H = None
+        if histories:
+            keys = HISTORIES + (('sigma_d',) if tracking else ())
+            self.H = {k: np.full((n + 1, 3, runs), np.nan) for k in keys}
+            self.H_mu = np.full((n + 1, runs), np.nan)
+            self.H_V = np.full((n + 1, runs), np.nan)
+
+    def __call__(self, sample):
+        sigma, omega, out, ds, dw, sd = sample
+        i = self.i
+        self.i = i + 1
+        u = out.u
+        self.NS[i] = _norm(ds)
+        self.NW[i] = _norm(dw)
+        self.NU[i] = _norm(u)
+        H = self.H
+        if H is not None:
+            for key, v in (('sigma', sigma), ('omega', omega), ('u', u), ('dsigma', ds),
+                           ('domega', dw), ('sigma_d', sd)):
+                if key in H:
+                    for c in range(3):      # a float (e.g. the shared reference) or per run
+                        H[key][i, c] = v[c]
+            self.H_mu[i] = out.mu
+            self.H_V[i] = out.V
 
 
 class BatchResult:
@@ -208,7 +204,7 @@ class BatchResult:
         return {k: getattr(self, k) for k in METRICS + ('cap_code', 'met', 'diverged')}
 
 
-def _finish(t, k_f, tol, ns, nw, nu, cap_time, cap_code, fft_time):
+def _finish(t, k_f, tol, ns, nw, nu, cap_time, cap_code, fft_time, handover_time):
     """Per-run statistics from the (N, n+1) error and torque norms; shared with
     :func:`result_stats` so single runs are summarised by the same arithmetic."""
     ok = (ns <= tol[0]) & (nw <= tol[1])
@@ -223,7 +219,8 @@ def _finish(t, k_f, tol, ns, nw, nu, cap_time, cap_code, fft_time):
     return dict(terminal_sigma=ns[:, -1] + nan, terminal_omega=nw[:, -1] + nan,
                 peak_torque=nu.max(axis=1) + nan, mean_torque=nu.mean(axis=1) + nan,
                 cap_time=cap_time + nan, cap_code=np.where(diverged, 0, cap_code),
-                fft_time=fft_time + nan, settle_time=settle + nan, met=met,
+                fft_time=fft_time + nan, handover_time=handover_time + nan,
+                settle_time=settle + nan, met=met,
                 diverged=diverged)
 
 
@@ -234,11 +231,13 @@ def _tf_index(scn, n):
 def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False):
     """Run every scenario of ``scns`` through the sampled loop at once.
 
-    The scenarios may differ in sigma0, omega0, inertia (the plant's), disturbance and
-    seed; the rest (controller, h, duration, substeps, noise levels, reference) must be
-    equal. Run j is bit-identical to ``simulate_sampled(scns[j], guard=guard)``.
+    The scenarios may differ in sigma0, omega0, the plant's inertia, disturbance and seed;
+    the rest (controller, h, duration, substeps, noise levels, reference) must be equal.
+    Run j is bit-identical to ``simulate_sampled(scns[j], guard=guard)``.
     Returns a :class:`BatchResult`; with ``record`` it also holds the histories
-    sigma, omega, u, dsigma, domega (N, n+1, 3), mu (N, n+1) and sigma_d (tracking)."""
+    sigma, omega, u, dsigma, domega (N, n+1, 3), mu and V (N, n+1) and sigma_d (tracking),
+    NaN from the sample at which a run's state went non-finite on, as simulate_sampled
+    reports them."""
     scns = list(scns)
     if not scns:
         raise ValueError('simulate_batch needs at least one scenario')
@@ -250,144 +249,39 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False):
     N = len(scns)
     h = s0.h
     n = int(round(s0.duration / h))
-    cfg = s0.controller.replace(control_period=h, guard=guard)
-    if cfg.pd_handover:
-        raise ValueError('pd_handover is not supported by the batch engine; use '
-                         'simulate.simulate_sampled for single runs with the hand-over')
-    ctl = FiniteTimeController(cfg)           # validated config, guard, gains, detector
-    g = ctl.gains
-    mode = cfg.mode
-    ceiling = ctl.mu_ceiling
-    sched = GainSchedule(cfg.t_f, cfg.kappa, ceiling, 'guard')
-    sched_k = GainSchedule(cfg.t_f, cfg.kappa)         # mu before the run-time ceilings
-    codes = {r: c for c, r in enumerate(CAP_REASONS)}
-    body = _BatchBody([s.inertia for s in scns])
-    d = tuple(_component(c) for c in zip(*(as_tuple(s.disturbance) for s in scns)))
+    ctl = FiniteTimeController(s0.controller.replace(control_period=h, guard=guard), runs=N)
+    plant = RigidBody(np.array([np.reshape(s.plant_inertia, (3, 3)) for s in scns]))
+    d = tuple(component(c) for c in zip(*(as_tuple(s.disturbance) for s in scns)))
     sigma = tuple(np.array(c) for c in zip(*(wire_t(as_tuple(s.sigma0)) for s in scns)))
     omega = tuple(np.array(c) for c in zip(*(as_tuple(s.omega0) for s in scns)))
-    dmrp, dwn = _noise(scns, n) if s0.noisy else (None, None)
-    tracking_ref = s0.reference is not None
-    if tracking_ref:
-        ref_s = shadow_t(as_tuple(s0.reference[0]))
-        ref_w = as_tuple(s0.reference[1])
-        ref_s = tuple(np.full(N, c) for c in ref_s)
-        ref_w = tuple(np.full(N, c) for c in ref_w)
-        ref_i = 0
-    det = ctl.fft
-    if det is not None:
-        W = det.window
-        buf = np.zeros((N, W))
-        active = np.ones(N, bool)
-        n_fft = 0
-    frozen = np.full(N, math.inf)
-    any_frozen = False
-    fft_time = np.full(N, np.nan)
-    cap_time = np.full(N, np.nan)
-    cap_code = np.zeros(N, np.int64)
-    all_capped = False
-    lim = cfg.torque_limit
-    NS, NW, NU = (np.empty((n + 1, N)) for _ in range(3))
-    if record:
-        H = {k: np.empty((n + 1, 3, N)) for k in ('sigma', 'omega', 'u', 'dsigma', 'domega')}
-        H_mu = np.empty((n + 1, N))
-        if tracking_ref:
-            H['sigma_d'] = np.empty((n + 1, 3, N))
-    t0 = 0.0
-    err = np.errstate(all='ignore')
-    err.__enter__()
-    try:
-        for i in range(n + 1):
-            t = i * h
-            sm = _wire(sigma)
-            wm = omega
-            if dmrp is not None:
-                sm = compose_t((dmrp[i, 0], dmrp[i, 1], dmrp[i, 2]), sm)
-            if dwn is not None:
-                wm = (wm[0] + dwn[i, 0], wm[1] + dwn[i, 1], wm[2] + dwn[i, 2])
-            sm = _wire(sm)
-            if tracking_ref:                    # TorqueFreeReference.state_t, batched
-                k_ref = int(round(t / h)) if t > 0.0 else 0
-                while ref_i < k_ref:
-                    ref_s, ref_w = body.step_t(ref_s, ref_w, _ZERO, h, s0.substeps)
-                    ref_i += 1
-                ref_wd = body.derivative_t(ref_s, ref_w, _ZERO)[1]
-                ref = (_wire(ref_s), ref_w, ref_wd)
-            else:
-                ref = None
-            # -- FiniteTimeController.update_t, batched ------------------------------
-            tau = t - t0
-            mu, mu_dot, reason = sched.evaluate(tau)
-            if any_frozen:
-                fz = (sched_k.evaluate(tau)[0] >= frozen) & (frozen <= ceiling)
-                mu = np.where(fz, frozen, mu)
-                mu_dot = np.where(fz, 0.0, mu_dot)
-            if not all_capped:
-                capped = fz if any_frozen else np.zeros(N, bool)
-                if reason:
-                    capped = np.ones(N, bool)
-                new = capped & np.isnan(cap_time)
-                if new.any():
-                    cap_time[new] = tau
-                    cap_code[new] = np.where(fz[new], codes['fft'], codes[reason]) \
-                        if any_frozen else codes[reason]
-                    all_capped = not np.isnan(cap_time).any()
-            u, ds, dw = law_t(g, mode, cfg.pd_K, cfg.pd_P, sm, wm, ref, mu, mu_dot)
-            if det is not None:
-                buf[:, n_fft % W] = _norm(dw)
-                n_fft += 1
-                if n_fft >= W and active.any():
-                    idx = np.nonzero(active)[0]
-                    x = buf[idx]
-                    x = x - x.mean(axis=1, keepdims=True)
-                    p = np.abs(np.fft.rfft(x, axis=1)) ** 2
-                    lo = np.ascontiguousarray(p[:, det._low]).sum(axis=1)
-                    hi = np.ascontiguousarray(p[:, det._high]).sum(axis=1)
-                    fire = idx[hi > lo]
-                    if fire.size:
-                        mf = np.broadcast_to(mu, (N,))[fire]
-                        frozen[fire] = mf               # schedule.freeze: first (lowest) cap
-                        fft_time[fire] = tau
-                        active[fire] = False
-                        any_frozen = True
-            bad = ~(np.isfinite(u[0]) & np.isfinite(u[1]) & np.isfinite(u[2]))
-            if bad.any():
-                u = tuple(np.where(bad, 0.0, c) for c in u)
-            if lim > 0.0:
-                nrm = _norm(u)
-                sat = nrm > lim
-                if sat.any():
-                    f = lim / nrm
-                    u = tuple(np.where(sat, c * f, c) for c in u)
-            # -- what simulate_sampled records ---------------------------------------
-            if tracking_ref:
-                ds_t, dw_t, _ = tracking_errors_t(sigma, omega, ref_s, ref_w)
-            else:
-                ds_t, dw_t = sigma, omega
-            NS[i] = _norm(ds_t)
-            NW[i] = _norm(dw_t)
-            NU[i] = _norm(u)
-            if record:
-                for key, v in (('sigma', sigma), ('omega', omega), ('u', u),
-                               ('dsigma', ds_t), ('domega', dw_t)):
-                    H[key][i] = v
-                H_mu[i] = mu
-                if tracking_ref:
-                    H['sigma_d'][i] = ref_s
-            if i < n:
-                sigma, omega = body.step_t(sigma, omega,
-                                           (u[0] + d[0], u[1] + d[1], u[2] + d[2]),
-                                           h, s0.substeps)
-    finally:
-        err.__exit__(None, None, None)
+    est = (PaperNoiseEstimator(s0.attitude_std, s0.rate_std, [s.seed for s in scns])
+           if s0.noisy else None)
+    rec = _BatchRecord(n, N, record, s0.reference is not None)
+    with np.errstate(all='ignore'):     # a diverging run (no guard) is NaN, not a warning
+        closed_loop(n, h, s0.substeps, plant, ctl, sigma, omega, d, est, reference_of(s0),
+                    rec)
     t = np.arange(n + 1) * h
+    ns, nw, nu = rec.NS.T.copy(), rec.NW.T.copy(), rec.NU.T.copy()
     res = BatchResult(t=t, runs=N, **_finish(
-        t, _tf_index(s0, n), tolerance, NS.T.copy(), NW.T.copy(), NU.T.copy(), cap_time,
-        cap_code, fft_time))
+        t, _tf_index(s0, n), tolerance, ns, nw, nu, ctl.cap_time, ctl.cap_code,
+        ctl.fft_time, ctl.handover_time))
     if record:
+        H = dict(rec.H, mu=rec.H_mu, V=rec.H_V)
         for key, v in H.items():
-            setattr(res, key, np.ascontiguousarray(v.transpose(2, 0, 1)))
-        res.mu = np.ascontiguousarray(H_mu.T)
+            v = np.ascontiguousarray(np.moveaxis(v, -1, 0))      # (N, n+1[, 3])
+            setattr(res, key, v)
+        _after_divergence_nan(res, list(H))
     return res
+
+
+def _after_divergence_nan(res, keys):
+    """NaN in every history of a run from the first sample whose state is non-finite
+    (where simulate_sampled stops and fills NaN)."""
+    bad = ~(np.isfinite(res.sigma).all(axis=2) & np.isfinite(res.omega).all(axis=2))
+    for j in np.nonzero(bad.any(axis=1))[0]:
+        k = int(np.argmax(bad[j]))
+        for key in keys:
+            getattr(res, key)[j, k:] = np.nan
 
 
 def result_stats(res, tolerance=(1e-4, 1e-3)):
@@ -400,7 +294,8 @@ def result_stats(res, tolerance=(1e-4, 1e-3)):
     code = CAP_REASONS.index(res.cap_reason) if res.cap_time is not None else 0
     one = lambda x: np.array([np.nan if x is None else float(x)])  # noqa: E731
     return _finish(res.t, _tf_index(res.scenario, n), tolerance, ns[None], nw[None],
-                   nu[None], one(res.cap_time), np.array([code]), one(res.fft_time))
+                   nu[None], one(res.cap_time), np.array([code]), one(res.fft_time),
+                   one(res.handover_time))
 
 
 def single_run_stats(scn, guard=True, tolerance=(1e-4, 1e-3)):
@@ -547,7 +442,7 @@ class CampaignResult:
         sm = self.summary()
         units = {'terminal_sigma': '[-]', 'terminal_omega': '[rad/s]',
                  'peak_torque': '[N m]', 'mean_torque': '[N m]', 'cap_time': '[s]',
-                 'fft_time': '[s]', 'settle_time': '[s]'}
+                 'fft_time': '[s]', 'handover_time': '[s]', 'settle_time': '[s]'}
         lines = ['%s: %d runs, seed %d, %s' % (c.scenario.description, c.runs, c.seed,
                                                c.dispersion),
                  'engine %s, %d worker(s), batch %d: %.3f s wall (%.1f runs/s)'

@@ -5,9 +5,7 @@ Conventions
 * ``sigma`` is the attitude of the body frame B with respect to the inertial frame N.
   ``C(sigma)`` (Eq. 6) is the direction cosine matrix [BN]: it maps inertial components
   to body components. It equals ``Rotation.from_mrp(sigma).as_matrix().T`` in scipy.
-* Quaternions are in ROS order (x, y, z, w) and describe the same attitude as
-  geometry_msgs/Quaternion of the body w.r.t. the inertial frame (they rotate body
-  vectors into the inertial frame, scipy's ``Rotation.from_quat`` convention), so
+* Quaternions (:mod:`attitude_ftc.quaternion`, ROS order x, y, z, w) relate to it by
   ``sigma = q_xyz / (1 + q_w)`` with ``q_w >= 0``.
 * The shadow set of sigma is ``-sigma / |sigma|^2``; both describe the same rotation.
   Functions here return the set with ``|sigma| <= 1`` (rotation angle <= 180 deg).
@@ -20,7 +18,7 @@ import math
 
 import numpy as np
 
-from .vec3 import as_tuple, cross, dot, scale
+from .vec3 import as_tuple, cross, dot, scale, sqrt, tan
 
 # ---------------------------------------------------------------------------------
 # Tuple kernels (hot path)
@@ -112,24 +110,17 @@ def relative_t(sigma, sigma_d):
     return compose_t(sigma, (-sigma_d[0], -sigma_d[1], -sigma_d[2]))
 
 
-def to_quat_t(sigma):
-    """Quaternion (x, y, z, w) with w >= 0 of an MRP with |sigma| <= 1."""
-    s2 = dot(sigma, sigma)
-    r = 1.0 / (1.0 + s2)
-    return (2.0 * sigma[0] * r, 2.0 * sigma[1] * r, 2.0 * sigma[2] * r, (1.0 - s2) * r)
-
-
-def from_quat_t(q):
-    """MRP (|sigma| <= 1) of a quaternion (x, y, z, w); q is normalised first and its
-    sign chosen so that w >= 0. Raises ValueError on a zero or non-finite quaternion."""
-    x, y, z, w = q
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    if not (n > 0.0) or not math.isfinite(n):
-        raise ValueError('quaternion must be finite and non-zero, got %r' % (tuple(q),))
-    if w < 0.0:
-        n = -n
-    r = 1.0 / (n + w)      # = 1 / (n (1 + w/n)); n + w >= n > 0 after the sign choice
-    return (x * r, y * r, z * r)
+def from_rotation_vector_t(theta):
+    """MRP of the rotation vector theta (rad): e tan(|theta| / 4) (Eq. 1)."""
+    n = sqrt(dot(theta, theta))
+    if isinstance(n, np.ndarray):
+        nz = n != 0.0
+        f = tan(0.25 * n) / np.where(nz, n, 1.0)
+        return tuple(np.where(nz, f * c, 0.0) for c in theta)
+    if n == 0.0:
+        return (0.0, 0.0, 0.0)
+    f = math.tan(0.25 * n) / n
+    return (f * theta[0], f * theta[1], f * theta[2])
 
 
 # ---------------------------------------------------------------------------------
@@ -189,21 +180,10 @@ def relative(sigma, sigma_d):
     return np.array(relative_t(as_tuple(sigma), as_tuple(sigma_d)))
 
 
-def to_quat(sigma):
-    """ROS quaternion (x, y, z, w), w >= 0."""
-    return np.array(to_quat_t(shadow_t(as_tuple(sigma))))
-
-
-def from_quat(q):
-    """MRP with |sigma| <= 1 of a ROS quaternion (x, y, z, w) (normalised first)."""
-    q = np.asarray(q, dtype=float)
-    return np.array(from_quat_t((float(q[0]), float(q[1]), float(q[2]), float(q[3]))))
-
-
 def angle(sigma):
     """Principal rotation angle (rad, in [0, pi] for |sigma| <= 1): 4 atan |sigma|."""
     return 4.0 * math.atan(float(np.linalg.norm(sigma)))
 
 
-__all__ = ['B', 'C', 'angle', 'compose', 'from_axis_angle', 'from_quat', 'inverse',
-           'kinematics', 'relative', 'shadow', 'skew', 'to_quat']
+__all__ = ['B', 'C', 'angle', 'compose', 'from_axis_angle', 'inverse', 'kinematics',
+           'relative', 'shadow', 'skew']

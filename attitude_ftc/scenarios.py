@@ -20,12 +20,21 @@ shows, and gives |sigma(t_f)| = 5.9e-12 in Fig. 2 where the paper reports 3.62e-
 
 These names are the only names of the scenarios: the params files config/<name>.yaml, the
 launch file, scripts/demo, simulate, montecarlo and sweep all take them.
+
+Three inertias, equal unless a mismatch is asked for: the J the controller assumes
+(``controller.inertia``), the plant's (``inertia``, None: the controller's) and the J of
+the reference body of Eq. 54 (``reference_inertia``, None: the controller's, the model the
+on-board guidance knows). A scenario whose plant or reference J differs from the
+controller's is refused unless ``inertia_mismatch`` is True (a deliberate model error,
+e.g. the dispersed plants of a Monte Carlo campaign); :meth:`Scenario.with_inertia`
+changes all three together.
 """
 import math
 from dataclasses import dataclass, replace
 
-from .control import PAPER_INERTIA, ControllerConfig
-from .sensors import PAPER_ATTITUDE_STD, PAPER_RATE_STD
+from .constants import PAPER_ATTITUDE_STD, PAPER_RATE_STD
+from .control import ControllerConfig
+from .vec3 import mat_as_tuple
 
 _E = 1.0 / math.sqrt(3.0)
 SIGMA0 = (math.tan(math.pi / 4.0) * _E,) * 3          # Eq. 1 with psi = pi
@@ -38,8 +47,8 @@ OMEGA_D0 = (0.01, 0.01, 0.01)
 class Scenario:
     name: str
     description: str
-    controller: ControllerConfig
-    inertia: tuple = PAPER_INERTIA
+    controller: ControllerConfig                 # its inertia: the J the controller assumes
+    inertia: tuple = None                        # [kg m^2] the plant's J; None: the controller's
     sigma0: tuple = SIGMA0
     omega0: tuple = OMEGA0
     disturbance: tuple = (0.0, 0.0, 0.0)         # [N m] constant, body frame
@@ -50,6 +59,41 @@ class Scenario:
     duration: float = 30.0                       # [s]
     h: float = 0.01                              # [s] control period
     substeps: int = 1                            # RK4 steps per control period
+    reference_inertia: tuple = None              # [kg m^2] Eq. 54 body; None: the controller's
+    inertia_mismatch: bool = False               # True: plant / reference J may differ
+
+    def __post_init__(self):
+        if self.inertia_mismatch:
+            return
+        want = mat_as_tuple(self.controller.inertia)
+        for name, J in (('plant inertia', self.inertia),
+                        ('reference_inertia', self.reference_inertia)):
+            if J is not None and mat_as_tuple(J) != want:
+                raise ValueError(
+                    'scenario %r: the %s differs from the J the controller assumes '
+                    '(controller.inertia); use with_inertia(J) to change both, or set '
+                    'inertia_mismatch=True for a deliberate model error' % (self.name, name))
+
+    @property
+    def plant_inertia(self):
+        """The plant's J (9 floats, row major)."""
+        return mat_as_tuple(self.controller.inertia if self.inertia is None else self.inertia)
+
+    @property
+    def controller_inertia(self):
+        """The J the controller assumes (9 floats, row major)."""
+        return mat_as_tuple(self.controller.inertia)
+
+    @property
+    def reference_body_inertia(self):
+        """The J of the reference body of Eq. 54 (9 floats, row major)."""
+        J = self.reference_inertia
+        return mat_as_tuple(self.controller.inertia if J is None else J)
+
+    def with_inertia(self, inertia):
+        """The scenario for a spacecraft of inertia J: plant, controller and reference."""
+        return self.replace(controller=self.controller.replace(inertia=inertia),
+                            inertia=None, reference_inertia=None, inertia_mismatch=False)
 
     @property
     def noisy(self):

@@ -1,50 +1,70 @@
-"""Measurement noise of the paper's estimator (section "Noise Corrupted Measurements").
+"""Sensor models, as objects sampled step by step (the closed loop, the estimator node)
+or over a block of samples (the offline streams of :mod:`attitude_ftc.sensor_stream`):
+the same object and the same arithmetic either way. All noise is seeded through
+:class:`numpy.random.Generator`, and every sample draws a fixed number of variates in a
+fixed order, so a seed fixes the sequence.
 
-The estimator runs at 100 Hz and outputs
-* an attitude whose orientation error is a small random rotation with standard deviation
-  sigma_phi = 2 arcsec = 9.7e-6 rad about each body axis: the rotation vector
-  theta ~ N(0, sigma_phi^2 I) is turned into the MRP e tan(|theta|/4) and composed on the
-  body side, C(sigma_meas) = C(d_sigma) C(sigma_true);
-* an angular velocity with additive white noise of sigma_omega = 0.002 rad/s per axis.
+:class:`NoiseModel` (the paper's section "Noise Corrupted Measurements")
+    The output of the paper's 100 Hz estimator: the attitude with a small random error
+    rotation, theta ~ N(0, sigma_phi^2 I) (2 arcsec = 9.7e-6 rad per axis), turned into
+    the MRP e tan(|theta|/4) and composed on the body side, C(sigma_meas) = C(d_sigma)
+    C(sigma_true); the angular velocity with white noise (0.002 rad/s per axis). Six
+    standard normals per sample (3 attitude, then 3 rate). One run, or a batch of runs
+    (one seed, i.e. one generator, per run; components as arrays over the runs).
 
-Each sample draws six standard normals from a numpy Generator (3 attitude, then 3 rate),
-so a seed gives the same sequence whether samples are drawn one at a time (the ROS node)
-or as a block (:meth:`NoiseModel.block`, the batch simulator).
+:class:`Gyro` (Farrenkopf model, :class:`GyroConfig`)
+    ``w_meas = w_true + beta + eta_v``, ``beta_dot = eta_u``, with angle random walk
+    density ``sigma_v`` (rad/sqrt(s)) and rate (bias) random walk density ``sigma_u``
+    (rad/s^(3/2)). Sample ``k`` is the average rate over ``[t_k, t_k+dt]`` (a
+    rate-integrating gyro reporting delta-angle / dt); its exact discrete form is
+    (Crassidis & Junkins, *Optimal Estimation of Dynamic Systems*, 2nd ed., eq. 7.52)::
+
+        w_meas_k  = phi_k / dt + (beta_k + beta_k+1) / 2 + sqrt(sigma_v^2/dt + sigma_u^2 dt/12) N_v
+        beta_k+1  = beta_k + sigma_u sqrt(dt) N_u
+
+    where ``phi_k`` is the true rotation vector from ``q_k`` to ``q_k+1`` (body frame).
+    The angle-random-walk term is the density divided by ``sqrt(dt)``; the bias step is
+    the density times ``sqrt(dt)``; the ``sigma_u^2 dt/12`` term is the (tiny) effect of
+    the bias moving inside the sample interval. Draws: a block of K consecutive samples
+    takes K x 3 normals N_u, then K x 3 normals N_v, from its generator; sampled one at a
+    time (K = 1, the closed loop) that is N_u then N_v per sample, sampled offline over a
+    whole stream (:func:`attitude_ftc.sensor_stream.simulate_sensors`) one block.
+
+:class:`StarTracker` (:class:`StarTrackerConfig`)
+    ``q_meas = q_true (x) exp(v)``, ``v ~ N(0, diag(sigma^2))`` a small random body-frame
+    rotation (rad), on the gyro clock (latency is not modelled). Dropouts: time windows
+    ``[t0, t1)`` with no output and/or an independent per-sample loss probability. Three
+    normals per sample (drawn also for a lost one) and, with a loss probability, one
+    uniform from a separate generator: the same sequence one sample at a time or as a
+    block.
+
+Quaternions: :mod:`attitude_ftc.quaternion` conventions (x, y, z, w; body w.r.t. inertial).
 """
+from __future__ import annotations
+
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from .mrp import compose_t
-
-ARCSEC = math.pi / (180.0 * 3600.0)
-PAPER_ATTITUDE_STD = 9.7e-6      # rad, 2 arcsec as printed in the paper
-PAPER_RATE_STD = 0.002           # rad/s
-
-
-def rotation_vector_to_mrp_t(theta):
-    """MRP of the rotation vector theta (rad): e tan(|theta| / 4) (Eq. 1)."""
-    n = math.sqrt(theta[0] * theta[0] + theta[1] * theta[1] + theta[2] * theta[2])
-    if n == 0.0:
-        return (0.0, 0.0, 0.0)
-    f = math.tan(0.25 * n) / n
-    return (f * theta[0], f * theta[1], f * theta[2])
+from . import quaternion as quat
+from .constants import (ARCSEC, DEG_PER_H, DEG_PER_H_PER_SQRT_H, DEG_PER_SQRT_H,
+                        PAPER_ATTITUDE_STD, PAPER_RATE_STD)
+from .mrp import compose_t, from_rotation_vector_t
 
 
-def apply_noise_t(sigma, omega, z, attitude_std, rate_std):
-    """Corrupt (sigma, omega) with the six standard normals z (tuples in and out)."""
-    if attitude_std > 0.0:
-        d = rotation_vector_to_mrp_t((attitude_std * z[0], attitude_std * z[1],
-                                      attitude_std * z[2]))
-        sigma = compose_t(d, sigma)
-    if rate_std > 0.0:
-        omega = (omega[0] + rate_std * z[3], omega[1] + rate_std * z[4],
-                 omega[2] + rate_std * z[5])
-    return sigma, omega
+def _generator(rng):
+    return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
 
+
+# --------------------------------------------------------------------------- paper noise
 
 class NoiseModel:
-    """Seeded star-tracker attitude error and gyro rate noise (per-axis 1-sigma)."""
+    """Seeded star-tracker attitude error and gyro rate noise (per-axis 1-sigma) at the
+    estimator output, for one run (``seed`` an int) or a batch (``seed`` a sequence of
+    ints, one per run)."""
+
+    CHUNK = 512      # samples drawn (and turned into error MRPs) at a time
 
     def __init__(self, attitude_std=PAPER_ATTITUDE_STD, rate_std=PAPER_RATE_STD, seed=0):
         for name, v in (('attitude_std', attitude_std), ('rate_std', rate_std)):
@@ -52,27 +72,241 @@ class NoiseModel:
                 raise ValueError('%s must be a finite number >= 0, got %r' % (name, v))
         self.attitude_std = float(attitude_std)
         self.rate_std = float(rate_std)
-        self.seed = int(seed)
-        self.rng = np.random.default_rng(self.seed)
+        if np.ndim(seed) == 0:
+            self.runs, self.seed = None, int(seed)
+            self._rngs = [np.random.default_rng(self.seed)]
+        else:
+            self.seed = tuple(int(s) for s in seed)
+            self.runs = len(self.seed)
+            self._rngs = [np.random.default_rng(s) for s in self.seed]
+        self._k = self.CHUNK
+        self._dsigma = self._domega = None
 
     @property
     def perfect(self):
         return self.attitude_std == 0.0 and self.rate_std == 0.0
 
-    def draw(self):
-        """Six standard normals for one sample."""
-        return tuple(self.rng.standard_normal(6).tolist())
+    def normals(self, n):
+        """The standard normals of the next n samples: (n, 6) for one run, (n, 6, runs)
+        for a batch (per sample 3 for the attitude error, then 3 for the rate)."""
+        z = [r.standard_normal((n, 6)) for r in self._rngs]
+        return z[0] if self.runs is None else np.stack(z, axis=-1)
 
-    def block(self, n):
-        """(n, 6) standard normals: the next n samples' draws, as :meth:`draw` would give."""
-        return self.rng.standard_normal((n, 6))
+    def _refill(self):
+        z = self.normals(self.CHUNK)
+        a, r = self.attitude_std, self.rate_std
+        ds = from_rotation_vector_t((a * z[:, 0], a * z[:, 1], a * z[:, 2]))
+        dw = (r * z[:, 3], r * z[:, 4], r * z[:, 5])
+        if self.runs is None:        # floats per sample: the cheap path of one run
+            self._dsigma = list(zip(*(c.tolist() for c in ds)))
+            self._domega = list(zip(*(c.tolist() for c in dw)))
+        else:                        # (CHUNK, 3, runs): sample k's components are rows
+            self._dsigma = np.stack(ds, axis=1)
+            self._domega = np.stack(dw, axis=1)
 
     def measure_t(self, sigma, omega):
+        """The next sample's (sigma_meas, omega_meas) of the true (sigma, omega)."""
         if self.perfect:
             return sigma, omega
-        return apply_noise_t(sigma, omega, self.draw(), self.attitude_std, self.rate_std)
+        k = self._k
+        if k == self.CHUNK:
+            self._refill()
+            k = 0
+        self._k = k + 1
+        if self.attitude_std > 0.0:
+            sigma = compose_t(self._dsigma[k], sigma)
+        if self.rate_std > 0.0:
+            dw = self._domega[k]
+            omega = (omega[0] + dw[0], omega[1] + dw[1], omega[2] + dw[2])
+        return sigma, omega
 
     def measure(self, sigma, omega):
-        """(sigma_meas, omega_meas) as numpy arrays."""
+        """(sigma_meas, omega_meas) as numpy arrays (one run)."""
         s, w = self.measure_t(tuple(map(float, sigma)), tuple(map(float, omega)))
         return np.array(s), np.array(w)
+
+
+# --------------------------------------------------------------------------- star tracker
+
+@dataclass(frozen=True)
+class StarTrackerConfig:
+    """Star tracker attitude-quaternion output.
+
+    Defaults: 10 Hz and 2 arcsec (9.7e-6 rad) 1-sigma per axis, the value the paper uses
+    for its noisy-measurement runs; commercial trackers quote 1-2 arcsec cross-boresight
+    (their roll axis is usually several times worse; set ``sigma_arcsec`` per axis to
+    model that). 10 Hz is a typical commercial update rate. No dropouts by default.
+    """
+    rate_hz: float = 10.0
+    sigma_arcsec: float | tuple[float, float, float] = 2.0   # 1-sigma per body axis
+    dropout_windows: tuple[tuple[float, float], ...] = ()  # [t0, t1) seconds, no output
+    dropout_probability: float = 0.0                       # independent loss per sample
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """Per-axis 1-sigma, rad (3,)."""
+        return np.broadcast_to(np.asarray(self.sigma_arcsec, float) * ARCSEC, (3,)).copy()
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+class StarTracker:
+    """A star tracker sampled at times t of attitudes q (see the module docstring)."""
+
+    def __init__(self, config: StarTrackerConfig = StarTrackerConfig(), rng=None,
+                 rng_loss=None):
+        self.config = config
+        self.rng = _generator(rng)
+        self.rng_loss = _generator(rng_loss)
+        self.sigma = tuple(float(s) for s in config.sigma)
+
+    def sample(self, t, q):
+        """The measured quaternion at time t (s) of the true attitude q (4 floats), or
+        None when the sample is lost."""
+        p = self.config.dropout_probability
+        u = self.rng_loss.random() if p > 0.0 else None
+        qm, lost = self._measure_t(t, q, self.rng.standard_normal(3).tolist(), u)
+        return None if lost else qm
+
+    def samples(self, t, q):
+        """Offline: the samples at the times ``t`` (array) of the attitudes q (components
+        as arrays): (measured quaternions (K, 4), lost (K,) bool)."""
+        t = np.asarray(t, float)
+        p = self.config.dropout_probability
+        u = self.rng_loss.random(t.size) if p > 0.0 else None
+        z = self.rng.standard_normal((t.size, 3))
+        qm, lost = self._measure_t(t, q, (z[:, 0], z[:, 1], z[:, 2]), u)
+        return np.stack(qm, axis=-1), np.broadcast_to(lost, t.shape).copy()
+
+    def _measure_t(self, t, q, z, u):
+        c = self.config
+        lost = False
+        for t0, t1 in c.dropout_windows:
+            lost = lost | ((t >= t0 - 1e-9) & (t < t1 - 1e-9))
+        if u is not None:
+            lost = lost | (u < c.dropout_probability)
+        s = self.sigma
+        qm = quat.mul_t(q, quat.exp_t((s[0] * z[0], s[1] * z[1], s[2] * z[2])))
+        return qm, lost
+
+
+# --------------------------------------------------------------------------- gyro
+
+@dataclass(frozen=True)
+class GyroConfig:
+    """Three-axis rate gyro, Farrenkopf model.
+
+    Defaults are a navigation-grade fibre-optic gyro: angle random walk 0.003 deg/sqrt(h)
+    (the navigation-grade band is about 0.001-0.005 deg/sqrt(h)), rate random walk
+    0.004 deg/h/sqrt(h) (about Crassidis & Junkins' classic sigma_u = sqrt(10)e-10
+    rad/s^1.5), sampled at 100 Hz (the paper's estimator rate). The constant initial
+    bias of a few deg/h stands for an uncalibrated turn-on bias after launch; it is what
+    the filter has to find. ``initial_bias_deg_h`` may be overridden per :class:`Gyro`.
+    """
+    rate_hz: float = 100.0
+    arw_deg_rt_h: float = 0.003                      # angle random walk, deg/sqrt(h)
+    rrw_deg_h_rt_h: float = 0.004                    # rate (bias) random walk, deg/h/sqrt(h)
+    initial_bias_deg_h: tuple[float, float, float] = (3.0, -2.0, 1.5)
+
+    @property
+    def sigma_v(self) -> float:
+        """Angle random walk density, rad/sqrt(s)."""
+        return self.arw_deg_rt_h * DEG_PER_SQRT_H
+
+    @property
+    def sigma_u(self) -> float:
+        """Rate random walk density, rad/s^(3/2)."""
+        return self.rrw_deg_h_rt_h * DEG_PER_H_PER_SQRT_H
+
+    @property
+    def initial_bias(self) -> np.ndarray:
+        """Initial bias, rad/s (3,)."""
+        return np.asarray(self.initial_bias_deg_h, float) * DEG_PER_H
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.rate_hz
+
+    def rate_noise_sigma(self, dt: float | None = None) -> float:
+        """1-sigma of the white noise on one rate sample, rad/s."""
+        dt = self.dt if dt is None else dt
+        return math.sqrt(self.sigma_v ** 2 / dt + self.sigma_u ** 2 * dt / 12.0)
+
+    def bias_step_sigma(self, dt: float | None = None) -> float:
+        """1-sigma of the bias increment over one sample, rad/s."""
+        dt = self.dt if dt is None else dt
+        return self.sigma_u * math.sqrt(dt)
+
+
+class Gyro:
+    """A gyro sampled every ``config.dt`` along the true attitude (see the module
+    docstring). ``bias`` is the true bias at the last sample time (rad/s)."""
+
+    def __init__(self, config: GyroConfig = GyroConfig(), rng=None, initial_bias=None):
+        self.config = config
+        self.dt = config.dt
+        self.rng = _generator(rng)
+        b = config.initial_bias if initial_bias is None else np.asarray(initial_bias, float)
+        self.bias = tuple(float(x) for x in np.reshape(b, 3))
+        self._step = config.bias_step_sigma(self.dt)
+        self._white = config.rate_noise_sigma(self.dt)
+        self._q = None               # the attitude at the last sample time
+
+    def sample(self, q):
+        """The rate sample (3 floats, rad/s) over the interval that ends at the true
+        attitude q (4 floats); None at the first call (no interval yet)."""
+        q0, self._q = self._q, q
+        if q0 is None:
+            return None
+        return self._measure_t(q0, q, self.rng.standard_normal(3).tolist(),
+                               self.rng.standard_normal(3).tolist())[0]
+
+    def samples(self, q):
+        """Offline: the samples along K + 1 true attitudes q (components as arrays), one
+        block: (rates (K, 3), true bias at the K + 1 sample times (K + 1, 3))."""
+        k = len(q[0]) - 1
+        zb = self.rng.standard_normal((k, 3))
+        zw = self.rng.standard_normal((k, 3))
+        w, bias = self._measure_t(tuple(c[:-1] for c in q), tuple(c[1:] for c in q),
+                                  zb.T, zw.T)
+        self._q = tuple(float(c[-1]) for c in q)
+        return np.stack(w, axis=-1), np.stack(bias, axis=-1)
+
+    def _measure_t(self, q0, q1, zb, zw):
+        """Rates over q0 -> q1 for the bias-walk and white-noise normals zb, zw (per
+        axis): one sample (floats) or consecutive samples (arrays); also returns the bias
+        path (one sample: its end)."""
+        phi = quat.log_t(quat.mul_t(quat.conj_t(q0), q1))
+        b0, s = self.bias, self._step
+        if isinstance(phi[0], np.ndarray):
+            path = [np.cumsum(np.concatenate(([b0[i]], s * zb[i]))) for i in range(3)]
+            start = [p[:-1] for p in path]
+            end = [p[1:] for p in path]
+            self.bias = tuple(float(p[-1]) for p in path)
+        else:
+            start = b0
+            end = path = (b0[0] + s * zb[0], b0[1] + s * zb[1], b0[2] + s * zb[2])
+            self.bias = end
+        dt, n = self.dt, self._white
+        return tuple(phi[i] / dt + 0.5 * (start[i] + end[i]) + n * zw[i]
+                     for i in range(3)), path
+
+
+def star_every(star: StarTrackerConfig, gyro: GyroConfig) -> int:
+    """Gyro periods per star-tracker period (ValueError unless a whole number)."""
+    ratio = star.period / gyro.dt
+    every = int(round(ratio))
+    if every < 1 or not math.isclose(ratio, every, rel_tol=1e-9):
+        raise ValueError('the star-tracker period must be a whole number of gyro periods')
+    return every
+
+
+def sensor_generators(seed):
+    """Independent generators (gyro, star tracker noise, star tracker losses) of a seed."""
+    return tuple(np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
+
+
+__all__ = ['Gyro', 'GyroConfig', 'NoiseModel', 'StarTracker', 'StarTrackerConfig',
+           'sensor_generators', 'star_every']

@@ -1,16 +1,20 @@
-"""Headless closed-loop simulator (no ROS) and its command line.
+"""Headless closed-loop simulator (no ROS): the sampled loop and the continuous-time
+loop of the paper, and their command line.
 
 Two ways to close the loop:
 
-* ``sampled`` (the ROS loop's semantics): every h seconds the estimator samples the
-  truth, the controller computes one torque, and the plant integrates [t_i, t_i + h) with
-  that torque held (zero-order hold, no extra delay). Attitudes go through the same
-  quaternion conversions as on the ROS wire (plant -> estimator -> controller), so the
-  ROS loop in lockstep reproduces this trajectory to round-off.
+* ``sampled`` (the ROS loop's semantics, :func:`closed_loop`): every h seconds the
+  estimator samples the truth, the controller computes one torque, and the plant
+  integrates [t_i, t_i + h) with that torque held (zero-order hold, no extra delay).
+  Attitudes go through the same quaternion round trip as on the ROS wire (plant ->
+  estimator -> controller, reference -> controller), so the ROS loop in lockstep
+  reproduces this trajectory to round-off. :func:`simulate_sampled` runs it for one run
+  (Python floats); :func:`attitude_ftc.montecarlo.simulate_batch` runs the very same loop
+  for a batch of runs (numpy arrays over the runs), bit-identical run by run.
 * ``continuous`` (as the paper computed its figures): the law is evaluated inside an
   adaptive 8th-order Runge-Kutta integrator (scipy DOP853), the integration is split at
-  the mu-cap time, and the results are sampled every h for output. Perfect measurements
-  only; the guard is off (there is no sample period).
+  the mu-cap time kappa t_f, and the results are sampled every h for output. Perfect
+  measurements only; the guard is off (there is no sample period).
 
 ``python -m attitude_ftc.simulate --scenario fig2_disturbance`` runs a scenario, prints a summary
 table and writes log-scale plots of |sigma|, |omega| and |u| (PNG).
@@ -23,20 +27,75 @@ import sys
 import numpy as np
 
 from . import scenarios as scen_mod
+from .constants import MACHINE_ZERO
 from .control import FiniteTimeController
 from .dynamics import RigidBody
-from .laws import lyapunov_t, regulation_torque_t, tracking_errors_t, tracking_torque_t
-from .mrp import from_quat_t, to_quat_t
+from .estimators import PaperNoiseEstimator
+from .laws import (lyapunov_t, regulation_torque_t, tracking_errors_t,
+                   tracking_torque_from_errors_t)
+from .mrp import compose_t, dcm_vec_t, kinematics_t, shadow_t
+from .quaternion import wire_t
 from .reference import TorqueFreeReference
-from .sensors import NoiseModel, apply_noise_t
-from .vec3 import as_tuple
-
-MACHINE_ZERO = 2.2e-16     # the paper: values below this are zero and not plotted
+from .schedule import CAP_REASONS
+from .vec3 import as_tuple, cross
 
 
-def wire_t(sigma):
-    """What an MRP becomes after a trip through geometry_msgs/Quaternion."""
-    return from_quat_t(to_quat_t(sigma))
+def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance,
+                estimator=None, reference=None, record=None):
+    """The sampled-data loop over the samples i = 0..n at t = i h (see the module
+    docstring), for one run (every component a float) or a batch (arrays over the runs,
+    with a batch ``controller`` and ``plant``, and a batch ``estimator`` if any).
+
+    ``plant`` a :class:`RigidBody`, ``controller`` a :class:`FiniteTimeController`,
+    (``sigma``, ``omega``) the plant's initial state, ``disturbance`` the constant body
+    torque, ``estimator`` an object with ``estimate_t(t, sigma, omega)`` fed the decoded
+    truth (None: perfect measurements), ``reference`` one with ``state_t(t)`` (None:
+    regulation). ``record((sigma, omega, out, ds, dw, sigma_d))`` sees every sample in
+    turn: the true state, the :class:`~attitude_ftc.control.ControlOutput`, the true
+    tracking errors (the state itself without a reference) and the reference attitude
+    (or None). Returns the time at which the state became non-finite (every run's), or
+    None."""
+    d = disturbance
+    update = controller.update_t
+    step = plant.step_t
+    estimate = estimator.estimate_t if estimator is not None else None
+    sd = None
+    for i in range(n + 1):
+        t = i * h
+        sm, wm = wire_t(sigma), omega                # the estimator decodes the truth
+        if estimate is not None:
+            sm, wm = estimate(t, sm, wm)
+        sm = wire_t(sm)                              # the controller decodes the estimate
+        if reference is not None:
+            sd, wd, wdd = reference.state_t(t)
+            out = update(t, sm, wm, (wire_t(sd), wd, wdd))
+            ds, dw, _ = tracking_errors_t(sigma, omega, sd, wd)
+        else:
+            out = update(t, sm, wm, None)
+            ds, dw = sigma, omega
+        record((sigma, omega, out, ds, dw, sd))
+        if i < n:
+            u = out.u
+            sigma, omega = step(sigma, omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]), h,
+                                substeps)
+            tot = sigma[0] + sigma[1] + sigma[2] + omega[0] + omega[1] + omega[2]
+            if not (np.isfinite(tot).any() if isinstance(tot, np.ndarray)
+                    else math.isfinite(tot)):
+                return t + h      # e.g. no guard at 100 Hz: the rest is undefined
+    return None
+
+
+def reference_of(scn):
+    """The scenario's reference trajectory (Eq. 54, its own J), or None."""
+    if scn.reference is None:
+        return None
+    return TorqueFreeReference(scn.reference_body_inertia, scn.reference[0],
+                               scn.reference[1], scn.h, scn.substeps)
+
+
+def _format_inertia(J):
+    return '[%s]' % ', '.join('[%s]' % ', '.join('%.6g' % x for x in J[i:i + 3])
+                              for i in (0, 3, 6))
 
 
 class Result:
@@ -60,6 +119,7 @@ class Result:
         self.fft_time = fft_time
         self.guard = guard
         self.diverged = None
+        self.handover_time = None      # maneuver time of the switch to PD (pd_handover)
 
     def norms(self):
         return (np.linalg.norm(self.dsigma, axis=1), np.linalg.norm(self.domega, axis=1),
@@ -107,6 +167,16 @@ class Result:
                                               '|%somega|' % err, '|u| [N m]', 'mu')]
         for t, a, b, c, m in s['rows']:
             lines.append('%8.2f %14.4e %14.4e %14.4e %10.4g' % (t, a, b, c, m))
+        scn = self.scenario
+        Jp, Jc, Jr = scn.plant_inertia, scn.controller_inertia, scn.reference_body_inertia
+        tracked = scn.reference is not None
+        if Jp == Jc and (Jr == Jc or not tracked):
+            lines.append('inertia [kg m^2]: plant = controller%s = %s' % (
+                ' = reference' if tracked else '', _format_inertia(Jp)))
+        else:
+            lines.append('inertia [kg m^2] (model mismatch): plant %s, controller %s%s' % (
+                _format_inertia(Jp), _format_inertia(Jc),
+                ', reference %s' % _format_inertia(Jr) if tracked else ''))
         lines.append('mu capped at t = %s s (%s)' % (
             '%.3f' % s['cap_time'] if s['cap_time'] is not None else 'never',
             s['cap_reason'] or '-'))
@@ -123,90 +193,46 @@ class Result:
         return '\n'.join(lines)
 
 
-def _reference(scn):
-    if scn.reference is None:
-        return None
-    return TorqueFreeReference(scn.inertia, scn.reference[0], scn.reference[1], scn.h,
-                               scn.substeps)
-
-
 def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None):
-    """Sampled-data loop at h = scn.h; see the module docstring.
+    """One run of the sampled-data loop at h = scn.h (:func:`closed_loop`).
 
+    ``seed`` overrides the scenario's noise seed; ``controller`` a fresh
+    :class:`FiniteTimeController` to use (e.g. to read its state afterwards);
     ``estimator``: None for the scenario's own noise model (or perfect measurements), or
     an object with ``estimate_t(t, sigma, omega)`` from :mod:`attitude_ftc.estimators`
     (e.g. the MEKF), fed the decoded truth every sample."""
     cfg = scn.controller.replace(control_period=scn.h, guard=guard)
     ctl = controller or FiniteTimeController(cfg)
-    body = RigidBody(scn.inertia)
-    ref = _reference(scn)
-    noise = None
-    if scn.noisy:
-        noise = NoiseModel(scn.attitude_std, scn.rate_std,
-                           scn.seed if seed is None else seed)
+    if estimator is None and scn.noisy:
+        estimator = PaperNoiseEstimator(scn.attitude_std, scn.rate_std,
+                                        scn.seed if seed is None else seed)
     n = int(round(scn.duration / scn.h))
     h = scn.h
-    sigma = wire_t(as_tuple(scn.sigma0))          # the plant's state is what it publishes
-    omega = as_tuple(scn.omega0)
-    d = as_tuple(scn.disturbance)
-    z = noise.block(n + 1) if noise is not None else None
-    # Samples are appended to lists and turned into arrays once at the end (a numpy row
-    # assignment per quantity and step cost more than the loop's arithmetic).
-    S, W, U, MU, V = [], [], [], [], []
-    DS, DW, SD = ([], [], []) if ref is not None else (None, None, None)
-    update, step = ctl.update_t, body.step_t
-    cap_time = None
-    cap_reason = ''
-    diverged = None
-    for i in range(n + 1):
-        t = i * h
-        sm = wire_t(sigma)                            # estimator decodes the truth
-        wm = omega
-        if estimator is not None:
-            sm, wm = estimator.estimate_t(t, sm, wm)
-        elif noise is not None:
-            sm, wm = apply_noise_t(sm, wm, z[i], noise.attitude_std, noise.rate_std)
-        sm = wire_t(sm)                               # controller decodes the estimate
-        if ref is not None:
-            sd, wd, wdd = ref.state_t(t)
-            r = (wire_t(sd), wd, wdd)
-            SD.append(sd)
-            ds, dw, _ = tracking_errors_t(sigma, omega, sd, wd)
-            DS.append(ds)
-            DW.append(dw)
-        else:
-            r = None
-        out = update(t, sm, wm, r)
-        u = out.u
-        if cap_time is None and out.mu_capped:
-            cap_time, cap_reason = out.tau, out.cap_reason
-        S.append(sigma)
-        W.append(omega)
-        U.append(u)
-        MU.append(out.mu)
-        V.append(out.V)
-        if i < n:
-            sigma, omega = step(sigma, omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]), h,
-                                scn.substeps)
-            if not all(map(math.isfinite, sigma + omega)):
-                diverged = t + h      # e.g. no guard at 100 Hz: the rest is undefined
-                break
-    if diverged is not None:
-        nan3 = (math.nan,) * 3
-        for lst, fill in ((S, nan3), (W, nan3), (U, nan3), (MU, math.nan), (V, math.nan),
-                          (DS, nan3), (DW, nan3), (SD, nan3)):
-            if lst is not None:
-                lst.extend([fill] * (n + 1 - len(lst)))
-    S, W, U, MU, V = (np.array(x, dtype=float) for x in (S, W, U, MU, V))
-    if ref is not None:
-        DS, DW, SD = (np.array(x, dtype=float) for x in (DS, DW, SD))
+    rows = []
+    diverged = closed_loop(n, h, scn.substeps, RigidBody(scn.plant_inertia), ctl,
+                           wire_t(as_tuple(scn.sigma0)),   # the plant's state is what it
+                           as_tuple(scn.omega0),           # publishes
+                           as_tuple(scn.disturbance), estimator, reference_of(scn),
+                           rows.append)
+    # The samples are kept as they come and turned into arrays once at the end (a numpy
+    # row assignment per quantity and step cost more than the loop's arithmetic).
+    S, W, outs, DS, DW, SD = zip(*rows)
+    fill = [(np.nan,) * 3] * (n + 1 - len(rows))        # NaN after a divergence
+    nans = [np.nan] * len(fill)
+    U = np.array([o.u for o in outs] + fill, dtype=float)
+    MU = np.array([o.mu for o in outs] + nans, dtype=float)
+    V = np.array([o.V for o in outs] + nans, dtype=float)
+    S, W = (np.array(list(x) + fill, dtype=float) for x in (S, W))
+    if scn.reference is not None:
+        DS, DW, SD = (np.array(list(x) + fill, dtype=float) for x in (DS, DW, SD))
     else:
-        DS, DW = S.copy(), W.copy()
+        DS, DW, SD = S.copy(), W.copy(), None
     t = np.arange(n + 1) * h
     res = Result(scn, 'sampled %g Hz%s' % (1.0 / h, ', guard' if guard else ''), t, S, W,
-                 U, MU, V, DS, DW, SD, cap_time, cap_reason, ctl.fft_time,
+                 U, MU, V, DS, DW, SD, ctl.cap_time, CAP_REASONS[ctl.cap_code], ctl.fft_time,
                  ctl.guard_result)
     res.diverged = diverged        # time at which the state became non-finite, or None
+    res.handover_time = ctl.handover_time
     return res
 
 
@@ -220,7 +246,8 @@ def simulate_continuous(scn, rtol=1e-12, atol=1e-20, method='DOP853'):
     ctl.arm(0.0)
     g = ctl.gains
     sch = ctl.schedule
-    body = RigidBody(scn.inertia)
+    body = RigidBody(scn.plant_inertia)
+    ref_body = RigidBody(scn.reference_body_inertia)
     d = as_tuple(scn.disturbance)
     tracking = scn.reference is not None and cfg.mode == 'track'
     zero = (0.0, 0.0, 0.0)
@@ -230,45 +257,42 @@ def simulate_continuous(scn, rtol=1e-12, atol=1e-20, method='DOP853'):
     # tolerance applies to the vanishing errors themselves rather than to O(1) attitudes
     # and rates whose difference would drown in their round-off. The plant state is
     # recovered as sigma = ds (x) sigma_d, omega = dw + C(ds) omega_d.
-    from .laws import tracking_torque_from_errors_t
-    from .mrp import compose_t, dcm_vec_t, kinematics_t
-    from .vec3 import cross
-
-    def torque(t, x):
-        """(u, ds, dw, mu, extras); for tracking x = (ds, dw, sigma_d, omega_d)."""
-        mu, mu_dot, _ = sch.evaluate(t)
+    def torque(mu, mu_dot, x):
+        """(u, ds, dw, omega, extras) for the state x (for tracking x = (ds, dw, sigma_d,
+        omega_d)): components floats, or arrays over the output samples."""
         if tracking:
             ds = (x[0], x[1], x[2])
             dw = (x[3], x[4], x[5])
             sd = (x[6], x[7], x[8])
             wd = (x[9], x[10], x[11])
-            wdd = body.derivative_t(sd, wd, zero)[1]
+            wdd = ref_body.derivative_t(sd, wd, zero)[1]
             wdb = dcm_vec_t(ds, wd)
             w = (dw[0] + wdb[0], dw[1] + wdb[1], dw[2] + wdb[2])
             u = tracking_torque_from_errors_t(g, ds, dw, w, wdb, wdd, mu, mu_dot)
-            return u, ds, dw, mu, (w, wdb, wdd)
+            return u, ds, dw, w, (wdb, wdd)
         ds = (x[0], x[1], x[2])
         dw = (x[3], x[4], x[5])
-        return regulation_torque_t(g, ds, dw, mu, mu_dot), ds, dw, mu, None
+        return regulation_torque_t(g, ds, dw, mu, mu_dot), ds, dw, dw, None
 
     def f(t, x):
-        u, s, w, _, ex = torque(t, x)
+        mu, mu_dot, _ = sch.evaluate(t)
+        u, s, w, w_abs, ex = torque(mu, mu_dot, x)
         if tracking:
             # Eq. 48/49: ds_dot = g(ds) dw,
             # dw_dot = J^-1(-w^* J w + u + d) + dw^* C(ds) w_d - C(ds) w_d_dot
-            w_abs, wdb, wdd = ex
+            wdb, wdd = ex
             wdot = body.derivative_t(s, w_abs, (u[0] + d[0], u[1] + d[1], u[2] + d[2]))[1]
             tr = cross(w, wdb)
             cwdd = dcm_vec_t(s, wdd)
             dwdot = (wdot[0] + tr[0] - cwdd[0], wdot[1] + tr[1] - cwdd[1],
                      wdot[2] + tr[2] - cwdd[2])
-            rs, rw = body.derivative_t((x[6], x[7], x[8]), (x[9], x[10], x[11]), zero)
+            rs, rw = ref_body.derivative_t((x[6], x[7], x[8]), (x[9], x[10], x[11]),
+                                           zero)
             return (*kinematics_t(s, w), *dwdot, *rs, *rw)
         sd, wd = body.derivative_t(s, w, (u[0] + d[0], u[1] + d[1], u[2] + d[2]))
         return (*sd, *wd)
 
     if tracking:
-        from .laws import tracking_errors_t
         ds0, dw0, _ = tracking_errors_t(as_tuple(scn.sigma0), as_tuple(scn.omega0),
                                         as_tuple(scn.reference[0]), as_tuple(scn.reference[1]))
         x0 = (list(ds0) + list(dw0) + list(as_tuple(scn.reference[0]))
@@ -277,42 +301,45 @@ def simulate_continuous(scn, rtol=1e-12, atol=1e-20, method='DOP853'):
         x0 = list(as_tuple(scn.sigma0)) + list(as_tuple(scn.omega0))
     n = int(round(scn.duration / scn.h))
     t_out = np.arange(n + 1) * scn.h
+    end = float(t_out[-1])
     t_cap = sch.t_kappa
-    breaks = [0.0] + [b for b in (t_cap,) if 0.0 < b < scn.duration] + [scn.duration]
-    X = np.empty((n + 1, len(x0)))
+    # Integrate [0, kappa t_f) and [kappa t_f, end] separately (mu_dot jumps to 0 at the
+    # cap). Every output time belongs to exactly one segment, a <= t < b (the last one
+    # a <= t <= end), so it lies inside the span the solver is given, however the grid
+    # i h falls around kappa t_f; each segment also evaluates its end b, the next one's
+    # initial state.
+    breaks = [0.0] + ([t_cap] if 0.0 < t_cap < end else []) + [end]
+    X = np.full((n + 1, len(x0)), np.nan)
     nfev = 0
-    for a, b in zip(breaks[:-1], breaks[1:]):
-        sel = (t_out >= a - 1e-12) & (t_out <= b + 1e-12)
-        sol = solve_ivp(f, (a, b), x0, method=method, rtol=rtol, atol=atol,
-                        t_eval=t_out[sel])
+    for k, (a, b) in enumerate(zip(breaks[:-1], breaks[1:])):
+        last = k == len(breaks) - 2
+        sel = (t_out >= a) & ((t_out <= b) if last else (t_out < b))
+        t_eval = t_out[sel]
+        if not (t_eval.size and t_eval[-1] == b):
+            t_eval = np.append(t_eval, b)
+        sol = solve_ivp(f, (a, b), x0, method=method, rtol=rtol, atol=atol, t_eval=t_eval)
         if not sol.success:
             raise RuntimeError('integration failed: %s' % sol.message)
-        X[sel] = sol.y.T
-        x0 = sol.y[:, -1] if sol.t[-1] == b else solve_ivp(
-            f, (a, b), x0, method=method, rtol=rtol, atol=atol).y[:, -1]
+        X[sel] = sol.y.T[:np.count_nonzero(sel)]
+        x0 = sol.y[:, -1]
         nfev += sol.nfev
-    U = np.empty((n + 1, 3))
-    DS = np.empty((n + 1, 3))
-    DW = np.empty((n + 1, 3))
-    MU = np.empty(n + 1)
-    V = np.empty(n + 1)
-    W = np.empty((n + 1, 3))
-    for i, t in enumerate(t_out):
-        u, ds, dw, mu, ex = torque(t, X[i])
-        W[i] = ex[0] if tracking else dw
-        U[i], DS[i], DW[i], MU[i] = u, ds, dw, mu
-        V[i] = lyapunov_t(g, ds, dw, mu)
+    # the outputs: the same kernels on arrays over the samples (the same bits as one
+    # sample at a time)
+    MU, MU_DOT = np.array([sch.evaluate(t)[:2] for t in t_out]).T
+    x = tuple(np.ascontiguousarray(c) for c in X.T)
+    u, ds, dw, w, _ = torque(MU, MU_DOT, x)
+    V = lyapunov_t(g, ds, dw, MU)
+    U, DS, DW, W = (np.stack(v, axis=-1) for v in (u, ds, dw, w))
     if tracking:
-        from .mrp import shadow_t
-        S = np.array([shadow_t(compose_t(tuple(X[i, :3]), tuple(X[i, 6:9])))
-                      for i in range(n + 1)])
-        SD = np.array([shadow_t(tuple(X[i, 6:9])) for i in range(n + 1)])
+        S = np.stack(shadow_t(compose_t(x[0:3], x[6:9])), axis=-1)
+        SD = np.stack(shadow_t(x[6:9]), axis=-1)
     else:
         S, SD = X[:, :3], None
     res = Result(scn, 'continuous (%s, rtol %g)' % (method, rtol), t_out, S, W, U,
                  MU, V, DS, DW, SD,
                  t_cap if t_cap < scn.duration else None, 'kappa', None, None)
     res.nfev = nfev
+    res.breaks = breaks
     res.omega_d = X[:, 9:12].copy() if tracking else None
     return res
 

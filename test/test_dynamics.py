@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from attitude_ftc import mrp
-from attitude_ftc.control import PAPER_INERTIA
+from attitude_ftc.constants import PAPER_INERTIA
 from attitude_ftc.dynamics import RigidBody
 from attitude_ftc.reference import TorqueFreeReference
 

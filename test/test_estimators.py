@@ -2,10 +2,9 @@
 import numpy as np
 import pytest
 
-from attitude_ftc import scenarios
 from attitude_ftc.estimators import MekfEstimator, PaperNoiseEstimator, make_estimator
 from attitude_ftc.simulate import simulate
-from attitude_ftc.star_gyro import StarTrackerConfig
+from attitude_ftc.sensors import StarTrackerConfig
 
 
 def test_paper_noise_estimator_equals_the_simulators_noise_path():

@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 
 from attitude_ftc import laws, mrp
-from attitude_ftc.control import (PAPER_INERTIA, ControllerConfig, FiniteTimeController)
+from attitude_ftc.constants import PAPER_INERTIA
+from attitude_ftc.control import ControllerConfig, FiniteTimeController
 from attitude_ftc.dynamics import RigidBody
-from attitude_ftc.schedule import GainSchedule
+from attitude_ftc.schedule import FFT, GROWING, KAPPA, GainSchedule
 from attitude_ftc.vec3 import as_tuple, mat_as_tuple
 
 import reference_impl as ref
@@ -25,7 +26,7 @@ def rand_state(rng):
 def test_schedule_eqs_10_11_12_52():
     sch = GainSchedule(30.0, 0.995)
     mu, mu_dot, why = sch.evaluate(0.0)
-    assert (mu, why) == (1.0, '')
+    assert (mu, why) == (1.0, GROWING)
     for t in np.linspace(0, 29.8, 50):
         mu, mu_dot, why = sch.evaluate(t)
         assert mu == pytest.approx(30 / (30 - t), rel=1e-14)
@@ -41,9 +42,9 @@ def test_schedule_eqs_10_11_12_52():
     assert np.all(np.diff(mus) > 0)
     # Eq. 52: capped at 1/(1 - kappa) from kappa t_f on, mu_dot = 0
     for t in (29.85, 30.0, 100.0):
-        assert sch.evaluate(t) == (pytest.approx(200.0), 0.0, 'kappa')
-    sch.freeze(3.0, 20.0, 'fft')
-    assert sch.evaluate(25.0) == (3.0, 0.0, 'fft')
+        assert sch.evaluate(t) == (pytest.approx(200.0), 0.0, KAPPA)
+    sch.freeze(3.0)
+    assert sch.evaluate(25.0) == (3.0, 0.0, FFT)
     assert sch.evaluate(10.0)[0] == pytest.approx(1.5)     # below the frozen value: grows
 
 

@@ -1,5 +1,6 @@
-"""Tests of the star-tracker/gyro MEKF (attitude_ftc.mekf) and its sensor models
-(attitude_ftc.star_gyro). ROS-free. All random streams are seeded.
+"""Tests of the star-tracker/gyro MEKF (attitude_ftc.mekf), its sensor models
+(attitude_ftc.sensors) and the offline streams (attitude_ftc.sensor_stream). ROS-free.
+All random streams are seeded.
 
 The Monte Carlo fixture runs 50 seeded 60 s runs at 100 Hz (300k filter steps) of a
 tumbling torque-free body (the paper's inertia) with the default sensors; the
@@ -17,13 +18,16 @@ from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
-from attitude_ftc import star_gyro as sg
-from attitude_ftc.mekf import (Mekf, MekfConfig, discrete_phi, discrete_q, quat_exp,
-                               quat_log, quat_mul)
+from attitude_ftc import sensor_stream as sg
+from attitude_ftc import sensors
+from attitude_ftc.constants import DEG_PER_H
+from attitude_ftc.mekf import Mekf, MekfConfig, discrete_phi, discrete_q
+from attitude_ftc.quaternion import exp_t as quat_exp, from_columns as quat_columns
+from attitude_ftc.quaternion import log_t as quat_log, mul_t as quat_mul
 
 DT = 0.01
-STAR = sg.StarTrackerConfig()
-GYRO = sg.GyroConfig()
+STAR = sensors.StarTrackerConfig()
+GYRO = sensors.GyroConfig()
 CFG = MekfConfig.from_sensors(STAR, GYRO)
 SIGMA_ST = STAR.sigma[0]
 P3SIG = chi2.cdf(9.0, 1)                 # 0.9973: the 3-sigma probability
@@ -95,10 +99,10 @@ def test_bias_within_3_sigma_by_60s(mc, record_property):
     Pb = mc['Pb_end']
     nees_b = np.einsum('ri,ri->r', e, np.linalg.solve(Pb, e[..., None])[..., 0])
     z = e / np.sqrt(Pb[:, range(3), range(3)])
-    three_sigma_deg_h = 3 * np.sqrt(Pb[:, range(3), range(3)]).max() / sg.DEG_PER_H
+    three_sigma_deg_h = 3 * np.sqrt(Pb[:, range(3), range(3)]).max() / DEG_PER_H
     print(f'bias at 60 s: max NEES_b {nees_b.max():.3f} (limit {chi2.ppf(P3SIG, 3):.3f}), '
           f'per-axis |z| <= 3 for {np.mean(np.abs(z) <= 3):.4f}, max |z| {np.abs(z).max():.3f}, '
-          f'max |error| {np.abs(e).max() / sg.DEG_PER_H:.4f} deg/h, '
+          f'max |error| {np.abs(e).max() / DEG_PER_H:.4f} deg/h, '
           f'3-sigma <= {three_sigma_deg_h:.4f} deg/h')
     record_property('bias_max_abs_z', float(np.abs(z).max()))
     assert np.all(nees_b <= chi2.ppf(P3SIG, 3))
@@ -174,7 +178,8 @@ def test_propagation_is_exact_for_noise_free_gyro():
     """Bias-free, noise-free delta-angle gyro: 30 s of propagation only (no star tracker)
     reproduces the tumbling truth to 1e-10 rad."""
     truth = _truths(1, 30.0, 7)[0]
-    gyro = sg.GyroConfig(arw_deg_rt_h=0.0, rrw_deg_h_rt_h=0.0, initial_bias_deg_h=(0, 0, 0))
+    gyro = sensors.GyroConfig(arw_deg_rt_h=0.0, rrw_deg_h_rt_h=0.0,
+                              initial_bias_deg_h=(0, 0, 0))
     stream = sg.simulate_sensors(truth, STAR, gyro, seed=1)
     f = Mekf(CFG)
     f.initialize(truth.q[0])
@@ -226,8 +231,8 @@ def test_gyro_noise_statistics():
 
 
 def test_star_tracker_noise_and_dropouts():
-    star = sg.StarTrackerConfig(sigma_arcsec=(1.0, 2.0, 8.0), dropout_windows=((10.0, 15.0),),
-                                dropout_probability=0.2)
+    star = sensors.StarTrackerConfig(sigma_arcsec=(1.0, 2.0, 8.0),
+                                     dropout_windows=((10.0, 15.0),), dropout_probability=0.2)
     truth = _static_truth(600.0)
     stream = sg.simulate_sensors(truth, star, GYRO, seed=5)
     t = stream.star_idx * DT
@@ -246,7 +251,7 @@ def test_star_tracker_noise_and_dropouts():
 
 def test_sensor_streams_are_seeded():
     truth = _truths(1, 5.0, 1)[0]
-    star = sg.StarTrackerConfig(dropout_probability=0.3)
+    star = sensors.StarTrackerConfig(dropout_probability=0.3)
     a, b = (sg.simulate_sensors(truth, star, GYRO, seed=11) for _ in range(2))
     c = sg.simulate_sensors(truth, star, GYRO, seed=12)
     assert np.array_equal(a.gyro, b.gyro) and np.array_equal(a.star_q, b.star_q)
@@ -254,12 +259,47 @@ def test_sensor_streams_are_seeded():
     assert not np.array_equal(a.gyro, c.gyro) and not np.array_equal(a.star_idx, c.star_idx)
 
 
+def test_online_sensors_and_offline_streams_are_one_model():
+    """The closed loop samples sensors.Gyro / StarTracker one step at a time, the offline
+    stream over a whole truth at once. The star tracker gives the same samples either
+    way (dropout windows and losses included); the gyro too when its draws come in
+    blocks of one sample (what the closed loop does); and one block of K samples is the
+    Farrenkopf sample of eq. 7.52 with K x 3 bias-walk normals, then K x 3 white-noise
+    normals (checked against scipy's rotation vectors)."""
+    truth = _truths(1, 3.0, 17)[0]
+    q = [tuple(x) for x in truth.q]
+    star = sensors.StarTrackerConfig(dropout_windows=((0.5, 1.2),), dropout_probability=0.3)
+    every = sensors.star_every(star, GYRO)
+    stream = sg.simulate_sensors(truth, star, GYRO, seed=8)
+    online = sensors.StarTracker(star, *sensors.sensor_generators(8)[1:])
+    got = {k: online.sample(k * DT, q[k]) for k in range(0, len(q), every)}
+    assert sorted(k for k, m in got.items() if m is None) == list(stream.star_dropped_idx)
+    assert 0 < len(stream.star_dropped_idx) < len(got)
+    np.testing.assert_array_equal([got[k] for k in stream.star_idx], stream.star_q)
+    one, blocks = (sensors.Gyro(GYRO, np.random.default_rng(5)) for _ in range(2))
+    assert one.sample(q[0]) is None
+    for k in range(1, len(q)):
+        w, b = blocks.samples(tuple(np.array(c) for c in zip(q[k - 1], q[k])))
+        assert one.sample(q[k]) == tuple(w[0]) and one.bias == tuple(b[1])
+    z = np.random.default_rng(6).standard_normal((2, len(q) - 1, 3))
+    w, b = sensors.Gyro(GYRO, np.random.default_rng(6)).samples(quat_columns(truth.q))
+    b_ref = GYRO.initial_bias + np.vstack([np.zeros(3), np.cumsum(
+        GYRO.bias_step_sigma(DT) * z[0], axis=0)])
+    rot = Rotation.from_quat(truth.q)
+    w_ref = ((rot[:-1].inv() * rot[1:]).as_rotvec() / DT + 0.5 * (b_ref[:-1] + b_ref[1:])
+             + GYRO.rate_noise_sigma(DT) * z[1])
+    np.testing.assert_allclose(b, b_ref, rtol=1e-12, atol=0)
+    # the rotation over one period, from O(1) quaternions, carries ~1e-16 rad of
+    # round-off in either implementation: 1e-13 rad/s once divided by dt
+    np.testing.assert_allclose(w, w_ref, rtol=0, atol=1e-13)
+
+
 def test_simulator_rejects_unaligned_clocks():
     truth = _truths(1, 1.0, 1)[0]
     with pytest.raises(ValueError):
-        sg.simulate_sensors(truth, sg.StarTrackerConfig(rate_hz=7.0), GYRO)
+        sg.simulate_sensors(truth, sensors.StarTrackerConfig(rate_hz=7.0), GYRO)
     with pytest.raises(ValueError):
-        sg.simulate_sensors(truth, STAR, sg.GyroConfig(rate_hz=50.0))
+        sg.simulate_sensors(truth, STAR, sensors.GyroConfig(rate_hz=50.0))
 
 
 # --------------------------------------------------------------------------- robustness
@@ -279,7 +319,7 @@ def test_star_tracker_dropout_5s():
     and is reported (time_since_update, star_tracker_stale), the run-averaged NEES stays
     inside its 95 % bounds through the gap and 3 s after, and the first fix after it is
     accepted; the attitude sigma is back within 10 % of its pre-gap value within 3 s."""
-    star = sg.StarTrackerConfig(dropout_windows=((30.0, 35.0),))
+    star = sensors.StarTrackerConfig(dropout_windows=((30.0, 35.0),))
     k0, k1 = int(round(29.9 / DT)), int(round(35.0 / DT))     # last fix before, first after
     runs = 20
     nees, recovery, growth = [], [], []

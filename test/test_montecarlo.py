@@ -1,6 +1,6 @@
-"""Monte Carlo batch engine: each run of a batch equals its single run through
-simulate_sampled bit for bit, results do not depend on batch size or workers, and a
-campaign seed fixes every run."""
+"""Monte Carlo campaigns: results do not depend on batch size or workers, a campaign seed
+fixes every run, the dispersions have their stated statistics (the batch engine's runs
+equal their single runs bit for bit: test_batch_equals_single.py)."""
 import csv
 
 import numpy as np
@@ -9,84 +9,6 @@ import pytest
 from attitude_ftc import montecarlo as mc
 from attitude_ftc import mrp
 from attitude_ftc import scenarios as S
-from attitude_ftc.simulate import simulate_sampled
-
-HISTORIES = ('sigma', 'omega', 'u', 'dsigma', 'domega', 'mu')
-
-
-def _dispersed(name, runs, seed=3, **changes):
-    camp = mc.Campaign(S.get(name).replace(**changes), runs, seed)
-    return [camp.run_scenario(i) for i in range(runs)]
-
-
-def _assert_batch_equals_single(scns, guard=True):
-    """Exact equality (np.array_equal) of every recorded history and every statistic."""
-    b = mc.simulate_batch(scns, guard=guard, record=True)
-    stats = b.stats()
-    for j, scn in enumerate(scns):
-        r = simulate_sampled(scn, guard=guard)
-        for key in HISTORIES:
-            assert np.array_equal(getattr(r, key), getattr(b, key)[j]), (scn.name, key)
-        if r.sigma_d is not None:
-            assert np.array_equal(r.sigma_d, b.sigma_d[j])
-        for key, v in mc.result_stats(r).items():
-            assert np.array_equal(v, stats[key][j:j + 1], equal_nan=True), (scn.name, key)
-    return b
-
-
-@pytest.mark.slow
-def test_fft_batch_equals_single_runs():
-    b = _assert_batch_equals_single(_dispersed('fig4_noise_fft', 3, duration=14.0))
-    assert np.all(np.isfinite(b.fft_time))                    # the detector fired in all
-    assert np.all(b.cap_code == mc.CAP_REASONS.index('fft'))
-    assert np.all(b.cap_time > b.fft_time)                    # capped from the next sample
-
-
-@pytest.mark.slow
-def test_kappa_and_guard_caps_batch_equals_single_runs():
-    b = _assert_batch_equals_single(_dispersed('fig4_noise_fkm', 2))
-    assert np.all(b.cap_code == mc.CAP_REASONS.index('kappa'))
-    b = _assert_batch_equals_single(_dispersed('fig2_disturbance', 2))
-    assert np.all(b.cap_code == mc.CAP_REASONS.index('guard'))
-
-
-def test_tracking_pd_and_torque_limit_batch_equals_single_runs():
-    fig3 = S.get('fig3_tracking')
-    _assert_batch_equals_single(_dispersed('fig3_tracking', 2, duration=4.0))
-    _assert_batch_equals_single(_dispersed(
-        'fig3_tracking', 2, duration=3.0,
-        controller=fig3.controller.replace(mode='pd', torque_limit=20.0)))
-    b = _assert_batch_equals_single(_dispersed(
-        'fig2_disturbance', 2, duration=3.0,
-        controller=S.get('fig2_disturbance').controller.replace(torque_limit=40.0)))
-    peak = np.linalg.norm(b.u, axis=2).max()
-    assert 40.0 * (1 - 1e-12) <= peak <= 40.0 * (1 + 1e-12)      # the limit was active
-
-
-@pytest.mark.slow
-def test_tracking_with_noise_and_fft_cap_batch_equals_single_runs():
-    fig3, fig4 = S.get('fig3_tracking'), S.get('fig4_noise_fft')
-    b = _assert_batch_equals_single(_dispersed(
-        'fig3_tracking', 2, duration=13.0, attitude_std=fig4.attitude_std, rate_std=fig4.rate_std,
-        controller=fig3.controller.replace(mu_cap='fft')))
-    assert np.all(np.isfinite(b.fft_time))       # fired on |delta omega|
-
-
-def test_substeps_and_no_noise_batch_equals_single_runs():
-    _assert_batch_equals_single(_dispersed('fig1_regulation', 2, duration=2.0, substeps=3))
-
-
-@pytest.mark.slow
-def test_diverged_runs_are_flagged_like_single_runs():
-    scns = _dispersed('fig1_regulation', 2)
-    b = mc.simulate_batch(scns, guard=False)          # no guard: unstable at 100 Hz
-    assert b.diverged.all() and not b.met.any()
-    for scn in scns:
-        single = mc.single_run_stats(scn, guard=False)
-        assert single['diverged'][0] and np.isnan(single['terminal_sigma'][0])
-    for key, v in b.stats().items():
-        assert np.array_equal(v, np.concatenate(
-            [mc.single_run_stats(s, guard=False)[key] for s in scns]), equal_nan=True)
 
 
 @pytest.fixture(scope='module')
@@ -151,8 +73,12 @@ def test_dispersion_statistics():
     scns = [camp.run_scenario(i) for i in range(camp.runs)]
     dw = np.array([s.omega0 for s in scns]) - np.array(base.omega0)
     dd = np.array([s.disturbance for s in scns])
-    J = np.array([s.inertia for s in scns])
-    J0 = np.array(base.inertia)
+    J = np.array([s.plant_inertia for s in scns]).reshape(-1, 3, 3)
+    J0 = np.reshape(base.plant_inertia, (3, 3))
+    # a stated model mismatch: the controller and the reference body keep the nominal J0
+    assert all(s.inertia_mismatch for s in scns)
+    assert {s.controller_inertia for s in scns} == {s.reference_body_inertia for s in scns} \
+        == {base.controller_inertia}
     rel = J[:, [0, 1, 2], [0, 1, 2]] / np.diag(J0) - 1.0
     for x, std in ((dw, 0.01), (dd, 0.2), (rel, 0.05)):
         assert np.all(np.abs(x.mean(axis=0)) < 4 * std / np.sqrt(len(x)))
@@ -199,10 +125,3 @@ def test_validation():
         mc.simulate_batch([base, base.replace(h=0.02)])
     with pytest.raises(ValueError):
         mc.simulate_batch([])
-
-
-def test_batch_refuses_the_pd_handover_it_does_not_model():
-    scn = S.get('fig4_noise_fkm')
-    scn = scn.replace(controller=scn.controller.replace(pd_handover=True), duration=1.0)
-    with pytest.raises(ValueError, match='pd_handover'):
-        mc.simulate_batch([scn])

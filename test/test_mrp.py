@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation as R
 
-from attitude_ftc import mrp
+from attitude_ftc import mrp, quaternion
 from attitude_ftc.vec3 import as_tuple
 
 import reference_impl as ref
@@ -114,20 +114,20 @@ def test_quaternion_conversions():
     rots = random_rotations(1000, 10)
     for r in rots:
         q = r.as_quat()          # scipy (x, y, z, w) = ROS order
-        s = mrp.from_quat(q)
+        s = quaternion.to_mrp(q)
         assert np.linalg.norm(s) <= 1 + 1e-15
         np.testing.assert_allclose(mrp.C(s), r.as_matrix().T, atol=1e-13)
-        np.testing.assert_allclose(mrp.from_quat(-q), s, atol=1e-15)   # q and -q
-        q2 = mrp.to_quat(s)
+        np.testing.assert_allclose(quaternion.to_mrp(-q), s, atol=1e-15)   # q and -q
+        q2 = quaternion.from_mrp(s)
         assert q2[3] >= 0.0
         np.testing.assert_allclose(abs(q2 @ q), 1.0, atol=1e-14)
-        np.testing.assert_allclose(mrp.from_quat(3.7 * q), s, atol=1e-15)  # not unit
+        np.testing.assert_allclose(quaternion.to_mrp(3.7 * q), s, atol=1e-15)  # not unit
     qq = np.array([0.1, -0.2, 0.3, 0.9])
     qq /= np.linalg.norm(qq)
-    np.testing.assert_allclose(mrp.from_quat(qq), qq[:3] / (1 + qq[3]), rtol=1e-15)
+    np.testing.assert_allclose(quaternion.to_mrp(qq), qq[:3] / (1 + qq[3]), rtol=1e-15)
     for bad in ([0, 0, 0, 0], [np.nan, 0, 0, 1], [np.inf, 0, 0, 0]):
         with pytest.raises(ValueError):
-            mrp.from_quat(bad)
+            quaternion.to_mrp(bad)
 
 
 def test_kinematics_eq2_against_finite_difference_of_dcm():

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from attitude_ftc import scenarios
-from attitude_ftc.simulate import MACHINE_ZERO, simulate
+from attitude_ftc.constants import MACHINE_ZERO
+from attitude_ftc.simulate import simulate
 
 cache = {}
 
@@ -120,12 +121,24 @@ def test_fig4_paper_claims(fig4):
 
 
 def test_noise_model_statistics_and_seeding():
+    """Sample k uses normals 6k..6k+5 of its seed's generator (3 attitude, 3 rate),
+    whatever the model draws ahead, and the error rotation is composed on the body side:
+    checked against scipy over 1100 samples (past the model's 512-sample blocks), for
+    one run and for the runs of a batch (one seed each)."""
+    from scipy.spatial.transform import Rotation as R
     from attitude_ftc.sensors import NoiseModel
-    a = NoiseModel(seed=3)
-    b = NoiseModel(seed=3)
-    block = b.block(500)
-    one_by_one = np.array([a.draw() for _ in range(500)])
-    np.testing.assert_array_equal(block, one_by_one)
+    s0, w0 = (0.2, -0.4, 0.1), (0.01, -0.02, 0.03)
+    n = 1100
+    one, batch = NoiseModel(seed=3), NoiseModel(seed=[5, 3])
+    for k, z in enumerate(np.random.default_rng(3).standard_normal((n, 6))):
+        s, w = one.measure_t(s0, w0)
+        sb, wb = batch.measure_t(tuple(np.full(2, x) for x in s0),
+                                 tuple(np.full(2, x) for x in w0))
+        want = (R.from_mrp(s0) * R.from_rotvec(9.7e-6 * z[:3])).as_mrp()
+        np.testing.assert_allclose(s, want, rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(w, np.array(w0) + 0.002 * z[3:])
+        np.testing.assert_array_equal([c[1] for c in sb], s)      # run 1 of the batch: seed 3
+        np.testing.assert_array_equal([c[1] for c in wb], w)
     m = NoiseModel(seed=4)
     s0 = np.zeros(3)
     errs = []

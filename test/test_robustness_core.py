@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from attitude_ftc import mrp, scenarios
-from attitude_ftc.control import PAPER_INERTIA, ControllerConfig, FiniteTimeController
+from attitude_ftc.constants import PAPER_INERTIA
+from attitude_ftc.control import ControllerConfig, FiniteTimeController
 from attitude_ftc.dynamics import RigidBody
 from attitude_ftc.reference import HoldReference
 from attitude_ftc.simulate import simulate
@@ -36,23 +37,18 @@ def test_saturated_finite_time_beats_pd_by_1e6():
     assert np.all(np.isfinite(nu))
 
 
-def closed_loop(cfg, sigma0, omega0, duration, ref=None, noise=None, h=0.01, jump=None):
+def closed_loop(cfg, sigma0, omega0, duration, ref=None, h=0.01, jump=None):
     """Minimal sampled loop for edge cases (core only)."""
     body = RigidBody(J)
     ctl = FiniteTimeController(cfg.replace(control_period=h))
     s, w = tuple(sigma0), tuple(omega0)
-    rng = np.random.default_rng(0)
     hist = []
     for i in range(int(round(duration / h)) + 1):
         t = i * h
         if jump is not None and t >= jump[0]:
             ref = jump[1]
         r = ref.state_t(t) if ref is not None else None
-        sm, wm = s, w
-        if noise is not None:
-            from attitude_ftc.sensors import apply_noise_t
-            sm, wm = apply_noise_t(s, w, rng.standard_normal(6), *noise)
-        out = ctl.update_t(t, sm, wm, r)
+        out = ctl.update_t(t, s, w, r)
         assert all(map(math.isfinite, out.u))
         if r is not None:
             from attitude_ftc.laws import tracking_errors_t

@@ -4,7 +4,7 @@ import pytest
 
 from attitude_ftc.estimators import MekfEstimator
 from attitude_ftc.simulate import simulate
-from attitude_ftc.star_gyro import StarTrackerConfig
+from attitude_ftc.sensors import StarTrackerConfig
 
 from test_ros_loop import run_loop
 

@@ -32,7 +32,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ..control import ControllerConfig, FiniteTimeController
+from ..control import MODES, MU_CAPS, ControllerConfig, FiniteTimeController, saturate_t
 from . import qos
 from .conversions import (grid_seconds, msg_to_vec, ns_to_sec, ns_to_stamp, period_ns,
                           quat_msg_to_sigma, vec_to_msg)
@@ -46,8 +46,6 @@ from .sync import REFERENCE_TOPICS, STATE_TOPICS
 
 _D = DEFAULTS['controller']
 
-MODES = ('regulate', 'track', 'pd')
-MU_CAPS = ('kappa', 'fft')
 # Parameters whose change re-arms the maneuver (t = 0 at the next estimate): the gains,
 # what the sampled-data guard / FFT detector are built from (a new controller), and the
 # law and mu-cap method (a law switched mid-maneuver at a large mu would jump; the FFT
@@ -272,15 +270,13 @@ class Controller(Node):
     def _within_limit(self, msg):
         """A cached torque scaled to the torque limit in force now (it may have been
         lowered since the torque was computed)."""
-        lim = self.config.torque_limit
         v = msg.vector
-        n = math.sqrt(v.x * v.x + v.y * v.y + v.z * v.z)
-        if lim <= 0.0 or n <= lim:
+        u, saturated = saturate_t((v.x, v.y, v.z), self.config.torque_limit)
+        if not saturated:
             return msg
         out = Vector3Stamped()
         out.header = msg.header
-        f = lim / n
-        out.vector.x, out.vector.y, out.vector.z = v.x * f, v.y * f, v.z * f
+        vec_to_msg(u, out.vector)
         return out
 
     # -- control ------------------------------------------------------------------------

@@ -9,7 +9,7 @@ import math
 
 from builtin_interfaces.msg import Time as TimeMsg
 
-from ..mrp import from_quat_t, to_quat_t
+from ..quaternion import from_mrp_t, to_mrp_t
 
 NS_PER_S = 1_000_000_000
 
@@ -44,9 +44,9 @@ def period_ns(period_s):
 
 
 def sigma_to_quat_msg(sigma, msg):
-    """Fill a geometry_msgs/Quaternion from an MRP (the core's to_quat_t kernel, the
-    same conversion the headless simulator applies: ``simulate.wire_t``)."""
-    q = to_quat_t((float(sigma[0]), float(sigma[1]), float(sigma[2])))
+    """Fill a geometry_msgs/Quaternion from an MRP (the core's from_mrp_t kernel, the
+    same conversion the headless simulator applies: ``quaternion.wire_t``)."""
+    q = from_mrp_t((float(sigma[0]), float(sigma[1]), float(sigma[2])))
     msg.x, msg.y, msg.z, msg.w = q
     return msg
 
@@ -54,12 +54,7 @@ def sigma_to_quat_msg(sigma, msg):
 def quat_msg_to_sigma(msg):
     """MRP tuple (|sigma| <= 1) of a geometry_msgs/Quaternion (normalised first);
     ValueError if it is not finite or zero."""
-    return from_quat_t((msg.x, msg.y, msg.z, msg.w))
-
-
-def wire(sigma):
-    """An MRP after one trip through geometry_msgs/Quaternion."""
-    return from_quat_t(to_quat_t((float(sigma[0]), float(sigma[1]), float(sigma[2]))))
+    return to_mrp_t((msg.x, msg.y, msg.z, msg.w))
 
 
 def grid_seconds(delta_ns, h_ns, h):

@@ -53,15 +53,9 @@ def _noise(sc):
 
 def _reference(sc):
     """(sigma_d0, omega_d0, hold) of the scenario's reference."""
-    r = sc.reference
-    if r is None:
+    if sc.reference is None:
         return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), True
-    if isinstance(r, dict):
-        s, w = r.get('sigma0'), r.get('omega0')
-    elif isinstance(r, (tuple, list)):
-        s, w = r
-    else:
-        s, w = r.sigma0, r.omega0
+    s, w = sc.reference
     return _vec(s), _vec(w), False
 
 
@@ -91,10 +85,9 @@ def scenario_params(sc, lockstep=True):
     h = float(sc.h)
     att_std, rate_std, seed = _noise(sc)
     sigma_d0, omega_d0, hold = _reference(sc)
-    inertia = _vec(sc.inertia, 9)
     common = {'use_sim_time': bool(lockstep), 'lockstep': bool(lockstep)}
     plant = dict(common, **{
-        'inertia': inertia,
+        'inertia': _vec(sc.plant_inertia, 9),
         'sigma0': _vec(sc.sigma0),
         'omega0': _vec(sc.omega0),
         'disturbance': _vec(sc.disturbance),
@@ -115,7 +108,7 @@ def scenario_params(sc, lockstep=True):
         sc.controller.replace(control_period=h, guard=True)))
     controller['stale_timeout'] = STALE_TIMEOUT
     reference = dict(common, **{
-        'inertia': inertia,
+        'inertia': _vec(sc.reference_body_inertia, 9),
         'sigma_d0': sigma_d0,
         'omega_d0': omega_d0,
         'hold': hold,

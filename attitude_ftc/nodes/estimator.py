@@ -69,7 +69,7 @@ def _noise_backend(v):
 def _mekf_backend(v):
     """Simulated star tracker + gyro fused by the MEKF (attitude_ftc.estimators)."""
     from ..estimators import MekfEstimator
-    from ..star_gyro import GyroConfig, StarTrackerConfig
+    from ..sensors import GyroConfig, StarTrackerConfig
     w = v['mekf_star_dropout_windows']
     if len(w) % 2:
         raise ValueError('mekf_star_dropout_windows needs pairs [t0, t1, t0, t1, ...] (s)')

@@ -194,8 +194,9 @@ class InputGuard:
 
     # -- wiring -----------------------------------------------------------------------
     def subscribe_synced(self, prefix, topics, callback, qos_profile):
-        """Like :func:`.sync.subscribe_synced`, every message checked first (first part
-        of a stamp wins). Returns the sync object."""
+        """Subscribe ``prefix``/<name> for each (type, name) in ``topics``; ``callback(ns,
+        messages)`` once all messages of a stamp are in, every message checked first
+        (first part of a stamp wins). Returns the sync object."""
         sync = FirstWinsSync(len(topics), callback)
         for i, (msg_type, name) in enumerate(topics):
             topic = prefix + '/' + name

@@ -22,7 +22,6 @@ with the latest torque received held (zero torque, counted, if that torque is ol
 estimator's sample to the actuator). Running forever (duration 0) without a
 ``record_path``, it keeps no trajectory history (memory stays bounded).
 """
-import math
 import os
 import time
 
@@ -33,10 +32,12 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from ..control import saturate_t
 from ..dynamics import RigidBody
+from ..quaternion import wire_t
 from . import qos
 from .conversions import (msg_to_vec, ns_to_stamp, period_ns, sigma_to_quat_msg, stamp_ns,
-                          vec_to_msg, wire)
+                          vec_to_msg)
 from .defaults import DEFAULTS
 from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodically
 from .entry import run
@@ -103,7 +104,7 @@ class Plant(Node):
         self._lockstep = bool(v['lockstep'])
         # The state is what the plant publishes: sigma0 after one quaternion round trip
         # (shadow set, |sigma| <= 1), as in the headless simulator.
-        self.sigma = wire(v['sigma0'])
+        self.sigma = wire_t(tuple(float(x) for x in v['sigma0']))
         self.omega = tuple(v['omega0'])
         self.k = 0                      # steps taken
         self.t0_ns = 0 if self._lockstep else None
@@ -225,13 +226,9 @@ class Plant(Node):
         """Hold u (+ d) over h (default: the control period) and publish the new state,
         stamped state_ns (default: one period later)."""
         v = self._params.values
-        lim = v['torque_limit']
-        if lim > 0.0:
-            n = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
-            if n > lim:                 # actuator saturation, on the norm
-                f = lim / n
-                u = (u[0] * f, u[1] * f, u[2] * f)
-                self.counters['saturated'] += 1
+        u, saturated = saturate_t(u, v['torque_limit'])   # actuator saturation, on the norm
+        if saturated:
+            self.counters['saturated'] += 1
         if self._keep_history:
             self._u_history.append(u)
         d = self._d

@@ -21,9 +21,8 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from ..constants import MACHINE_ZERO
 from . import qos
-
-MACHINE_ZERO = 2.2e-16      # the paper does not plot values below this
 
 
 class Recorder(Node):

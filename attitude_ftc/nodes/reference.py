@@ -20,7 +20,6 @@ from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from ..dynamics import RigidBody
 from ..reference import HoldReference, TorqueFreeReference
 from . import qos
 from .conversions import ns_to_stamp, sigma_to_quat_msg, vec_to_msg
@@ -53,7 +52,6 @@ SPECS = [
 def _build(v):
     if v['hold']:
         return HoldReference(v['sigma_d0'])
-    RigidBody(v['inertia'])
     return TorqueFreeReference(v['inertia'], v['sigma_d0'], v['omega_d0'],
                                h=v['control_period'], substeps=v['substeps'])
 

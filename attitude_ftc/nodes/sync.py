@@ -1,8 +1,6 @@
 """Pairing of messages that belong to one sample (same header stamp)."""
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 
-from .conversions import stamp_ns
-
 # <prefix>/attitude + <prefix>/angular_velocity (truth/, estimate/, reference/)
 STATE_TOPICS = ((QuaternionStamped, 'attitude'), (Vector3Stamped, 'angular_velocity'))
 REFERENCE_TOPICS = STATE_TOPICS + ((Vector3Stamped, 'angular_acceleration'),)
@@ -35,14 +33,3 @@ class StampSync:
 
     def clear(self):
         self._pending.clear()
-
-
-def subscribe_synced(node, prefix, topics, callback, qos_profile):
-    """Subscribe ``prefix``/<name> for each (type, name) in ``topics``; ``callback(ns,
-    messages)`` once all messages of a stamp are in. Returns the StampSync."""
-    sync = StampSync(len(topics), callback)
-    for i, (msg_type, name) in enumerate(topics):
-        node.create_subscription(
-            msg_type, prefix + '/' + name,
-            lambda m, i=i: sync.put(i, stamp_ns(m.header.stamp), m), qos_profile)
-    return sync
