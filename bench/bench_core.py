@@ -15,7 +15,7 @@ Target: both <= 1e-9.
 Time. ``simulate('fig1_regulation')`` end to end (controller construction with its
 sampled-data guard, the loop, the result arrays), then its two parts separately; one evaluation of
 laws.regulation_torque_t and of FiniteTimeController.update_t (blocks of 2000 calls).
-Targets: 30 s of Fig. 1 <= 0.1 s; one law evaluation <= 20 us (median).
+Targets: 30 s of Fig. 1 <= 0.05 s; one law evaluation <= 20 us (median).
 Anchor: Basilisk's C++ core, about 0.3 s for the same 30 s with its MRP PD law at 1 kHz;
 the like-for-like row runs our PD mode at 1 kHz (30000 steps).
 """
@@ -66,8 +66,8 @@ def main(argv=None):
     print('  wall  ' + spread(wall))
     print('  cpu   ' + spread(cpu))
     med = float(np.median(wall))
-    print('  target <= 0.1 s: %s; %.0fx real time; Basilisk anchor %.2f s -> ratio %.1fx'
-          % ('met' if med <= 0.1 else 'MISSED', 30.0 / med, BASILISK_S, BASILISK_S / med))
+    print('  target <= 0.05 s: %s; %.0fx real time; Basilisk anchor %.2f s -> ratio %.1fx'
+          % ('met' if med <= 0.05 else 'MISSED', 30.0 / med, BASILISK_S, BASILISK_S / med))
     cfg = scn.controller.replace(control_period=scn.h, guard=True)
     w_ctor, _, _ = repeat(lambda: FiniteTimeController(cfg), a.runs)
     w_loop, _, _ = repeat(lambda c: simulate_sampled(scn, controller=c), a.runs,

@@ -22,8 +22,9 @@ import scipy
 from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
-from attitude_ftc import star_gyro as sg  # noqa: E402
+from attitude_ftc import sensor_stream as sg  # noqa: E402
 from attitude_ftc.mekf import Mekf, MekfConfig  # noqa: E402
+from attitude_ftc.sensors import GyroConfig, StarTrackerConfig  # noqa: E402
 from benchlib import cpu_model  # noqa: E402
 
 
@@ -67,7 +68,7 @@ def main(argv=None):
     print(f'cpu: {cpu_model()} ({os.cpu_count()} logical cpus)')
     print(f'python {platform.python_version()} ({platform.python_implementation()}), '
           f'numpy {np.__version__}, scipy {scipy.__version__}, {platform.platform()}')
-    star, gyro = sg.StarTrackerConfig(), sg.GyroConfig()
+    star, gyro = StarTrackerConfig(), GyroConfig()
     cfg = MekfConfig.from_sensors(star, gyro)
     print(f'sensors: gyro {gyro.rate_hz:g} Hz, star tracker {star.rate_hz:g} Hz; '
           f'{args.runs} runs x {args.duration:g} s')
