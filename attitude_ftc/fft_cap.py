@@ -69,7 +69,7 @@ class FFTCapDetector:
             cand = np.nonzero(ok & ~self.fired & (self.n >= W))[0]
         if cand.size == 0:
             return None
-        x = self.buf[cand]
+        x = self.buf if cand.size == len(self.fired) else self.buf[cand]
         x = x - x.mean(axis=1, keepdims=True)   # order within the window does not change |X|
         p = np.abs(np.fft.rfft(x, axis=1)) ** 2
         lo = np.ascontiguousarray(p[:, self._low]).sum(axis=1)

@@ -32,7 +32,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import gammainccinv
 
 from . import quaternion as quat
 from .constants import DEG_PER_H
@@ -108,6 +107,9 @@ def discrete_q(sigma_v, sigma_u, dt):
 
 def chi2_quantile(p_false_alarm, dof=3):
     """Upper chi-square quantile: ``P(chi2_dof > x) = p_false_alarm``."""
+    # imported here: scipy.special takes about 0.3 s to import and only a filter needs it
+    # (the simulator and the Monte Carlo workers import this module through estimators)
+    from scipy.special import gammainccinv
     return 2.0 * float(gammainccinv(0.5 * dof, p_false_alarm))
 
 

@@ -164,15 +164,23 @@ class _BatchRecord:
     ``histories``, everything simulate_sampled records, per run."""
 
     def __init__(self, n, runs, histories, tracking):
-        # NaN: the samples after the loop stopped (every run diverged)
-        self.NS, self.NW, self.NU = (np.full((n + 1, runs), np.nan) for _ in range(3))
+        self.NS, self.NW, self.NU = (np.empty((n + 1, runs)) for _ in range(3))
         self.i = 0
         self.H = None
         if histories:
             keys = HISTORIES + (('sigma_d',) if tracking else ())
-            self.H = {k: np.full((n + 1, 3, runs), np.nan) for k in keys}
-            self.H_mu = np.full((n + 1, runs), np.nan)
-            self.H_V = np.full((n + 1, runs), np.nan)
+            self.H = {k: np.empty((n + 1, 3, runs)) for k in keys}
+            self.H_mu = np.empty((n + 1, runs))
+            self.H_V = np.empty((n + 1, runs))
+
+    def finish(self):
+        """NaN for the samples after the loop stopped (it stops once every run of the
+        batch has diverged)."""
+        rows = [self.NS, self.NW, self.NU]
+        if self.H is not None:
+            rows += list(self.H.values()) + [self.H_mu, self.H_V]
+        for a in rows:
+            a[self.i:] = np.nan
 
     def __call__(self, sample):
         sigma, omega, out, ds, dw, sd = sample
@@ -260,6 +268,7 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False):
     with np.errstate(all='ignore'):     # a diverging run (no guard) is NaN, not a warning
         closed_loop(n, h, s0.substeps, plant, ctl, sigma, omega, d, est, reference_of(s0),
                     rec)
+    rec.finish()
     t = np.arange(n + 1) * h
     ns, nw, nu = rec.NS.T.copy(), rec.NW.T.copy(), rec.NU.T.copy()
     res = BatchResult(t=t, runs=N, **_finish(

@@ -98,11 +98,10 @@ class NoiseModel:
         ds = from_rotation_vector_t((a * z[:, 0], a * z[:, 1], a * z[:, 2]))
         dw = (r * z[:, 3], r * z[:, 4], r * z[:, 5])
         if self.runs is None:        # floats per sample: the cheap path of one run
-            self._dsigma = list(zip(*(c.tolist() for c in ds)))
-            self._domega = list(zip(*(c.tolist() for c in dw)))
-        else:                        # (CHUNK, 3, runs): sample k's components are rows
-            self._dsigma = np.stack(ds, axis=1)
-            self._domega = np.stack(dw, axis=1)
+            ds, dw = (c.tolist() for c in ds), (c.tolist() for c in dw)
+        # sample k: (component 0, 1, 2) of row k, floats or arrays over the runs
+        self._dsigma = list(zip(*ds))
+        self._domega = list(zip(*dw))
 
     def measure_t(self, sigma, omega):
         """The next sample's (sigma_meas, omega_meas) of the true (sigma, omega)."""

@@ -59,6 +59,7 @@ def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance,
     update = controller.update_t
     step = plant.step_t
     estimate = estimator.estimate_t if estimator is not None else None
+    one = not isinstance(sigma[0], np.ndarray)      # one run: floats
     sd = None
     for i in range(n + 1):
         t = i * h
@@ -79,8 +80,7 @@ def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance,
             sigma, omega = step(sigma, omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]), h,
                                 substeps)
             tot = sigma[0] + sigma[1] + sigma[2] + omega[0] + omega[1] + omega[2]
-            if not (np.isfinite(tot).any() if isinstance(tot, np.ndarray)
-                    else math.isfinite(tot)):
+            if not (math.isfinite(tot) if one else np.isfinite(tot).any()):
                 return t + h      # e.g. no guard at 100 Hz: the rest is undefined
     return None
 

@@ -82,6 +82,8 @@ def _each(fn, x):
 
 def power(x, e):
     """x ** e (libm ``pow``)."""
+    if x.__class__ is float:
+        return x ** e
     if isinstance(x, np.ndarray):
         return np.fromiter(map(math.pow, x.ravel().tolist(), repeat(e)), float,
                            x.size).reshape(x.shape)

@@ -183,3 +183,38 @@ def test_composition_is_associative_as_rotations(a, b, c):
     right = mrp.compose(a, mrp.compose(b, c))
     np.testing.assert_allclose(mrp.C(left), mrp.C(right), atol=1e-12)
     np.testing.assert_allclose(mrp.C(left), mrp.C(a) @ mrp.C(b) @ mrp.C(c), atol=1e-12)
+
+
+def test_elementwise_math_and_quaternion_kernels_give_a_floats_bits_on_arrays():
+    """What makes a batch bit-identical to its single runs: every libm-backed helper of
+    vec3 (power, tan, sin, cos, log1p, atan2, and sqrt, which IEEE rounds correctly) and
+    every quaternion / rotation-vector kernel returns, for each array element, exactly
+    what it returns for that element as a float (numpy's SIMD transcendentals may not)."""
+    from attitude_ftc import vec3
+    rng = np.random.default_rng(13)
+    x = np.concatenate([rng.uniform(0.0, 250.0, 4000), rng.uniform(-4.0, 4.0, 4000),
+                        10.0 ** rng.uniform(-12, 2, 4000)])
+    y = rng.normal(size=x.size)
+    pos = np.abs(x) + 1e-3
+    for name, fn, args in (('power', lambda a: vec3.power(a, 4.0), (pos,)),
+                           ('power', lambda a: vec3.power(a, 3.7), (pos,)),
+                           ('tan', vec3.tan, (x / 8.0,)), ('sin', vec3.sin, (x,)),
+                           ('cos', vec3.cos, (x,)), ('log1p', vec3.log1p, (pos,)),
+                           ('sqrt', vec3.sqrt, (pos,)), ('atan2', vec3.atan2, (y, x))):
+        batch = fn(*args)
+        single = [fn(*(float(a[i]) for a in args)) for i in range(x.size)]
+        assert np.array_equal(batch, np.array(single)), name
+    q = R.random(3000, random_state=rng).as_quat()
+    q[:1000] *= -1.0                                  # both hemispheres
+    v = rng.normal(size=(3000, 3)) * 10.0 ** rng.uniform(-10, 0.5, (3000, 1))
+    s = R.random(3000, random_state=rng).as_mrp()
+    cols = lambda a: tuple(np.ascontiguousarray(c) for c in a.T)   # noqa: E731
+    for name, fn, arg in (('log_t', quaternion.log_t, q), ('exp_t', quaternion.exp_t, v),
+                          ('from_mrp_t', quaternion.from_mrp_t, s),
+                          ('to_mrp_t', quaternion.to_mrp_t, q),
+                          ('wire_t', quaternion.wire_t, s),
+                          ('normalise_t', quaternion.normalise_t, q * 1.3),
+                          ('from_rotation_vector_t', mrp.from_rotation_vector_t, v)):
+        batch = np.stack(fn(cols(arg)), axis=-1)
+        single = np.array([fn(tuple(float(c) for c in row)) for row in arg])
+        assert np.array_equal(batch, single), name
