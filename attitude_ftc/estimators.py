@@ -86,6 +86,23 @@ class MekfEstimator:
         return st
 
 
+class PerRunEstimators:
+    """One single-run estimator per run of a batch, as the estimator of the batch: each
+    gets its run's components as Python floats, as in its single run."""
+
+    def __init__(self, estimators):
+        self.estimators = list(estimators)
+
+    def estimate_t(self, t, sigma, omega):
+        n = len(self.estimators)
+        s = [np.broadcast_to(c, (n,)).tolist() for c in sigma]
+        w = [np.broadcast_to(c, (n,)).tolist() for c in omega]
+        out = [e.estimate_t(t, (s[0][j], s[1][j], s[2][j]), (w[0][j], w[1][j], w[2][j]))
+               for j, e in enumerate(self.estimators)]
+        return (tuple(np.array(c) for c in zip(*(o[0] for o in out))),
+                tuple(np.array(c) for c in zip(*(o[1] for o in out))))
+
+
 def make_estimator(mode, seed=0, attitude_std=PAPER_ATTITUDE_STD, rate_std=PAPER_RATE_STD,
                    **kw):
     """Estimator by mode name: ``noise`` or ``mekf``."""

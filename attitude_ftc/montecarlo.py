@@ -42,7 +42,7 @@ import numpy as np
 from . import scenarios as scen_mod
 from .control import FiniteTimeController
 from .dynamics import RigidBody
-from .estimators import PaperNoiseEstimator
+from .estimators import PaperNoiseEstimator, PerRunEstimators
 from .mrp import compose_t, from_rotation_vector_t
 from .quaternion import wire_t
 from .schedule import CAP_REASONS
@@ -236,12 +236,15 @@ def _tf_index(scn, n):
     return min(n, int(math.ceil(scn.controller.t_f / scn.h - 1e-9)))
 
 
-def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False):
+def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estimators=None):
     """Run every scenario of ``scns`` through the sampled loop at once.
 
     The scenarios may differ in sigma0, omega0, the plant's inertia, disturbance and seed;
     the rest (controller, h, duration, substeps, noise levels, reference) must be equal.
-    Run j is bit-identical to ``simulate_sampled(scns[j], guard=guard)``.
+    ``estimators``: None for the scenarios' noise model, or one single-run estimator per
+    scenario (e.g. :class:`~attitude_ftc.estimators.MekfEstimator`), each fed its run.
+    Run j is bit-identical to ``simulate_sampled(scns[j], guard=guard)`` (with
+    ``estimator=estimators[j]``).
     Returns a :class:`BatchResult`; with ``record`` it also holds the histories
     sigma, omega, u, dsigma, domega (N, n+1, 3), mu and V (N, n+1) and sigma_d (tracking),
     NaN from the sample at which a run's state went non-finite on, as simulate_sampled
@@ -262,8 +265,14 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False):
     d = tuple(component(c) for c in zip(*(as_tuple(s.disturbance) for s in scns)))
     sigma = tuple(np.array(c) for c in zip(*(wire_t(as_tuple(s.sigma0)) for s in scns)))
     omega = tuple(np.array(c) for c in zip(*(as_tuple(s.omega0) for s in scns)))
-    est = (PaperNoiseEstimator(s0.attitude_std, s0.rate_std, [s.seed for s in scns])
-           if s0.noisy else None)
+    if estimators is not None:
+        if len(estimators) != N:
+            raise ValueError('simulate_batch needs one estimator per scenario')
+        est = PerRunEstimators(estimators)
+    elif s0.noisy:
+        est = PaperNoiseEstimator(s0.attitude_std, s0.rate_std, [s.seed for s in scns])
+    else:
+        est = None
     rec = _BatchRecord(n, N, record, s0.reference is not None)
     with np.errstate(all='ignore'):     # a diverging run (no guard) is NaN, not a warning
         closed_loop(n, h, s0.substeps, plant, ctl, sigma, omega, d, est, reference_of(s0),

@@ -1,17 +1,19 @@
 """One closed loop, one implementation: every run of a Monte Carlo batch
 (montecarlo.simulate_batch, arrays over the runs) is bit-identical to its single run
 (simulate.simulate_sampled, Python floats): every recorded history (np.array_equal)
-and every statistic, over 80 dispersed runs (sigma0, omega0, plant inertia, disturbance
+and every statistic, over 88 dispersed runs (sigma0, omega0, plant inertia, disturbance
 and noise seed of each drawn by the campaign) that cover the laws (regulate, track, pd),
-the mu caps (kappa, guard, fft), noise on and off, the hand-over to PD on and off (also
-runs of one batch handing over at different times), the torque limit on and off, RK4
-sub-steps and runs that diverge (no guard)."""
+the mu caps (kappa, guard, fft), noise on and off (the paper's noise model, or one MEKF
+estimator per run), the hand-over to PD on and off (also runs of one batch handing over
+at different times), the torque limit on and off, RK4 sub-steps and runs that diverge
+(no guard)."""
 import numpy as np
 import pytest
 
 from attitude_ftc import montecarlo as mc
 from attitude_ftc import scenarios as S
 from attitude_ftc.constants import PAPER_ATTITUDE_STD, PAPER_RATE_STD
+from attitude_ftc.estimators import MekfEstimator
 from attitude_ftc.schedule import CAP_REASONS
 from attitude_ftc.simulate import simulate_sampled
 
@@ -58,6 +60,9 @@ CASES = [
     ('regulate, no guard: diverges', 'fig1_regulation',
      dict(duration=5.0, controller=_ctl('fig1_regulation', t_f=5.0)), False,
      dict(law='regulate', diverges=True)),
+    ('regulate, guard cap, MEKF estimator', 'fig4_noise_fft',
+     dict(duration=9.0, controller=_ctl('fig4_noise_fft', t_f=10.0)), True,
+     dict(law='regulate', cap='guard', noise=True, mekf=True)),
 ]
 
 
@@ -70,8 +75,14 @@ def _runs(name, changes, seed):
 def case(request):
     label, name, changes, guard, features = CASES[request.param]
     scns = _runs(name, changes, seed=100 + request.param)
-    batch = mc.simulate_batch(scns, guard=guard, record=True)
-    singles = [simulate_sampled(s, guard=guard) for s in scns]
+    if features.get('mekf'):        # the star tracker and gyro of each run, seeded by run
+        est = lambda: [MekfEstimator(seed=j) for j in range(RUNS)]   # noqa: E731
+        batch = mc.simulate_batch(scns, guard=guard, record=True, estimators=est())
+        singles = [simulate_sampled(s, guard=guard, estimator=e)
+                   for s, e in zip(scns, est())]
+    else:
+        batch = mc.simulate_batch(scns, guard=guard, record=True)
+        singles = [simulate_sampled(s, guard=guard) for s in scns]
     return label, features, scns, batch, singles
 
 
@@ -116,4 +127,6 @@ def test_the_cases_cover_what_they_say(case):
     else:
         assert limit == 0.0
     assert b.diverged.all() if f.get('diverges') else not b.diverged.any()
+    if f.get('mekf'):                   # the MEKF, not the noise model, made the estimates
+        assert not np.array_equal(simulate_sampled(scns[0]).u, singles[0].u)
     assert all((r.diverged is not None) == bool(f.get('diverges')) for r in singles)
