@@ -182,8 +182,7 @@ class _BatchRecord:
         for a in rows:
             a[self.i:] = np.nan
 
-    def __call__(self, sample):
-        sigma, omega, out, ds, dw, sd = sample
+    def __call__(self, sigma, omega, out, ds, dw, sd):
         i = self.i
         self.i = i + 1
         u = out.u

@@ -50,12 +50,11 @@ class Truth:
         q0 = np.asarray(q0, float).reshape(-1, 4)
         w0 = np.asarray(w0, float).reshape(-1, 3)
         if q0.shape[0] == 1:          # one body: floats (the cheap path)
-            sigma = quat.to_mrp(q0[0])
+            sigma = tuple(float(x) for x in quat.to_mrp(q0[0]))
             omega = tuple(float(x) for x in w0[0])
         else:
             sigma = quat.to_mrp_t(quat.from_columns(q0))
             omega = tuple(np.ascontiguousarray(w0[:, i]) for i in range(3))
-        sigma = tuple(sigma)
         body = RigidBody(inertia)
         zero = (0.0, 0.0, 0.0)
         S, W = [sigma], [omega]

@@ -40,8 +40,8 @@ from .schedule import CAP_REASONS
 from .vec3 import as_tuple, cross
 
 
-def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance,
-                estimator=None, reference=None, record=None):
+def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance, estimator,
+                reference, record):
     """The sampled-data loop over the samples i = 0..n at t = i h (see the module
     docstring), for one run (every component a float) or a batch (arrays over the runs,
     with a batch ``controller`` and ``plant``, and a batch ``estimator`` if any).
@@ -50,7 +50,7 @@ def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance,
     (``sigma``, ``omega``) the plant's initial state, ``disturbance`` the constant body
     torque, ``estimator`` an object with ``estimate_t(t, sigma, omega)`` fed the decoded
     truth (None: perfect measurements), ``reference`` one with ``state_t(t)`` (None:
-    regulation). ``record((sigma, omega, out, ds, dw, sigma_d))`` sees every sample in
+    regulation). ``record(sigma, omega, out, ds, dw, sigma_d)`` sees every sample in
     turn: the true state, the :class:`~attitude_ftc.control.ControlOutput`, the true
     tracking errors (the state itself without a reference) and the reference attitude
     (or None). Returns the time at which the state became non-finite (every run's), or
@@ -74,7 +74,7 @@ def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance,
         else:
             out = update(t, sm, wm, None)
             ds, dw = sigma, omega
-        record((sigma, omega, out, ds, dw, sd))
+        record(sigma, omega, out, ds, dw, sd)
         if i < n:
             u = out.u
             sigma, omega = step(sigma, omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]), h,
@@ -208,23 +208,33 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None
                                         scn.seed if seed is None else seed)
     n = int(round(scn.duration / scn.h))
     h = scn.h
-    rows = []
+    # The samples are appended to lists as they come and turned into arrays once at the
+    # end (a numpy row assignment per quantity and step cost more than the loop's
+    # arithmetic; a new tuple per sample would cost the garbage collector).
+    S, W, U, MU, V, DS, DW, SD = ([] for _ in range(8))
+    tracking = scn.reference is not None
+
+    def record(sigma, omega, out, ds, dw, sd):
+        S.append(sigma)
+        W.append(omega)
+        U.append(out.u)
+        MU.append(out.mu)
+        V.append(out.V)
+        if tracking:
+            DS.append(ds)
+            DW.append(dw)
+            SD.append(sd)
+
     diverged = closed_loop(n, h, scn.substeps, RigidBody(scn.plant_inertia), ctl,
                            wire_t(as_tuple(scn.sigma0)),   # the plant's state is what it
                            as_tuple(scn.omega0),           # publishes
-                           as_tuple(scn.disturbance), estimator, reference_of(scn),
-                           rows.append)
-    # The samples are kept as they come and turned into arrays once at the end (a numpy
-    # row assignment per quantity and step cost more than the loop's arithmetic).
-    S, W, outs, DS, DW, SD = zip(*rows)
-    fill = [(np.nan,) * 3] * (n + 1 - len(rows))        # NaN after a divergence
+                           as_tuple(scn.disturbance), estimator, reference_of(scn), record)
+    fill = [(np.nan,) * 3] * (n + 1 - len(S))           # NaN after a divergence
     nans = [np.nan] * len(fill)
-    U = np.array([o.u for o in outs] + fill, dtype=float)
-    MU = np.array([o.mu for o in outs] + nans, dtype=float)
-    V = np.array([o.V for o in outs] + nans, dtype=float)
-    S, W = (np.array(list(x) + fill, dtype=float) for x in (S, W))
-    if scn.reference is not None:
-        DS, DW, SD = (np.array(list(x) + fill, dtype=float) for x in (DS, DW, SD))
+    S, W, U = (np.array(x + fill, dtype=float) for x in (S, W, U))
+    MU, V = (np.array(x + nans, dtype=float) for x in (MU, V))
+    if tracking:
+        DS, DW, SD = (np.array(x + fill, dtype=float) for x in (DS, DW, SD))
     else:
         DS, DW, SD = S.copy(), W.copy(), None
     t = np.arange(n + 1) * h
