@@ -31,14 +31,14 @@ def test_every_output_time_is_split_at_the_cap():
     x the five kappas x output steps 0.01 and 0.05 s (560 runs). Each returns all
     samples (NaN marks one no segment evaluated), split at kappa t_f, with mu of every
     sample the schedule's mu at its own time (the cap from kappa t_f on)."""
-    near = 0
+    near = {0.01: 0, 0.05: 0}
     for h in (0.01, 0.05):
         for t_f in range(5, 61):
             for kappa in KAPPAS:
                 scn = _scenario(t_f, kappa, h, sigma0=(0.0, 0.0, 0.0),
                                 omega0=(0.0, 0.0, 0.0))
                 r = simulate_continuous(scn, rtol=1e-3, atol=1e-9)
-                near += _near_the_cap(t_f, kappa, h)
+                near[h] += _near_the_cap(t_f, kappa, h)
                 t_cap = kappa * float(t_f)
                 assert r.breaks == [0.0, t_cap, r.t[-1]], (t_f, kappa, h)
                 assert r.t.size == int(round(t_f / h)) + 1
@@ -48,9 +48,10 @@ def test_every_output_time_is_split_at_the_cap():
                 assert np.all(r.mu[capped] == 1.0 / (1.0 - kappa)), (t_f, kappa, h)
                 np.testing.assert_array_equal(r.mu[~capped],
                                               float(t_f) / (float(t_f) - r.t[~capped]))
-    # the grid holds the cases that once raised "t_eval not within t_span": 67 of the
-    # 280 (t_f, kappa) at h = 0.01 s, and more at the other steps
-    assert near >= 67
+    # the grid holds the cases where an output time lands within 1e-12 s of the cap (a
+    # split on a tolerance once raised "Values in t_eval are not within t_span" for all
+    # of them): 68 of the 280 (t_f, kappa) at h = 0.01 s
+    assert near[0.01] == 68 and near[0.05] > 0
 
 
 @pytest.mark.parametrize('t_f, kappa', [(6, 0.85), (9, 0.85), (7, 0.95)])
