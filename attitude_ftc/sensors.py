@@ -25,18 +25,23 @@ fixed order, so a seed fixes the sequence.
     where ``phi_k`` is the true rotation vector from ``q_k`` to ``q_k+1`` (body frame).
     The angle-random-walk term is the density divided by ``sqrt(dt)``; the bias step is
     the density times ``sqrt(dt)``; the ``sigma_u^2 dt/12`` term is the (tiny) effect of
-    the bias moving inside the sample interval. Draws: a block of K consecutive samples
-    takes K x 3 normals N_u, then K x 3 normals N_v, from its generator; sampled one at a
-    time (K = 1, the closed loop) that is N_u then N_v per sample, sampled offline over a
-    whole stream (:func:`attitude_ftc.sensor_stream.simulate_sensors`) one block.
+    the bias moving inside the sample interval. Draws: per sample 3 normals N_u, then 3
+    normals N_v, from its generator, whether sampled one at a time (the closed loop) or
+    over a block of samples (:func:`attitude_ftc.sensor_stream.simulate_sensors`): one
+    seed gives the same samples either way. The output is clipped to the measurement
+    range ``+-range_deg_s`` per axis (saturation). Faults (:class:`GyroFault`, time
+    windows of sample end times): ``stuck`` (the output replaced by a value), ``offset``
+    (a value added: a glitch), ``clip`` (a narrower range), ``nan`` (no valid output).
 
 :class:`StarTracker` (:class:`StarTrackerConfig`)
     ``q_meas = q_true (x) exp(v)``, ``v ~ N(0, diag(sigma^2))`` a small random body-frame
     rotation (rad), on the gyro clock (latency is not modelled). Dropouts: time windows
-    ``[t0, t1)`` with no output and/or an independent per-sample loss probability. Three
-    normals per sample (drawn also for a lost one) and, with a loss probability, one
-    uniform from a separate generator: the same sequence one sample at a time or as a
-    block.
+    ``[t0, t1)`` with no output and/or an independent per-sample loss probability. Wrong
+    output (:class:`AttitudeError`): in a time window the output is off by a fixed
+    rotation, on the body side (``q_true (x) exp(r) (x) exp(v)``) or the inertial side
+    (``exp(r) (x) q_true (x) exp(v)``), e.g. a misidentified star pattern. Three normals
+    per sample (drawn also for a lost one) and, with a loss probability, one uniform from
+    a separate generator: the same sequence one sample at a time or as a block.
 
 Quaternions: :mod:`attitude_ftc.quaternion` conventions (x, y, z, w; body w.r.t. inertial).
 """
@@ -127,6 +132,27 @@ class NoiseModel:
 
 # --------------------------------------------------------------------------- star tracker
 
+def _in_window(t, t0, t1):
+    """t in [t0, t1) with 1e-9 s of slack for grid times (floats or arrays)."""
+    return (t >= t0 - 1e-9) & (t < t1 - 1e-9)
+
+
+@dataclass(frozen=True)
+class AttitudeError:
+    """Star-tracker output wrong by the rotation vector ``rotvec`` (rad) for samples at
+    times in ``[t0, t1)`` (s); ``frame`` ``'body'`` (``q (x) exp(r)``) or ``'inertial'``
+    (``exp(r) (x) q``)."""
+    t0: float
+    t1: float
+    rotvec: tuple[float, float, float]
+    frame: str = 'body'
+
+    def __post_init__(self):
+        if self.frame not in ('body', 'inertial'):
+            raise ValueError("AttitudeError.frame must be 'body' or 'inertial', got %r"
+                             % (self.frame,))
+
+
 @dataclass(frozen=True)
 class StarTrackerConfig:
     """Star tracker attitude-quaternion output.
@@ -140,6 +166,7 @@ class StarTrackerConfig:
     sigma_arcsec: float | tuple[float, float, float] = 2.0   # 1-sigma per body axis
     dropout_windows: tuple[tuple[float, float], ...] = ()  # [t0, t1) seconds, no output
     dropout_probability: float = 0.0                       # independent loss per sample
+    errors: tuple['AttitudeError', ...] = ()                 # windows of wrong output
 
     @property
     def sigma(self) -> np.ndarray:
@@ -183,12 +210,23 @@ class StarTracker:
         c = self.config
         lost = False
         for t0, t1 in c.dropout_windows:
-            lost = lost | ((t >= t0 - 1e-9) & (t < t1 - 1e-9))
+            lost = lost | _in_window(t, t0, t1)
         if u is not None:
             lost = lost | (u < c.dropout_probability)
+        for e in c.errors:
+            q = _where(_in_window(t, e.t0, e.t1),
+                       quat.mul_t(q, quat.exp_t(e.rotvec)) if e.frame == 'body'
+                       else quat.mul_t(quat.exp_t(e.rotvec), q), q)
         s = self.sigma
         qm = quat.mul_t(q, quat.exp_t((s[0] * z[0], s[1] * z[1], s[2] * z[2])))
         return qm, lost
+
+
+def _where(mask, a, b):
+    """Componentwise ``a if mask else b`` for tuples of floats or of arrays."""
+    if isinstance(mask, np.ndarray):
+        return tuple(np.where(mask, x, y) for x, y in zip(a, b))
+    return a if mask else b
 
 
 # --------------------------------------------------------------------------- gyro
@@ -203,11 +241,21 @@ class GyroConfig:
     rad/s^1.5), sampled at 100 Hz (the paper's estimator rate). The constant initial
     bias of a few deg/h stands for an uncalibrated turn-on bias after launch; it is what
     the filter has to find. ``initial_bias_deg_h`` may be overridden per :class:`Gyro`.
+    The measurement range ``+-range_deg_s`` per axis (output clipped beyond it) is a
+    round 100 deg/s, above the 27 deg/s the paper's Fig. 4 closed loop reaches: set the
+    datasheet's value to model a saturating gyro. ``faults``: :class:`GyroFault` windows.
     """
     rate_hz: float = 100.0
     arw_deg_rt_h: float = 0.003                      # angle random walk, deg/sqrt(h)
     rrw_deg_h_rt_h: float = 0.004                    # rate (bias) random walk, deg/h/sqrt(h)
     initial_bias_deg_h: tuple[float, float, float] = (3.0, -2.0, 1.5)
+    range_deg_s: float = 100.0                       # measurement range, +- deg/s per axis
+    faults: tuple['GyroFault', ...] = ()
+
+    @property
+    def range(self) -> float:
+        """Measurement range per axis, rad/s (outputs are clipped to +-range)."""
+        return math.radians(self.range_deg_s)
 
     @property
     def sigma_v(self) -> float:
@@ -239,6 +287,23 @@ class GyroConfig:
         return self.sigma_u * math.sqrt(dt)
 
 
+@dataclass(frozen=True)
+class GyroFault:
+    """A gyro fault for the samples whose interval ends at a time in ``[t0, t1)`` (s
+    after the first attitude the gyro saw). ``kind``: ``'stuck'`` (output := ``value``,
+    3 rad/s), ``'offset'`` (output += ``value``, 3 rad/s: a glitch), ``'clip'`` (range
+    := ``value``, one rad/s figure), ``'nan'`` (output NaN; ``value`` unused)."""
+    t0: float
+    t1: float
+    kind: str
+    value: float | tuple[float, float, float] = 0.0
+
+    def __post_init__(self):
+        if self.kind not in ('stuck', 'offset', 'clip', 'nan'):
+            raise ValueError("GyroFault.kind must be stuck, offset, clip or nan, got %r"
+                             % (self.kind,))
+
+
 class Gyro:
     """A gyro sampled every ``config.dt`` along the true attitude (see the module
     docstring). ``bias`` is the true bias at the last sample time (rad/s)."""
@@ -251,7 +316,9 @@ class Gyro:
         self.bias = tuple(float(x) for x in np.reshape(b, 3))
         self._step = config.bias_step_sigma(self.dt)
         self._white = config.rate_noise_sigma(self.dt)
+        self._range = config.range
         self._q = None               # the attitude at the last sample time
+        self._k = 0                  # samples given so far
 
     def sample(self, q):
         """The rate sample (3 floats, rad/s) over the interval that ends at the true
@@ -259,19 +326,43 @@ class Gyro:
         q0, self._q = self._q, q
         if q0 is None:
             return None
-        return self._measure_t(q0, q, self.rng.standard_normal(3).tolist(),
-                               self.rng.standard_normal(3).tolist())[0]
+        z = self.rng.standard_normal(6).tolist()
+        w = self._measure_t(q0, q, z[:3], z[3:])[0]
+        self._k += 1
+        if self.config.faults:
+            return tuple(float(x) for x in self._output(np.array([w]), self._k)[0])
+        r = self._range               # the clip of _output, on floats (the same bits)
+        return tuple(r if x > r else -r if x < -r else x for x in w)
 
     def samples(self, q):
         """Offline: the samples along K + 1 true attitudes q (components as arrays), one
         block: (rates (K, 3), true bias at the K + 1 sample times (K + 1, 3))."""
         k = len(q[0]) - 1
-        zb = self.rng.standard_normal((k, 3))
-        zw = self.rng.standard_normal((k, 3))
+        z = self.rng.standard_normal((k, 6))          # per sample: N_u (3), then N_v (3)
         w, bias = self._measure_t(tuple(c[:-1] for c in q), tuple(c[1:] for c in q),
-                                  zb.T, zw.T)
+                                  z[:, :3].T, z[:, 3:].T)
         self._q = tuple(float(c[-1]) for c in q)
-        return np.stack(w, axis=-1), np.stack(bias, axis=-1)
+        w = self._output(np.stack(w, axis=-1), self._k + 1)
+        self._k += k
+        return w, np.stack(bias, axis=-1)
+
+    def _output(self, w, k0):
+        """Rates (K, 3) of the samples k0, k0+1, ... clipped to the range, with the faults
+        of their end times k dt applied."""
+        rng = np.full(w.shape, self._range)
+        t = (k0 + np.arange(len(w)))[:, None] * self.dt
+        w = w.copy()
+        for f in self.config.faults:
+            m = np.broadcast_to(_in_window(t, f.t0, f.t1), w.shape)
+            if f.kind == 'clip':
+                rng = np.where(m, min(float(f.value), self._range), rng)
+            elif f.kind == 'stuck':
+                w = np.where(m, np.broadcast_to(f.value, w.shape), w)
+            elif f.kind == 'offset':
+                w = np.where(m, w + np.broadcast_to(f.value, w.shape), w)
+            else:
+                w = np.where(m, math.nan, w)
+        return np.clip(w, -rng, rng)
 
     def _measure_t(self, q0, q1, zb, zw):
         """Rates over q0 -> q1 for the bias-walk and white-noise normals zb, zw (per
@@ -307,5 +398,5 @@ def sensor_generators(seed):
     return tuple(np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
 
 
-__all__ = ['Gyro', 'GyroConfig', 'NoiseModel', 'StarTracker', 'StarTrackerConfig',
-           'sensor_generators', 'star_every']
+__all__ = ['AttitudeError', 'Gyro', 'GyroConfig', 'GyroFault', 'NoiseModel', 'StarTracker',
+           'StarTrackerConfig', 'sensor_generators', 'star_every']

@@ -261,33 +261,53 @@ def test_sensor_streams_are_seeded():
 
 def test_online_sensors_and_offline_streams_are_one_model():
     """The closed loop samples sensors.Gyro / StarTracker one step at a time, the offline
-    stream over a whole truth at once. The star tracker gives the same samples either
-    way (dropout windows and losses included); the gyro too when its draws come in
-    blocks of one sample (what the closed loop does); and one block of K samples is the
-    Farrenkopf sample of eq. 7.52 with K x 3 bias-walk normals, then K x 3 white-noise
-    normals (checked against scipy's rotation vectors)."""
+    stream over a whole truth at once: one seed gives the same samples either way
+    (dropout windows, losses, a clipping range and faults included), and a block of K
+    gyro samples is the Farrenkopf sample of eq. 7.52 with, per sample, 3 bias-walk
+    normals then 3 white-noise normals (checked against scipy's rotation vectors)."""
     truth = _truths(1, 3.0, 17)[0]
     q = [tuple(x) for x in truth.q]
-    star = sensors.StarTrackerConfig(dropout_windows=((0.5, 1.2),), dropout_probability=0.3)
-    every = sensors.star_every(star, GYRO)
-    stream = sg.simulate_sensors(truth, star, GYRO, seed=8)
-    online = sensors.StarTracker(star, *sensors.sensor_generators(8)[1:])
+    star = sensors.StarTrackerConfig(
+        dropout_windows=((0.5, 1.2),), dropout_probability=0.3,
+        errors=(sensors.AttitudeError(1.5, 2.0, (0.1, 0.0, 0.0)),
+                sensors.AttitudeError(2.2, 2.5, (0.0, 0.0, 0.2), 'inertial')))
+    gyro = sensors.GyroConfig(range_deg_s=10.0, faults=(
+        sensors.GyroFault(0.5, 0.52, 'stuck', (0.1, 0.1, 0.1)),
+        sensors.GyroFault(1.0, 1.01, 'offset', (0.01, 0.0, 0.0)),
+        sensors.GyroFault(1.5, 1.8, 'clip', 0.01), sensors.GyroFault(2.0, 2.05, 'nan')))
+    every = sensors.star_every(star, gyro)
+    stream = sg.simulate_sensors(truth, star, gyro, seed=8)
+    rng_gyro, rng_star, rng_loss = sensors.sensor_generators(8)
+    online = sensors.StarTracker(star, rng_star, rng_loss)
     got = {k: online.sample(k * DT, q[k]) for k in range(0, len(q), every)}
     assert sorted(k for k, m in got.items() if m is None) == list(stream.star_dropped_idx)
     assert 0 < len(stream.star_dropped_idx) < len(got)
     np.testing.assert_array_equal([got[k] for k in stream.star_idx], stream.star_q)
-    one, blocks = (sensors.Gyro(GYRO, np.random.default_rng(5)) for _ in range(2))
-    assert one.sample(q[0]) is None
-    for k in range(1, len(q)):
-        w, b = blocks.samples(tuple(np.array(c) for c in zip(q[k - 1], q[k])))
-        assert one.sample(q[k]) == tuple(w[0]) and one.bias == tuple(b[1])
-    z = np.random.default_rng(6).standard_normal((2, len(q) - 1, 3))
+    g = sensors.Gyro(gyro, rng_gyro)
+    assert g.sample(q[0]) is None
+    w_online = np.array([g.sample(q[k]) for k in range(1, len(q))])
+    np.testing.assert_array_equal(w_online, stream.gyro)
+    assert g.bias == tuple(stream.bias[-1])
+    # the faults and the range, where they were put
+    w, t_end = stream.gyro, np.arange(1, len(q)) * DT
+    assert np.all(np.abs(w[np.isfinite(w)]) <= math.radians(10.0))
+    stuck = (t_end >= 0.5 - 1e-9) & (t_end < 0.52 - 1e-9)
+    assert stuck.sum() == 2 and np.all(w[stuck] == 0.1)
+    assert np.all(np.isnan(w[(t_end >= 2.0 - 1e-9) & (t_end < 2.05 - 1e-9)]))
+    assert np.all(np.abs(w[(t_end >= 1.5 - 1e-9) & (t_end < 1.8 - 1e-9)]) <= 0.01)
+    v = (Rotation.from_quat(truth.q[stream.star_idx]).inv()
+         * Rotation.from_quat(stream.star_q)).as_rotvec()
+    t_star = stream.star_idx * DT
+    wrong = (t_star >= 1.5 - 1e-9) & (t_star < 2.0 - 1e-9)
+    assert np.all(np.abs(v[wrong, 0] - 0.1) < 1e-4) and np.all(np.abs(v[~wrong]) < 0.25)
+    # eq. 7.52, per sample N_u then N_v
+    z = np.random.default_rng(6).standard_normal((len(q) - 1, 6))
     w, b = sensors.Gyro(GYRO, np.random.default_rng(6)).samples(quat_columns(truth.q))
     b_ref = GYRO.initial_bias + np.vstack([np.zeros(3), np.cumsum(
-        GYRO.bias_step_sigma(DT) * z[0], axis=0)])
+        GYRO.bias_step_sigma(DT) * z[:, :3], axis=0)])
     rot = Rotation.from_quat(truth.q)
     w_ref = ((rot[:-1].inv() * rot[1:]).as_rotvec() / DT + 0.5 * (b_ref[:-1] + b_ref[1:])
-             + GYRO.rate_noise_sigma(DT) * z[1])
+             + GYRO.rate_noise_sigma(DT) * z[:, 3:])
     np.testing.assert_allclose(b, b_ref, rtol=1e-12, atol=0)
     # the rotation over one period, from O(1) quaternions, carries ~1e-16 rad of
     # round-off in either implementation: 1e-13 rad/s once divided by dt
