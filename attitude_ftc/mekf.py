@@ -25,6 +25,11 @@ Update (per star-tracker quaternion ``q_m``)
     ``K = P H^T S^-1``, ``dx = K r``, Joseph-form ``P``; reset
     ``q_hat <- q_hat (x) exp(dtheta)``, ``b_hat <- b_hat + db`` and the first-order reset
     Jacobian ``P <- T P T^T``, ``T = diag(I - [dtheta x]/2, I)``.
+
+Faults (:class:`Mekf`): gyro readings are checked per axis (non-finite, saturated,
+failing a rate innovation test) and replaced by a rate model's prediction with the
+attitude covariance raised accordingly; star fixes are taken as an attitude only when
+consecutive fixes agree with each other through the gyro (acquisition, lost lock).
 """
 from __future__ import annotations
 
@@ -117,8 +122,8 @@ def chi2_quantile(p_false_alarm, dof=3):
 
 @dataclass(frozen=True)
 class MekfConfig:
-    """MEKF tuning, SI units. The defaults are those of the default sensors of
-    :mod:`attitude_ftc.sensors` (see :meth:`from_sensors`).
+    """MEKF tuning, SI units. The sensor figures default to those of the default sensors
+    of :mod:`attitude_ftc.sensors` (see :meth:`from_sensors`).
 
     sigma_v, sigma_u
         gyro angle random walk (rad/sqrt(s)) and rate random walk (rad/s^1.5) densities.
@@ -127,13 +132,35 @@ class MekfConfig:
     p0_att_sigma, p0_bias_sigma
         default initial 1-sigma of attitude (rad) and bias (rad/s) per axis.
     gate_false_alarm
-        probability that a correct measurement is gated out (NIS > chi2_3 quantile).
-    acquire_on_first_fix
-        the first valid star quaternion after :meth:`Mekf.initialize` replaces the
-        attitude estimate (attitude covariance := R, cross-covariance := 0).
-    reacquire_after
-        after this many consecutive gated measurements, reset to the next measurement
-        (lost-lock recovery); 0 disables.
+        probability that a correct star measurement is gated out (NIS > chi2_3
+        quantile); also the false-alarm probability of the fix-chain test below.
+    gyro_range
+        gyro measurement range per axis, rad/s: an axis reading ``|w_i| >= gyro_range``
+        is saturated (the sensor clips there) and not used.
+    gyro_gate_false_alarm
+        probability that a gyro sample that follows the rate model has an axis rejected
+        by the rate innovation test (per sample, all three axes together).
+    rate_accel_sigma, rate_prior_sigma
+        the rate model of the gyro test and of the replacement of rejected readings:
+        per axis the body rate stays at the last good reading but for an unknown
+        constant angular acceleration of 1-sigma ``rate_accel_sigma`` (rad/s^2): set it
+        to the vehicle's acceleration authority (torque / inertia). The default 1 rad/s^2
+        covers the paper's Fig. 4 closed loop (0.95 rad/s^2 at its start, the torque
+        stepping from 0 to 180 N m); it lets one-sample glitches below about 5 sigma_a dt
+        = 0.05 rad/s at 100 Hz pass. Before any good reading of an axis its rate is
+        unknown, 1-sigma ``rate_prior_sigma`` (rad/s).
+    acquire, acquire_fixes
+        with ``acquire``, the attitude is taken from the star tracker only once
+        ``acquire_fixes`` consecutive fixes agree with each other through the gyro
+        (a chain, see :class:`Mekf`): then the newest fix replaces the attitude
+        (attitude covariance := R, cross-covariance := 0). ``acquire_fixes = 1`` takes
+        the first fix unchecked; without ``acquire`` the prior is updated normally.
+    lost_lock_after
+        when the gated fixes have formed one gyro-consistent chain for this long (s),
+        the filter declares lost lock: attitude := the newest fix, bias := the prior of
+        :meth:`Mekf.initialize` with its covariance (the estimate is no longer
+        trusted); 0 disables. Shorter self-consistent tracker faults are ridden out
+        on the gyro.
     quat_norm_tol
         star quaternions with ``| |q| - 1 | <= tol`` are normalised, others rejected.
     max_dt
@@ -141,11 +168,6 @@ class MekfConfig:
     stale_after
         ``Mekf.star_tracker_stale`` turns true when no update has been accepted for
         this long (s).
-    gyro_hold_accel
-        1-sigma angular acceleration (rad/s^2) assumed while non-finite gyro samples are
-        replaced by the last valid one: after n held steps the held rate is off by
-        ``~ accel n dt``, so the attitude variance is raised to cover an error growing
-        as ``accel (n dt)^2 / 2``.
     """
     sigma_v: float = _GYRO.sigma_v
     sigma_u: float = _GYRO.sigma_u
@@ -153,20 +175,46 @@ class MekfConfig:
     p0_att_sigma: float = math.radians(1.0)
     p0_bias_sigma: float = 5.0 * DEG_PER_H
     gate_false_alarm: float = 1e-6
-    acquire_on_first_fix: bool = True
-    reacquire_after: int = 20
+    gyro_range: float = _GYRO.range
+    gyro_gate_false_alarm: float = 1e-6
+    rate_accel_sigma: float = 1.0
+    rate_prior_sigma: float = 0.1
+    acquire: bool = True
+    acquire_fixes: int = 3
+    lost_lock_after: float = 10.0
     quat_norm_tol: float = 0.01
     max_dt: float = 1.0
     stale_after: float = 0.5
-    gyro_hold_accel: float = 0.01
 
     @classmethod
     def from_sensors(cls, star, gyro, **overrides) -> 'MekfConfig':
         """Filter matched to :class:`~attitude_ftc.sensors.StarTrackerConfig` and
         :class:`~attitude_ftc.sensors.GyroConfig` (any object with ``sigma``,
-        ``sigma_v`` and ``sigma_u``)."""
-        return cls(sigma_v=gyro.sigma_v, sigma_u=gyro.sigma_u,
-                   star_sigma=tuple(float(s) for s in star.sigma), **overrides)
+        ``sigma_v``, ``sigma_u`` and ``range``)."""
+        kw = dict(sigma_v=gyro.sigma_v, sigma_u=gyro.sigma_u, gyro_range=gyro.range,
+                  star_sigma=tuple(float(s) for s in star.sigma))
+        kw.update(overrides)
+        return cls(**kw)
+
+    def validate(self) -> None:
+        """ValueError naming the first setting out of its domain."""
+        for name in ('sigma_v', 'sigma_u', 'rate_accel_sigma', 'lost_lock_after'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f'{name} must be a finite number >= 0, got {v!r}')
+        for name in ('p0_att_sigma', 'p0_bias_sigma', 'rate_prior_sigma', 'max_dt',
+                     'stale_after', 'quat_norm_tol'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f'{name} must be a finite number > 0, got {v!r}')
+        if not self.gyro_range > 0.0:
+            raise ValueError(f'gyro_range must be > 0 (inf: no range), got {self.gyro_range!r}')
+        for name in ('gate_false_alarm', 'gyro_gate_false_alarm'):
+            v = getattr(self, name)
+            if not 0.0 < v < 1.0:
+                raise ValueError(f'{name} must be in (0, 1), got {v!r}')
+        if int(self.acquire_fixes) != self.acquire_fixes or self.acquire_fixes < 1:
+            raise ValueError(f'acquire_fixes must be an integer >= 1, got {self.acquire_fixes!r}')
 
 
 @dataclass
@@ -174,10 +222,11 @@ class InnovationRecord:
     """Outcome of one :meth:`Mekf.update`.
 
     accepted: the measurement changed the state. reason: ``'ok'``, ``'acquired'``
-    (reset to the measurement on first fix), ``'reacquired'`` (reset after
-    ``reacquire_after`` gated samples), or why it was rejected (``'non-finite ...'``,
-    ``'non-unit quaternion ...'``, ``'gated ...'``). nis: normalised innovation squared
-    ``r^T S^-1 r`` (nan when not computed), gate: its threshold. residual: ``r`` (rad).
+    (the attitude reset to a confirmed fix), ``'reacquired'`` (lost-lock reset:
+    attitude and bias), ``'acquiring ...'`` (held back until a chain confirms it), or why
+    it was rejected (``'non-finite ...'``, ``'non-unit quaternion ...'``, ``'gated ...'``).
+    nis: normalised innovation squared ``r^T S^-1 r`` (nan when not computed; for an
+    acquiring fix, the chain test's), gate: its threshold. residual: ``r`` (rad).
     normalised: the quaternion was rescaled to unit norm. gap: time (s) since the
     previous accepted measurement (inf before the first).
     """
@@ -193,19 +242,44 @@ class InnovationRecord:
 @dataclass
 class _Stats:
     propagated: int = 0
-    gyro_rejected: int = 0       # non-finite gyro samples (last valid one held)
-    consecutive_held: int = 0
     dt_rejected: int = 0         # non-finite, non-positive or too long dt
+    # gyro samples with at least one axis not used, by cause (a sample may count twice)
+    gyro_nonfinite: int = 0
+    gyro_saturated: int = 0      # |w_i| >= gyro_range
+    gyro_implausible: int = 0    # rate innovation test
+    gyro_replaced: int = 0       # samples with an axis replaced by the rate model
+    consecutive_replaced: int = 0   # samples in a row (the longest axis run)
     accepted: int = 0
-    acquired: int = 0            # first-fix and lost-lock resets
+    acquired: int = 0            # resets to a confirmed fix (start-up and lost lock)
+    lost_lock: int = 0           # of which lost-lock resets (bias reset to the prior)
     rejected_nonfinite: int = 0
     rejected_norm: int = 0
     rejected_gate: int = 0
+    rejected_acquiring: int = 0  # held back while acquiring
+    chain_breaks: int = 0        # fixes inconsistent with the previous one (gyro)
     consecutive_gated: int = 0
     max_gap: float = 0.0         # longest gap between accepted updates seen, s
 
     def as_dict(self):
         return dict(self.__dict__)
+
+
+def _dcm_t(q):
+    """Rotation matrix (body -> inertial) of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+class _Chain:
+    """Consecutive star fixes that agree with each other through the gyro."""
+    __slots__ = ('q_fix', 'q_hat', 't0', 'n', 'P')
+
+    def __init__(self, q_fix, q_hat, t0, P_bias):
+        self.q_fix, self.q_hat, self.t0, self.n = q_fix, q_hat, t0, 1
+        self.P = np.zeros((6, 6))    # covariance of the gyro-propagated relative rotation
+        self.P[3:, 3:] = P_bias
 
 
 class Mekf:
@@ -218,27 +292,69 @@ class Mekf:
         every gyro sample:     f.propagate(w_meas, dt)
         every star sample:     rec = f.update(q_meas)
         publish f.attitude (xyzw), f.rate (rad/s)
+
+    Gyro samples (:meth:`propagate`), per axis: a non-finite reading, one at the range
+    (``|w_i| >= gyro_range``: saturated) or one failing the rate innovation test is not
+    used. The test compares the reading with the rate model's prediction, the last good
+    reading of the axis (see :class:`MekfConfig`):
+    ``(w - w_a)^2 <= chi2_1^-1(1 - p_axis) (2 sigma_n^2 + (rate_accel_sigma tau)^2)``,
+    ``tau`` the time since that reading, ``sigma_n`` the white noise of one sample,
+    ``p_axis = 1 - (1 - gyro_gate_false_alarm)^(1/3)``. A rejected axis is replaced by
+    the prediction (the last good reading: under the model the best estimate of the
+    rate; no torque is known to the filter), and the attitude variance of the axis is
+    raised by the prediction's 1-sigma error integrated over the replaced steps since
+    the later of the last good reading and the last accepted star update, taken fully
+    correlated (an unknown constant acceleration: ``sigma_a tau^2 / 2`` after ``tau``). Every step with a valid ``dt`` advances the clock, used sample or not,
+    also before the first good reading (the rate is then unknown: 0, or the rail value
+    of a saturated axis, with ``rate_prior_sigma``).
+
+    Star fixes (:meth:`update`): while acquiring (after :meth:`initialize` with
+    ``acquire``) and while tracking fixes are gated, consecutive fixes form a chain:
+    fix b is consistent with fix a when ``r = log((q_a (x) dq)^-1 (x) q_b)``, ``dq`` the
+    filter's gyro-propagated rotation from a to b, passes the chi-square(3) test at
+    ``gate_false_alarm`` with covariance ``C^T R C + R + P_rel`` (``C`` the rotation
+    of ``dq``; ``P_rel`` the propagation noise from a to b with the prior bias
+    covariance: the test trusts the gyro's bias only to its prior, so a filter whose
+    bias went wrong cannot veto a reset). An inconsistent fix restarts the chain.
+    ``acquire_fixes`` fixes in a chain confirm the acquisition; a chain of gated fixes
+    lasting ``lost_lock_after`` declares lost lock.
     """
 
     def __init__(self, config: MekfConfig = MekfConfig()):
+        config.validate()
         self.config = config
         sig = np.broadcast_to(np.asarray(config.star_sigma, float), (3,))
         if not (np.all(np.isfinite(sig)) and np.all(sig > 0)):
             raise ValueError('star_sigma must be finite and positive')
         self._R = np.diag(sig ** 2)
         self._gate = chi2_quantile(config.gate_false_alarm, 3)
+        p_axis = -math.expm1(math.log1p(-config.gyro_gate_false_alarm) / 3.0)
+        self._rate_gate = chi2_quantile(p_axis, 1)
         self._q_dt = math.nan
         self._Q = None
+        self._sn2 = math.nan         # white-noise variance of one gyro sample at _q_dt
         self._phi = np.eye(6)
         self._eye6 = np.eye(6)
         self._initialized = False
         self._q = (0.0, 0.0, 0.0, 1.0)
         self._set_bias(np.zeros(3))
+        self._b0 = np.zeros(3)
         self._P = np.zeros((6, 6))
-        self._gyro = None            # last valid gyro sample (floats)
+        self._P0 = np.zeros((6, 6))
+        self._gyro = None            # the rate sample last propagated with (floats)
+        self._rate_valid = False     # ... and whether every axis of it was a good reading
+        # rate model per axis: the last good reading and its time on the sample clock
+        self._ts = 0.0               # sample clock: sum of the accepted dt, never reset
+        self._wa, self._ta = [0.0] * 3, [0.0] * 3
+        self._good = [False] * 3
+        self._fast = False           # the last sample was good on every axis
+        self._radius1 = math.nan
+        self._held_sigma = [0.0] * 3     # attitude error bound of the replaced run, rad
+        self._held_steps = [0, 0, 0]
         self._t = 0.0                # time since initialize, s
         self._t_last = -math.inf     # time of the last accepted update
-        self._need_fix = False
+        self._acquiring = False
+        self._chain = None
         self.stats = _Stats()
 
     # ---------------------------------------------------------------- set-up
@@ -253,7 +369,8 @@ class Mekf:
     def initialize(self, q0, bias0=None, P0=None) -> None:
         """Start from attitude ``q0`` (xyzw, normalised here), bias ``bias0`` (rad/s,
         default 0) and covariance ``P0`` (6x6, default :meth:`default_P0`). Raises
-        ValueError on non-finite or degenerate input."""
+        ValueError on non-finite or degenerate input. The bias prior (``bias0`` and the
+        bias block of ``P0``) is what a lost-lock reset returns to."""
         q = np.asarray(q0, float).reshape(4)
         b = np.zeros(3) if bias0 is None else np.asarray(bias0, float).reshape(3)
         P = self.default_P0() if P0 is None else np.array(P0, float).reshape(6, 6)
@@ -267,40 +384,109 @@ class Mekf:
             raise ValueError('initialize: P0 must be positive definite')
         self._q = tuple(float(x) / n for x in q)
         self._set_bias(b)
+        self._b0 = b.copy()
         self._P = P
+        self._P0 = P.copy()
         self._t = 0.0
         self._t_last = -math.inf
-        self._need_fix = self.config.acquire_on_first_fix
+        self._acquiring = self.config.acquire
+        self._chain = None
         self._initialized = True
         self.stats = _Stats()
+
+    # ---------------------------------------------------------------- gyro
+    def _predict(self, i, t):
+        """Rate model of axis i at sample-clock time t: (prediction, error variance),
+        or (nan, prior variance) before any good reading."""
+        c = self.config
+        if not self._good[i]:
+            return math.nan, c.rate_prior_sigma ** 2
+        return self._wa[i], self._sn2 + (c.rate_accel_sigma * (t - self._ta[i])) ** 2
+
+    def _check_gyro(self, w, dt):
+        """Validate the sample ``w`` (list, changed in place: rejected axes replaced by
+        the rate model) ending at sample-clock time ``self._ts``. Returns (all axes
+        used, attitude-variance increments per axis or None)."""
+        st, rng, t = self.stats, self.config.gyro_range, self._ts
+        causes = 0                   # bit 1 non-finite, 2 saturated, 4 implausible
+        infl = None
+        for i in range(3):
+            x = w[i]
+            if not math.isfinite(x):
+                cause = 1
+            elif abs(x) >= rng:
+                cause = 2
+            elif self._good[i]:
+                pred, var = self._predict(i, t)
+                cause = 4 if (x - pred) ** 2 > self._rate_gate * (var + self._sn2) else 0
+            else:
+                cause = 0
+            if not cause:
+                self._wa[i], self._ta[i] = x, t
+                self._good[i] = True
+                self._held_sigma[i] = 0.0
+                self._held_steps[i] = 0
+                continue
+            causes |= cause
+            pred, var = self._predict(i, t)
+            if pred != pred:          # no good reading yet: unknown, or beyond the rail
+                pred = math.copysign(rng, x) if cause == 2 else 0.0
+            w[i] = pred
+            e0 = self._held_sigma[i]
+            e1 = e0 + math.sqrt(var) * dt
+            self._held_sigma[i] = e1
+            self._held_steps[i] += 1
+            if infl is None:
+                infl = [0.0, 0.0, 0.0]
+            infl[i] = e1 * e1 - e0 * e0
+        if causes:
+            st.gyro_nonfinite += causes & 1
+            st.gyro_saturated += (causes >> 1) & 1
+            st.gyro_implausible += (causes >> 2) & 1
+            st.gyro_replaced += 1
+        st.consecutive_replaced = max(self._held_steps)
+        return not causes, infl
 
     # ---------------------------------------------------------------- propagate
     def propagate(self, gyro_meas, dt: float) -> bool:
         """Advance by ``dt`` (s) with the gyro sample ``gyro_meas`` (rad/s, 3).
 
-        Returns True if the sample was used. A non-finite sample is rejected and the
-        last valid one is held for this step (counted in ``stats.gyro_rejected``); a
-        non-finite, non-positive or over-long ``dt`` is rejected and nothing changes.
-        Before :meth:`initialize` only the sample is stored (for :attr:`rate`); a
-        non-finite sample before any valid one is skipped (returns False, no change).
+        Returns True if every axis of the sample was used (see the class docstring for
+        the checks and the replacement of rejected axes, counted in ``stats`` by cause).
+        A non-finite, non-positive or over-long ``dt`` is rejected and nothing changes
+        (it says nothing about the time that passed). Before :meth:`initialize` only the
+        rate model is fed (for :attr:`rate`).
         """
         dt = float(dt)
         if not (0.0 < dt <= self.config.max_dt):        # false for nan too
             self.stats.dt_rejected += 1
             return False
         gx, gy, gz = gyro_meas
-        gx, gy, gz = float(gx), float(gy), float(gz)
-        used = math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)
-        st = self.stats
-        if used:
-            self._gyro = (gx, gy, gz)
-            st.consecutive_held = 0
+        w = [float(gx), float(gy), float(gz)]
+        if dt != self._q_dt:
+            c = self.config
+            self._Q = discrete_q(c.sigma_v, c.sigma_u, dt)
+            self._sn2 = c.sigma_v ** 2 / dt + c.sigma_u ** 2 * dt / 12.0
+            # the test's radius one step after a good reading (the common case)
+            self._radius1 = math.sqrt(self._rate_gate * (
+                2.0 * self._sn2 + (c.rate_accel_sigma * dt) ** 2))
+            self._q_dt = dt
+        t = self._ts = self._ts + dt
+        gx, gy, gz = w
+        wa, r1, rng = self._wa, self._radius1, self.config.gyro_range
+        if (self._fast and abs(gx - wa[0]) <= r1 and abs(gy - wa[1]) <= r1
+                and abs(gz - wa[2]) <= r1 and abs(gx) < rng and abs(gy) < rng
+                and abs(gz) < rng):  # every axis good (false for nan); _check_gyro up to rounding
+            wa[0], wa[1], wa[2] = gx, gy, gz
+            ta = self._ta
+            ta[0] = ta[1] = ta[2] = t
+            used, infl = True, None
         else:
-            st.gyro_rejected += 1
-            if self._gyro is None:
-                return False
-            gx, gy, gz = self._gyro
-            st.consecutive_held += 1
+            used, infl = self._check_gyro(w, dt)
+            gx, gy, gz = w
+        self._fast = used
+        self._gyro = (gx, gy, gz)
+        self._rate_valid = used
         if not self._initialized:
             return used
         bx, by, bz = self._bt
@@ -309,19 +495,19 @@ class Mekf:
         self._q = quat.normalise_t(quat.mul_t(self._q,
                                               quat.exp_t((wx * dt, wy * dt, wz * dt))))
         # covariance
-        if dt != self._q_dt:
-            self._Q = discrete_q(self.config.sigma_v, self.config.sigma_u, dt)
-            self._q_dt = dt
         phi = self._phi
         phi[:3, :] = _phi_blocks(wx, wy, wz, dt)
         self._P = phi @ self._P @ phi.T + self._Q
-        if not used:     # held sample: variance of a drift accel (n dt)^2 / 2, step by step
-            n = st.consecutive_held
-            v = (0.5 * self.config.gyro_hold_accel * dt * dt) ** 2 * (n ** 4 - (n - 1) ** 4)
+        ch = self._chain
+        if ch is not None:
+            ch.P = phi @ ch.P @ phi.T + self._Q
+        if infl is not None:        # replaced axes: the rate model's error, integrated
             for i in range(3):
-                self._P[i, i] += v
+                self._P[i, i] += infl[i]
+                if ch is not None:
+                    ch.P[i, i] += infl[i]
         self._t += dt
-        st.propagated += 1
+        self.stats.propagated += 1
         return used
 
     # ---------------------------------------------------------------- update
@@ -330,7 +516,8 @@ class Mekf:
 
         ``q`` and ``-q`` are the same attitude (the short rotation is used). Non-finite
         or far-from-unit quaternions are rejected without touching the state. Before
-        :meth:`initialize`, the first valid measurement initialises the filter.
+        :meth:`initialize`, the first valid measurement initialises the filter (default
+        covariance) and, with ``acquire``, starts the acquisition chain.
         """
         c, st = self.config, self.stats
         qm = tuple(float(x) for x in np.asarray(q_meas, float).reshape(4))
@@ -347,8 +534,8 @@ class Mekf:
         qm = tuple(x / n for x in qm)
         if not self._initialized:
             self.initialize(qm)
-        if self._need_fix:
-            return self._reset_to(qm, 'acquired', normalised, gap)
+        if self._acquiring:
+            return self._acquire(qm, normalised, gap)
 
         r = quat.log_t(quat.mul_t(quat.conj_t(self._q), qm))
         res = tuple(float(x) for x in r)
@@ -360,10 +547,16 @@ class Mekf:
         if not nis <= self._gate:
             st.rejected_gate += 1
             st.consecutive_gated += 1
-            if c.reacquire_after and st.consecutive_gated >= c.reacquire_after:
-                return self._reset_to(qm, 'reacquired', normalised, gap, nis)
+            chain_nis = self._chain_step(qm)
+            ch = self._chain
+            if (c.lost_lock_after and ch.n >= c.acquire_fixes
+                    and self._t - ch.t0 >= c.lost_lock_after - 1e-9):
+                st.lost_lock += 1
+                return self._reset_to(qm, 'reacquired', normalised, gap, chain_nis,
+                                      reset_bias=True)
             return InnovationRecord(False, f'gated: NIS {nis:.4g} > {self._gate:.4g}',
                                     nis, self._gate, res, normalised, gap)
+        self._chain = None
         K = P[:, :3] @ Sinv                                  # 6x3
         dx = K @ r
         ikh = self._eye6.copy()
@@ -382,22 +575,63 @@ class Mekf:
         self._accept(gap)
         return InnovationRecord(True, 'ok', nis, self._gate, res, normalised, gap)
 
-    def _reset_to(self, qm, reason, normalised, gap, nis=math.nan) -> InnovationRecord:
-        """Attitude := measurement, attitude covariance := R, no attitude/bias correlation."""
+    def _chain_step(self, qm) -> float:
+        """Extend the chain with the fix ``qm`` if it agrees with the chain's last fix
+        through the gyro, else restart the chain there; returns the test's NIS (nan when
+        the chain starts)."""
+        ch = self._chain
+        nis = math.nan
+        if ch is not None:
+            dq = quat.mul_t(quat.conj_t(ch.q_hat), self._q)     # gyro rotation a -> b
+            r = np.array(quat.log_t(quat.mul_t(quat.conj_t(quat.mul_t(ch.q_fix, dq)), qm)))
+            C = _dcm_t(dq)
+            S = C.T @ self._R @ C + self._R + ch.P[:3, :3]
+            nis = float(r @ np.linalg.solve(S, r))
+            if nis <= self._gate:
+                ch.q_fix, ch.q_hat, ch.n = qm, self._q, ch.n + 1
+                ch.P = np.zeros((6, 6))
+                ch.P[3:, 3:] = self._P0[3:, 3:]
+                return nis
+            self.stats.chain_breaks += 1
+        self._chain = _Chain(qm, self._q, self._t, self._P0[3:, 3:])
+        return nis
+
+    def _acquire(self, qm, normalised, gap) -> InnovationRecord:
+        nis = self._chain_step(qm)
+        n, need = self._chain.n, self.config.acquire_fixes
+        if n >= need:
+            return self._reset_to(qm, 'acquired', normalised, gap, nis)
+        self.stats.rejected_acquiring += 1
+        what = ('fix inconsistent with the previous one, chain restarted'
+                if nis == nis and n == 1 else f'{n} of {need} consistent fixes')
+        return InnovationRecord(False, f'acquiring: {what}', nis, self._gate,
+                                normalised=normalised, gap=gap)
+
+    def _reset_to(self, qm, reason, normalised, gap, nis=math.nan,
+                  reset_bias=False) -> InnovationRecord:
+        """Attitude := measurement, attitude covariance := R, no attitude/bias
+        correlation; with ``reset_bias`` also bias := prior, bias covariance := prior."""
         r = quat.log_t(quat.mul_t(quat.conj_t(self._q), qm))
         self._q = qm
         P = self._P.copy()
         P[:3, :3] = self._R
         P[:3, 3:] = 0.0
         P[3:, :3] = 0.0
+        if reset_bias:
+            self._set_bias(self._b0)
+            P[3:, 3:] = self._P0[3:, 3:]
         self._P = P
-        self._need_fix = False
+        self._acquiring = False
+        self._chain = None
         self.stats.acquired += 1
         self._accept(gap)
         return InnovationRecord(True, reason, nis, self._gate, r, normalised, gap)
 
     def _accept(self, gap):
         st = self.stats
+        # the attitude was measured: what the rate model leaves unknown from here on is
+        # the drift of the replaced axes since now
+        self._held_sigma = [0.0, 0.0, 0.0]
         st.accepted += 1
         st.consecutive_gated = 0
         if math.isfinite(gap):
@@ -408,6 +642,11 @@ class Mekf:
     @property
     def initialized(self) -> bool:
         return self._initialized
+
+    @property
+    def acquiring(self) -> bool:
+        """True until a star fix has been confirmed (the attitude is the prior's)."""
+        return self._acquiring
 
     @property
     def attitude(self) -> np.ndarray:
@@ -421,11 +660,16 @@ class Mekf:
 
     @property
     def rate(self) -> np.ndarray:
-        """Body rate estimate = last valid gyro sample - bias estimate, rad/s (nan before
-        the first gyro sample)."""
+        """Body rate estimate = the gyro sample last propagated with (a rejected axis:
+        the rate model's value) - bias estimate, rad/s (nan before the first sample)."""
         if self._gyro is None:
             return np.full(3, math.nan)
         return np.array(self._gyro) - self._b
+
+    @property
+    def rate_valid(self) -> bool:
+        """True when every axis of the last gyro sample was a good reading."""
+        return self._rate_valid
 
     @property
     def P(self) -> np.ndarray:
@@ -454,7 +698,8 @@ class Mekf:
 
     def status(self) -> dict:
         """Diagnostics snapshot (plain Python types), e.g. for a status topic."""
-        return dict(initialized=self._initialized, time=self._t,
+        return dict(initialized=self._initialized, acquiring=self._acquiring,
+                    rate_valid=self._rate_valid, time=self._t,
                     time_since_update=self.time_since_update,
                     star_tracker_stale=self.star_tracker_stale,
                     attitude_sigma=self.attitude_sigma.tolist(),

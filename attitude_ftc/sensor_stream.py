@@ -44,6 +44,24 @@ class Truth:
                                      duration, dt, inertia, substeps)[0]
 
     @classmethod
+    def kinematic(cls, q0, rate, duration: float, dt: float, substeps: int = 10) -> 'Truth':
+        """The attitude path of a prescribed body rate ``rate(t)`` (rad/s, 3) from q0
+        (xyzw): ``substeps`` steps ``q <- q (x) exp(rate(t_mid) h)`` per dt (midpoint
+        rule, error O(h^2) per unit time times the rate's second derivative)."""
+        n = int(round(duration / dt))
+        h = dt / substeps
+        q = tuple(float(x) for x in np.asarray(q0, float) / np.linalg.norm(q0))
+        Q, W = [q], [np.asarray(rate(0.0), float)]
+        for k in range(n):
+            for j in range(substeps):
+                w = np.asarray(rate(k * dt + (j + 0.5) * h), float) * h
+                q = quat.normalise_t(quat.mul_t(q, quat.exp_t(tuple(w.tolist()))))
+            Q.append(q)
+            W.append(np.asarray(rate((k + 1) * dt), float))
+        Q = np.array(Q)
+        return cls(dt, Q * np.where(Q[:, 3:] < 0.0, -1.0, 1.0), np.array(W))
+
+    @classmethod
     def torque_free_batch(cls, q0, w0, duration: float, dt: float, inertia=PAPER_INERTIA,
                           substeps: int = 2) -> list['Truth']:
         """One truth per row of ``q0`` (N, 4), ``w0`` (N, 3), integrated together."""
@@ -140,6 +158,31 @@ class Replay:
         return np.einsum('ki,ki->k', e, np.linalg.solve(self.P, e[..., None])[..., 0])
 
 
+def _steps(filt, stream: SensorStream, q0, bias0, P0, star_q, k_end):
+    """Initialise ``filt`` and step it along ``stream`` to grid time ``k_end``: at each
+    grid time propagate with the gyro sample that just ended, then update with the star
+    sample taken at that time, if any. Yields (k, what propagate returned (None at
+    k = 0), the innovation record or None) after each grid time."""
+    filt.initialize(q0, bias0, P0)
+    star_at = dict(zip(stream.star_idx.tolist(), range(len(star_q))))
+    gyro = stream.gyro.tolist()          # float lists: cheapest per-sample access
+    propagate, update = filt.propagate, filt.update
+    dt = stream.dt
+    for k in range(k_end + 1):
+        used = propagate(gyro[k - 1], dt) if k else None
+        j = star_at.get(k)
+        yield k, used, (None if j is None else update(star_q[j]))
+
+
+def run_to(filt, stream: SensorStream, k: int, q0, bias0=None, P0=None, star_q=None):
+    """``filt`` run along ``stream`` as :func:`replay` does, up to grid time ``k``, with
+    nothing recorded (e.g. for one independent sample per run of a campaign)."""
+    star_q = stream.star_q if star_q is None else np.asarray(star_q, float)
+    for _ in _steps(filt, stream, q0, bias0, P0, star_q, k):
+        pass
+    return filt
+
+
 def replay(filt, stream: SensorStream, q0, bias0=None, P0=None, star_q=None) -> Replay:
     """Run ``filt`` (a :class:`~attitude_ftc.mekf.Mekf` or anything with its
     initialize/propagate/update/attitude/bias/P/time_since_update/star_tracker_stale)
@@ -151,7 +194,6 @@ def replay(filt, stream: SensorStream, q0, bias0=None, P0=None, star_q=None) -> 
     """
     star_q = stream.star_q if star_q is None else np.asarray(star_q, float)
     m = len(stream.gyro)
-    dt = stream.dt
     qs = np.empty((m + 1, 4))
     bs = np.empty((m + 1, 3))
     Ps = np.empty((m + 1, 6, 6))
@@ -159,16 +201,11 @@ def replay(filt, stream: SensorStream, q0, bias0=None, P0=None, star_q=None) -> 
     since = np.empty(m + 1)
     stale = np.empty(m + 1, bool)
     records = []
-    filt.initialize(q0, bias0, P0)
-    star_at = dict(zip(stream.star_idx.tolist(), range(len(star_q))))
-    gyro = stream.gyro.tolist()          # float lists: cheapest per-sample access
-    propagate, update = filt.propagate, filt.update
-    for k in range(m + 1):
+    for k, u, rec in _steps(filt, stream, q0, bias0, P0, star_q, m):
         if k:
-            used[k - 1] = propagate(gyro[k - 1], dt)
-        j = star_at.get(k)
-        if j is not None:
-            records.append((k, update(star_q[j])))
+            used[k - 1] = u
+        if rec is not None:
+            records.append((k, rec))
         qs[k], bs[k], Ps[k] = filt.attitude, filt.bias, filt.P
         since[k], stale[k] = filt.time_since_update, filt.star_tracker_stale
     return Replay(qs, bs, Ps, records, used, since, stale)

@@ -1,12 +1,8 @@
 """Tests of the star-tracker/gyro MEKF (attitude_ftc.mekf), its sensor models
-(attitude_ftc.sensors) and the offline streams (attitude_ftc.sensor_stream). ROS-free.
-All random streams are seeded.
-
-The Monte Carlo fixture runs 50 seeded 60 s runs at 100 Hz (300k filter steps) of a
-tumbling torque-free body (the paper's inertia) with the default sensors; the
-statistical tests read it. Bounds are the textbook ones (95 % two-sided chi-square on
-the run-averaged NEES, Bar-Shalom et al., *Estimation with Applications to Tracking and
-Navigation*, sec. 5.4.2; 3-sigma = 99.73 % for the bias).
+(attitude_ftc.sensors) and the offline streams (attitude_ftc.sensor_stream): equations,
+sensor statistics, bad input, dropouts, large initial errors. ROS-free; all random
+streams are seeded. The filter's statistical consistency is in
+test_mekf_consistency.py, its faults in test_mekf_faults.py.
 """
 import math
 
@@ -29,9 +25,9 @@ DT = 0.01
 STAR = sensors.StarTrackerConfig()
 GYRO = sensors.GyroConfig()
 CFG = MekfConfig.from_sensors(STAR, GYRO)
+CFG1 = MekfConfig.from_sensors(STAR, GYRO, acquire_fixes=1)    # first fix unchecked
 SIGMA_ST = STAR.sigma[0]
 P3SIG = chi2.cdf(9.0, 1)                 # 0.9973: the 3-sigma probability
-N_RUNS, T_RUN = 50, 60.0
 
 
 def _skew(w):
@@ -53,76 +49,6 @@ def _truths(n, duration, seed):
 def _nees_bounds(dof, runs, p=0.95):
     lo, hi = chi2.ppf([(1 - p) / 2, (1 + p) / 2], dof * runs) / runs
     return lo, hi
-
-
-@pytest.fixture(scope='module')
-def mc():
-    """50 seeded runs: prior drawn from P0, default sensors and filter."""
-    rng = np.random.default_rng(2024)
-    truths = _truths(N_RUNS, T_RUN, rng)
-    nees, err, pdiag, Pb_end = [], [], [], []
-    for i, truth in enumerate(truths):
-        b0 = rng.normal(0.0, CFG.p0_bias_sigma, 3)
-        stream = sg.simulate_sensors(truth, STAR, GYRO, seed=1000 + i, initial_bias=b0)
-        q_hat0 = _perturb(truth.q[0], rng.normal(0.0, CFG.p0_att_sigma, 3))
-        rp = sg.replay(Mekf(CFG), stream, q_hat0)
-        assert all(rec.accepted for _, rec in rp.records)
-        nees.append(rp.nees(stream))
-        err.append(rp.errors(stream))
-        pdiag.append(rp.P[:, range(6), range(6)])
-        Pb_end.append(rp.P[-1, 3:, 3:])
-    return dict(nees=np.array(nees), err=np.array(err), pdiag=np.array(pdiag),
-                Pb_end=np.array(Pb_end), t=truths[0].t)
-
-
-# --------------------------------------------------------------------------- statistics
-
-def test_nees_consistency_averaged_over_50_runs(mc, record_property):
-    """Run-averaged 6-state NEES inside the 95 % chi-square bounds for >= 95 % of the
-    100 Hz steps of 0-60 s, and its time average inside them too."""
-    avg = mc['nees'].mean(axis=0)
-    lo, hi = _nees_bounds(6, N_RUNS)
-    inside = (avg >= lo) & (avg <= hi)
-    frac = float(inside.mean())
-    record_property('nees_fraction_inside', frac)
-    print(f'NEES bounds [{lo:.3f}, {hi:.3f}], fraction inside {frac:.4f}, '
-          f'time-mean {avg.mean():.3f}, below {np.mean(avg < lo):.4f}, above {np.mean(avg > hi):.4f}')
-    assert frac >= 0.95
-    assert lo <= avg.mean() <= hi
-
-
-def test_bias_within_3_sigma_by_60s(mc, record_property):
-    """At 60 s every run's 3-D bias error is inside its 3-sigma (99.73 %) covariance
-    ellipsoid, the run-averaged bias NEES is inside the 95 % bounds, and the 3-sigma
-    bound itself is < 0.1 deg/h (the prior was 5 deg/h 1-sigma)."""
-    e = mc['err'][:, -1, 3:]
-    Pb = mc['Pb_end']
-    nees_b = np.einsum('ri,ri->r', e, np.linalg.solve(Pb, e[..., None])[..., 0])
-    z = e / np.sqrt(Pb[:, range(3), range(3)])
-    three_sigma_deg_h = 3 * np.sqrt(Pb[:, range(3), range(3)]).max() / DEG_PER_H
-    print(f'bias at 60 s: max NEES_b {nees_b.max():.3f} (limit {chi2.ppf(P3SIG, 3):.3f}), '
-          f'per-axis |z| <= 3 for {np.mean(np.abs(z) <= 3):.4f}, max |z| {np.abs(z).max():.3f}, '
-          f'max |error| {np.abs(e).max() / DEG_PER_H:.4f} deg/h, '
-          f'3-sigma <= {three_sigma_deg_h:.4f} deg/h')
-    record_property('bias_max_abs_z', float(np.abs(z).max()))
-    assert np.all(nees_b <= chi2.ppf(P3SIG, 3))
-    lo, hi = _nees_bounds(3, N_RUNS)
-    assert lo <= nees_b.mean() <= hi
-    assert three_sigma_deg_h < 0.1
-
-
-def test_attitude_error_beats_star_tracker(mc, record_property):
-    """After 20 s the attitude error std (per axis, pooled over runs and 100 Hz steps) is
-    below the star tracker's own 1-sigma and within 10 % of the filter's own sigma."""
-    k = int(round(20.0 / DT))
-    att = mc['err'][:, k:, :3]
-    std = att.std(axis=(0, 1))
-    pred = np.sqrt(mc['pdiag'][:, k:, :3].mean(axis=(0, 1)))
-    print(f'attitude std {std} rad, predicted {pred}, star tracker {SIGMA_ST:.4g}, '
-          f'ratio {std.max() / SIGMA_ST:.3f}')
-    record_property('attitude_std_over_star', float(std.max() / SIGMA_ST))
-    assert np.all(std < SIGMA_ST)
-    assert np.all(np.abs(std / pred - 1) < 0.10)
 
 
 # --------------------------------------------------------------------------- equations
@@ -385,8 +311,11 @@ def test_quaternion_sign_flip_changes_nothing():
     assert ang.max() < 1e-12
     assert np.allclose(a.bias, b.bias, rtol=0, atol=1e-18)
     assert np.allclose(a.P, b.P, rtol=1e-12, atol=0)
-    assert all(rb.accepted for _, rb in b.records)
-    nis_a = np.array([r.nis for _, r in a.records[1:]])
+    assert [r.reason for _, r in a.records] == [r.reason for _, r in b.records]
+    n = CFG.acquire_fixes
+    assert b.records[n - 1][1].reason == 'acquired'
+    assert all(rb.reason == 'ok' for _, rb in b.records[n:])
+    nis_a = np.array([r.nis for _, r in a.records[1:]])       # chain tests, then updates
     nis_b = np.array([r.nis for _, r in b.records[1:]])
     assert np.allclose(nis_a, nis_b, rtol=1e-6)
     assert nis_b.max() < 30                          # not mistaken for a 360-deg error
@@ -419,19 +348,21 @@ def test_non_finite_inputs_are_rejected_and_counted():
     assert f.stats.dt_rejected == 5
     for a, b in zip(before, _state(f)):
         assert np.array_equal(a, b)
-    # a non-finite gyro sample is not used: the last valid one is held for the step
+    # a non-finite gyro axis is not used: the last good reading of the axis replaces it
     g = Mekf(CFG)
     g.initialize([0, 0, 0, 1])
     g.update([0, 0, 0, 1])
     g.propagate([0.01, 0.0, 0.0], DT)
     assert not f.propagate([np.nan, 0.0, 0.0], DT)
     assert g.propagate([0.01, 0.0, 0.0], DT)
-    assert f.stats.gyro_rejected == 1
+    assert f.stats.gyro_nonfinite == 1 and f.stats.gyro_replaced == 1
+    assert f.time == g.time == pytest.approx(2 * DT)
     assert np.array_equal(f.attitude, g.attitude)
-    # ... and the attitude variance is raised for the unknown rate change during the hold
-    hold = (0.5 * CFG.gyro_hold_accel * DT ** 2) ** 2
-    assert np.allclose(f.P - g.P, np.diag([hold] * 3 + [0.0] * 3), rtol=1e-6, atol=1e-24)
-    assert np.array_equal(f.rate, g.rate)
+    # ... and the axis' attitude variance is raised by the 1-sigma error of the held
+    # reading (its noise and an unknown acceleration over one step) times dt, squared
+    held = (GYRO.rate_noise_sigma(DT) ** 2 + (CFG.rate_accel_sigma * DT) ** 2) * DT ** 2
+    assert np.allclose(f.P - g.P, np.diag([held] + [0.0] * 5), rtol=1e-6, atol=1e-24)
+    assert np.array_equal(f.rate, g.rate) and not f.rate_valid and g.rate_valid
 
 
 def test_nan_bursts_in_a_run_are_rejected_and_the_filter_keeps_tracking():
@@ -442,7 +373,8 @@ def test_nan_bursts_in_a_run_are_rejected_and_the_filter_keeps_tracking():
     stream.gyro[1500:1520] = np.nan                              # 0.2 s gyro outage
     stream.gyro[2000, 1] = np.inf
     rp = sg.replay(Mekf(CFG), stream, stream.truth.q[0], star_q=star_q)
-    rejected = [j for j, (_, r) in enumerate(rp.records) if not r.accepted]
+    rejected = [j for j, (_, r) in enumerate(rp.records)
+                if not r.accepted and not r.reason.startswith('acquiring')]
     assert rejected == bad_star
     assert all('non-finite' in rp.records[j][1].reason for j in rejected)
     assert np.sum(~rp.gyro_used) == 21
@@ -453,7 +385,7 @@ def test_nan_bursts_in_a_run_are_rejected_and_the_filter_keeps_tracking():
 
 
 def test_non_unit_quaternion_normalised_or_rejected():
-    f, g = Mekf(CFG), Mekf(CFG)
+    f, g = Mekf(CFG1), Mekf(CFG1)
     q = Rotation.from_euler('xyz', [5, -3, 40], degrees=True).as_quat()
     for h in (f, g):
         h.initialize(q)
@@ -472,36 +404,46 @@ def test_non_unit_quaternion_normalised_or_rejected():
         assert np.array_equal(a, b)
 
 
-def test_30deg_initial_error_reset_on_first_fix():
-    """Default: the first fix replaces the attitude (P0 says 1 deg, truth is 30 deg)."""
+def test_30deg_initial_error_reset_on_a_confirmed_fix():
+    """Default: once acquire_fixes fixes agree with each other through the gyro, the
+    newest replaces the attitude (P0 says 1 deg, the prior is 30 deg off); until then the
+    filter says it is acquiring."""
     stream = _stream(30.0, 41)
     q0 = _perturb(stream.truth.q[0], np.radians(30.0) * np.array([1.0, 1.0, -1.0]) / math.sqrt(3))
     rp = sg.replay(Mekf(CFG), stream, q0)
-    assert rp.records[0][1].reason == 'acquired'
-    assert np.linalg.norm(rp.records[0][1].residual) == pytest.approx(np.radians(30), rel=1e-3)
-    assert all(r.reason == 'ok' for _, r in rp.records[1:])
+    n = CFG.acquire_fixes
+    reasons = [r.reason for _, r in rp.records]
+    assert all(x.startswith('acquiring') for x in reasons[:n - 1])
+    assert reasons[n - 1] == 'acquired' and all(x == 'ok' for x in reasons[n:])
+    k, rec = rp.records[n - 1]
+    assert np.linalg.norm(rec.residual) == pytest.approx(np.radians(30), rel=1e-3)
     e = rp.errors(stream)
-    assert np.all(np.abs(e[0, :3]) < 5 * SIGMA_ST)
+    assert np.all(np.abs(e[k, :3]) < 5 * SIGMA_ST)
     assert _att_nees(rp, stream, -1) <= chi2.ppf(P3SIG, 3)
-    assert np.max(np.abs(e[1000:, :3])) < SIGMA_ST
+    assert np.max(np.abs(e[k + 1000:, :3])) < SIGMA_ST
 
 
-def test_30deg_initial_error_without_reset_gate_then_reacquire():
-    """Without the first-fix reset and with the 1-deg P0, the gate rejects the 30-deg
-    measurements (NIS ~ 1e3); after reacquire_after of them the lost-lock reset fires
-    and the filter converges."""
-    cfg = MekfConfig.from_sensors(STAR, GYRO, acquire_on_first_fix=False)
+def test_30deg_initial_error_without_acquisition_gate_then_lost_lock():
+    """Without acquisition and with the 1-deg P0, the gate rejects the 30-deg fixes
+    (NIS ~ 1e3); they agree with each other through the gyro, so once they have done so
+    for lost_lock_after (10 s) the lost-lock reset takes the newest fix (and the bias
+    prior) and the filter converges."""
+    cfg = MekfConfig.from_sensors(STAR, GYRO, acquire=False)
     stream = _stream(30.0, 42)
     q0 = _perturb(stream.truth.q[0], np.radians([30.0, 0.0, 0.0]))
-    rp = sg.replay(Mekf(cfg), stream, q0)
+    f = Mekf(cfg)
+    rp = sg.replay(f, stream, q0)
     reasons = [r.reason for _, r in rp.records]
-    n = cfg.reacquire_after
-    assert all(x.startswith('gated') for x in reasons[:n - 1])
-    assert reasons[n - 1] == 'reacquired' and all(x == 'ok' for x in reasons[n:])
+    n = int(round(cfg.lost_lock_after * STAR.rate_hz))      # fixes 0..n-1: 10 s of chain
+    assert all(x.startswith('gated') for x in reasons[:n])
+    assert reasons[n] == 'reacquired' and all(x == 'ok' for x in reasons[n + 1:])
+    assert f.stats.lost_lock == 1 and f.stats.chain_breaks == 0
     assert min(r.nis for _, r in rp.records[:n]) > 500
     e = rp.errors(stream)
-    k = rp.records[n - 1][0]
+    k = rp.records[n][0]
+    assert k * DT == pytest.approx(cfg.lost_lock_after)
     assert np.all(np.abs(e[k, :3]) < 5 * SIGMA_ST)
+    assert np.allclose(rp.P[k, 3:, 3:], Mekf(cfg).default_P0()[3:, 3:])   # bias prior again
     assert _att_nees(rp, stream, -1) <= chi2.ppf(P3SIG, 3)
     assert np.max(np.abs(e[k + 1000:, :3])) < SIGMA_ST
 
@@ -509,7 +451,7 @@ def test_30deg_initial_error_without_reset_gate_then_reacquire():
 def test_30deg_initial_error_honest_prior_converges_by_update():
     """Without any reset, a prior that admits the error (30 deg 1-sigma) converges through
     ordinary updates: the rotation-vector residual is exact at 30 deg and K ~ I."""
-    cfg = MekfConfig.from_sensors(STAR, GYRO, acquire_on_first_fix=False, reacquire_after=0)
+    cfg = MekfConfig.from_sensors(STAR, GYRO, acquire=False, lost_lock_after=0.0)
     stream = _stream(30.0, 43)
     q0 = _perturb(stream.truth.q[0], np.radians([0.0, -30.0, 0.0]))
     P0 = np.diag([np.radians(30.0) ** 2] * 3 + [CFG.p0_bias_sigma ** 2] * 3)
@@ -527,14 +469,18 @@ def test_first_measurement_initialises_and_rate_is_bias_corrected_gyro():
     assert f.propagate([0.01, 0.02, 0.03], DT)              # stored for rate only
     assert not f.initialized
     q = Rotation.from_euler('z', 30, degrees=True).as_quat()
-    rec = f.update(q)
-    assert f.initialized and rec.accepted and rec.reason == 'acquired'
-    assert np.allclose(f.attitude, q)
-    assert np.allclose(f.P[:3, :3], np.diag(STAR.sigma ** 2))
+    rec = f.update(q)                                       # initialises, starts the chain
+    assert f.initialized and f.acquiring and not rec.accepted
+    assert rec.reason == 'acquiring: 1 of %d consistent fixes' % CFG.acquire_fixes
+    assert np.allclose(f.attitude, q) and np.array_equal(f.P, f.default_P0())
+    g = Mekf(CFG1)
+    assert g.update(q).reason == 'acquired' and not g.acquiring
+    assert np.allclose(g.P[:3, :3], np.diag(STAR.sigma ** 2))
     f.initialize(q, bias0=[1e-5, -2e-5, 3e-5])
     f.propagate([0.01, 0.02, 0.03], DT)
     assert np.allclose(f.rate, np.array([0.01, 0.02, 0.03]) - [1e-5, -2e-5, 3e-5], atol=1e-18)
     assert f.time == pytest.approx(DT)
     status = f.status()
     assert status['initialized'] and status['propagated'] == 1 and status['accepted'] == 0
+    assert status['acquiring'] and status['rate_valid']
     assert status['time_since_update'] == math.inf and status['star_tracker_stale']
