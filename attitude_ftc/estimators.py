@@ -12,7 +12,10 @@ objects, so the two loops agree.
   sampled every control period along the truth, with their noise, bias and dropouts)
   fused by the multiplicative EKF of :mod:`attitude_ftc.mekf`. The filter propagates with
   each gyro sample and updates with each star sample that is not lost; the attitude
-  estimate is the filter's, the rate estimate the bias-corrected gyro. The sensors are
+  estimate is the filter's, the rate estimate the bias-corrected gyro (an axis whose
+  reading the filter rejected: its rate model's value). ``status()`` reports the
+  filter's counts (rejected gyro readings per cause, fixes by outcome) and a one-line
+  ``warning``. The sensors are
   the objects :func:`attitude_ftc.sensor_stream.simulate_sensors` samples offline, with
   the same generators spawned from the seed (gyro, star noise, star losses).
 """
@@ -81,9 +84,29 @@ class MekfEstimator:
         return quat.to_mrp_t(tuple(float(x) for x in f.attitude)), self._rate
 
     def status(self):
+        """The filter's status, plus ``warning``: what is wrong now, in one line ('' when
+        nothing is)."""
         st = dict(self.filter.status())
         st['mode'] = self.mode
+        st['warning'] = self.warning(st)
         return st
+
+    @staticmethod
+    def warning(st):
+        """One line on the filter state a user must know of, from its status ``st``."""
+        out = []
+        if st['acquiring']:
+            out.append('acquiring: star fixes not yet confirmed, attitude from the prior')
+        if not st['rate_valid']:
+            out.append('gyro reading not used (%d non-finite, %d saturated, %d implausible '
+                       'samples so far), rate from the rate model'
+                       % (st['gyro_nonfinite'], st['gyro_saturated'], st['gyro_implausible']))
+        if st['consecutive_gated']:
+            out.append('%d star fixes gated in a row' % st['consecutive_gated'])
+        elif st['star_tracker_stale'] and not st['acquiring']:
+            out.append('star tracker stale: no fix accepted for %.3g s'
+                       % st['time_since_update'])
+        return '; '.join(out)
 
 
 class PerRunEstimators:

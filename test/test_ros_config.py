@@ -110,6 +110,8 @@ def test_every_parameter_is_documented():
     for node, specs in (('plant', plant.SPECS), ('estimator', estimator._specs()),
                         ('controller', controller.SPECS), ('reference', reference.SPECS)):
         section = doc.split('#### /%s' % node)[1].split('####')[0]
+        if node == 'estimator':      # the mekf mode's filter settings: docs/MEKF.md
+            section += (Path(__file__).resolve().parents[1] / 'docs' / 'MEKF.md').read_text()
         for s in specs:
             assert '`%s`' % s.name in section, (node, s.name)
 

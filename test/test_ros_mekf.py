@@ -22,7 +22,8 @@ def test_mekf_mode_in_lockstep_equals_headless_mekf_loop(ros):
     np.testing.assert_array_equal(np.asarray(traj['sigma']), headless.sigma)
     np.testing.assert_array_equal(np.asarray(traj['omega']), headless.omega)
     f = est._backend.filter
-    assert f.stats.accepted >= 250                 # 30 s at 10 Hz minus the 5 s outage
+    # 30 s at 10 Hz minus the 5 s outage, taken or held back while acquiring
+    assert f.stats.accepted + f.stats.rejected_acquiring >= 250
     assert f.stats.max_gap == pytest.approx(5.1, abs=0.15)
     ns = np.linalg.norm(headless.sigma[-1])
     assert ns < 1e-4 and headless.cap_reason == 'fft'

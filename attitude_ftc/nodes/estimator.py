@@ -44,7 +44,9 @@ import time
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.node import Node
 
-from ..estimators import PaperNoiseEstimator
+from ..estimators import MekfEstimator, PaperNoiseEstimator
+from ..mekf import MekfConfig
+from ..sensors import GyroConfig, StarTrackerConfig
 from . import qos
 from .conversions import (grid_seconds, msg_to_vec, ns_to_stamp, period_ns,
                           quat_msg_to_sigma, sigma_to_quat_msg, vec_to_msg)
@@ -68,8 +70,6 @@ def _noise_backend(v):
 
 def _mekf_backend(v):
     """Simulated star tracker + gyro fused by the MEKF (attitude_ftc.estimators)."""
-    from ..estimators import MekfEstimator
-    from ..sensors import GyroConfig, StarTrackerConfig
     w = v['mekf_star_dropout_windows']
     if len(w) % 2:
         raise ValueError('mekf_star_dropout_windows needs pairs [t0, t1, t0, t1, ...] (s)')
@@ -83,27 +83,65 @@ def _mekf_backend(v):
                              dropout_probability=v['mekf_star_dropout_probability'])
     gyro = GyroConfig(rate_hz=v['rate_hz'], arw_deg_rt_h=v['mekf_gyro_arw_deg_rt_h'],
                       rrw_deg_h_rt_h=v['mekf_gyro_rrw_deg_h_rt_h'],
-                      initial_bias_deg_h=tuple(v['mekf_gyro_bias_deg_h']))
-    return MekfEstimator(star, gyro, seed=v['seed'])
+                      initial_bias_deg_h=tuple(v['mekf_gyro_bias_deg_h']),
+                      range_deg_s=v['mekf_gyro_range_deg_s'])
+    mekf = MekfConfig.from_sensors(
+        star, gyro, gate_false_alarm=v['mekf_gate_false_alarm'],
+        gyro_gate_false_alarm=v['mekf_gyro_gate_false_alarm'],
+        rate_accel_sigma=v['mekf_rate_accel_sigma'],
+        rate_prior_sigma=v['mekf_rate_prior_sigma'], acquire=v['mekf_acquire'],
+        acquire_fixes=v['mekf_acquire_fixes'], lost_lock_after=v['mekf_lost_lock_after'])
+    return MekfEstimator(star, gyro, seed=v['seed'], mekf=mekf)
 
 
+# defaults: the core's sensor and filter configurations
+_STAR, _GYRO, _MEKF = StarTrackerConfig(), GyroConfig(), MekfConfig()
 _MEKF_SPECS = (
-    Spec('mekf_star_rate_hz', 10.0, 'mekf mode: star-tracker update rate (Hz); rate_hz / '
-         'mekf_star_rate_hz must be a whole number (a commercial tracker: 1-10 Hz)',
-         range=(1e-3, 1e6)),
-    Spec('mekf_star_std_arcsec', 2.0, 'mekf mode: star-tracker attitude noise, 1-sigma per '
-         'axis (arcsec); the paper: 2 arcsec', range=(1e-6, 3600.0)),
-    Spec('mekf_star_dropout_probability', 0.0, 'mekf mode: probability that a star-tracker '
-         'sample is lost (dimensionless)', range=(0.0, 1.0)),
+    Spec('mekf_star_rate_hz', float(_STAR.rate_hz), 'mekf mode: star-tracker update rate '
+         '(Hz); rate_hz / mekf_star_rate_hz must be a whole number (a commercial tracker: '
+         '1-10 Hz)', range=(1e-3, 1e6)),
+    Spec('mekf_star_std_arcsec', float(_STAR.sigma_arcsec), 'mekf mode: star-tracker '
+         'attitude noise, 1-sigma per axis (arcsec); the paper: 2 arcsec',
+         range=(1e-6, 3600.0)),
+    Spec('mekf_star_dropout_probability', float(_STAR.dropout_probability), 'mekf mode: '
+         'probability that a star-tracker sample is lost (dimensionless)', range=(0.0, 1.0)),
     Spec('mekf_star_dropout_windows', (0.0, 0.0), 'mekf mode: star-tracker outages as '
          'pairs [t0, t1, ...] (s since the first sample), no output in [t0, t1); the '
          'default [0, 0] is an empty window (no outage)'),
-    Spec('mekf_gyro_arw_deg_rt_h', 0.003, 'mekf mode: gyro angle random walk '
-         '(deg/sqrt(h)); navigation grade 0.001-0.005', range=(0.0, 100.0)),
-    Spec('mekf_gyro_rrw_deg_h_rt_h', 0.004, 'mekf mode: gyro rate (bias) random walk '
-         '(deg/h/sqrt(h))', range=(0.0, 100.0)),
-    Spec('mekf_gyro_bias_deg_h', (3.0, -2.0, 1.5), 'mekf mode: constant initial gyro bias '
-         '(deg/h, body frame) that the filter has to estimate', length=3),
+    Spec('mekf_gyro_arw_deg_rt_h', float(_GYRO.arw_deg_rt_h), 'mekf mode: gyro angle '
+         'random walk (deg/sqrt(h)); navigation grade 0.001-0.005', range=(0.0, 100.0)),
+    Spec('mekf_gyro_rrw_deg_h_rt_h', float(_GYRO.rrw_deg_h_rt_h), 'mekf mode: gyro rate '
+         '(bias) random walk (deg/h/sqrt(h))', range=(0.0, 100.0)),
+    Spec('mekf_gyro_bias_deg_h', tuple(float(b) for b in _GYRO.initial_bias_deg_h),
+         'mekf mode: constant initial gyro bias (deg/h, body frame) that the filter has '
+         'to estimate', length=3),
+    Spec('mekf_gyro_range_deg_s', float(_GYRO.range_deg_s), 'mekf mode: gyro measurement '
+         'range per axis (deg/s): the simulated gyro clips there and the filter takes a '
+         'reading at the range as saturated (not used)', range=(1e-6, 1e6)),
+    Spec('mekf_gate_false_alarm', float(_MEKF.gate_false_alarm), 'mekf mode: probability '
+         'that a correct star fix is gated out (chi-square(3) test of its innovation), '
+         'and of the test that consecutive fixes agree through the gyro (dimensionless)',
+         range=(1e-15, 0.5)),
+    Spec('mekf_gyro_gate_false_alarm', float(_MEKF.gyro_gate_false_alarm), 'mekf mode: '
+         'probability that a gyro sample that follows the rate model has an axis rejected '
+         'by the rate innovation test (per sample, dimensionless)', range=(1e-15, 0.5)),
+    Spec('mekf_rate_accel_sigma', float(_MEKF.rate_accel_sigma), 'mekf mode: 1-sigma '
+         'angular acceleration of the body (rad/s^2, its torque / inertia authority) for '
+         'the gyro rate innovation test and the replacement of rejected readings; the '
+         "default covers the paper's Fig. 4 loop (0.95 rad/s^2)", range=(0.0, 1e6)),
+    Spec('mekf_rate_prior_sigma', float(_MEKF.rate_prior_sigma), 'mekf mode: 1-sigma body '
+         'rate (rad/s) assumed on an axis before its first good gyro reading',
+         range=(1e-9, 1e6)),
+    Spec('mekf_acquire', bool(_MEKF.acquire), 'mekf mode: take the attitude from the star '
+         'tracker once mekf_acquire_fixes consecutive fixes agree through the gyro (false: '
+         'update the initial estimate normally)'),
+    Spec('mekf_acquire_fixes', int(_MEKF.acquire_fixes), 'mekf mode: consecutive fixes '
+         'that must agree through the gyro before the attitude is taken from them (1: the '
+         'first fix, unchecked)', range=(1, 1000)),
+    Spec('mekf_lost_lock_after', float(_MEKF.lost_lock_after), 'mekf mode: lost lock (s): '
+         'when gated fixes have agreed with each other through the gyro for this long, '
+         'reset the attitude to the newest fix and the bias to its prior; 0 disables',
+         range=(0.0, 1e6)),
 )
 
 # mode name -> (factory(values) -> backend, extra parameter specs)
@@ -329,14 +367,18 @@ class Estimator(Node):
     def _diagnostics(self):
         extra = self._timer_figures()
         status = getattr(self._backend, 'status', None)
+        warning = ''
         if status is not None and self._params.values['mode'] != 'noise':
-            extra.update({'filter_' + k: v for k, v in status().items() if k != 'mode'})
+            st = dict(status())
+            warning = st.pop('warning', '')       # the filter's own state, e.g. acquiring
+            extra.update({'filter_' + k: v for k, v in st.items() if k != 'mode'})
         inputs, recent = self.guard.diagnostic_values()
         extra.update(inputs)
-        return (WARN if recent else OK,
-                'rejected %d malformed inputs in the last period' % recent if recent
-                else 'running', dict(self.counters, mode=self._params.values['mode'],
-                                     **extra))
+        message = '; '.join(m for m in (
+            'rejected %d malformed inputs in the last period' % recent if recent else '',
+            warning) if m) or 'running'
+        return (WARN if recent or warning else OK, message,
+                dict(self.counters, mode=self._params.values['mode'], **extra))
 
 
     def close(self):
