@@ -115,6 +115,19 @@ def test_propagation_is_exact_for_noise_free_gyro():
     assert err < 1e-10
 
 
+def test_converged_sigmas_after_60s(record_property):
+    """What the filter claims after 60 s of the default sensors on a tumbling body (the
+    covariance depends on the rates only, not on the draws; test_mekf_consistency.py
+    checks that the errors follow it): attitude 1-sigma below 0.25 x the star tracker's,
+    bias 3-sigma below 0.1 deg/h from the 5 deg/h prior."""
+    stream = _stream(60.0, 61)
+    f = sg.run_to(Mekf(CFG), stream, len(stream.gyro), stream.truth.q[0])
+    att, bias3 = f.attitude_sigma.max() / SIGMA_ST, 3 * f.bias_sigma.max() / DEG_PER_H
+    print(f'after 60 s: attitude sigma {att:.3f} x star tracker, bias 3-sigma {bias3:.4f} deg/h')
+    record_property('attitude_sigma_over_star', att)
+    assert att < 0.25 and bias3 < 0.1
+
+
 # --------------------------------------------------------------------------- sensors
 
 def test_datasheet_units():
