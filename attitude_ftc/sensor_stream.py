@@ -2,11 +2,12 @@
 along it, and a filter replayed over them (ROS-free, numpy only).
 
 The truth is a torque-free rigid body (:class:`~attitude_ftc.dynamics.RigidBody`, the
-package's one integrator, many runs at once); the samples come from the same
-:class:`~attitude_ftc.sensors.Gyro` and :class:`~attitude_ftc.sensors.StarTracker` objects
-the closed loop samples step by step (:class:`~attitude_ftc.estimators.MekfEstimator`),
-here over the whole stream at once (the gyro's noise then comes as one block of draws,
-see :mod:`attitude_ftc.sensors`). Quaternion conventions: :mod:`attitude_ftc.quaternion`.
+package's one integrator, many runs at once) or the attitude path of a prescribed rate;
+the samples come from the same :class:`~attitude_ftc.sensors.Gyro` and
+:class:`~attitude_ftc.sensors.StarTracker` objects the closed loop samples step by step
+(:class:`~attitude_ftc.estimators.MekfEstimator`), here over the whole stream at once,
+with the same values for one seed (faults and ranges included: they are the sensors'
+configuration). Quaternion conventions: :mod:`attitude_ftc.quaternion`.
 """
 from __future__ import annotations
 
