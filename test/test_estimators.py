@@ -4,7 +4,8 @@ import pytest
 
 from attitude_ftc.estimators import MekfEstimator, PaperNoiseEstimator, make_estimator
 from attitude_ftc.simulate import simulate
-from attitude_ftc.sensors import StarTrackerConfig
+from attitude_ftc.sensors import (AttitudeError, GyroConfig, GyroFault,
+                                  StarTrackerConfig)
 
 
 def test_paper_noise_estimator_equals_the_simulators_noise_path():
@@ -42,6 +43,28 @@ def test_mekf_loop_survives_star_tracker_dropout_and_initial_error():
     assert est.filter.stats.acquired >= 1
     assert est.filter.stats.max_gap == pytest.approx(5.1, abs=0.15)
     assert ns[-1] < 1e-4 and nw[-1] < 1e-3
+
+
+def test_mekf_loop_rides_out_sensor_faults(loops):
+    """The Fig. 4 loop with a 0.3 s NaN gyro burst at 12 s, one gyro sample stuck at
+    0.1 rad/s at 14 s, a first star fix 10 deg off and 3 s of a tracker 8 deg off at
+    8 s: the filter rejects them all (counted), never resets on a wrong fix, and the
+    loop's figures over the last 10 s stay within 25 % of the fault-free loop's (same
+    seed and draws; measured: within 10 %)."""
+    seed = 3
+    gyro = GyroConfig(faults=(GyroFault(12.0, 12.3, 'nan'),
+                              GyroFault(14.0, 14.005, 'stuck', (0.1, 0.1, 0.1))))
+    star = StarTrackerConfig(errors=(AttitudeError(0.0, 0.05, (0.17, 0.0, 0.0)),
+                                     AttitudeError(8.0, 11.0, (0.1, 0.1, 0.0))))
+    est = MekfEstimator(star=star, gyro=gyro, seed=seed)
+    r = simulate('fig4_noise_fft', seed=seed, estimator=est).summary()
+    st = est.filter.stats
+    assert st.gyro_nonfinite == 30 and st.gyro_implausible == 1
+    assert st.rejected_gate == 30 and st.lost_lock == 0 and st.acquired == 1
+    nominal = loops[seed][1]
+    assert r['cap_reason'] == 'fft'
+    for k in ('mean_torque_last', 'rms_dsigma_last', 'rms_domega_last'):
+        assert abs(r[k] / nominal[k] - 1) < 0.25, (k, r[k], nominal[k])
 
 
 def test_estimator_factory():
