@@ -2,13 +2,15 @@
 
 Run from the repository root after ``. scripts/bootstrap``::
 
-    python bench/bench_mekf.py [--runs 5] [--duration 60] [--seed 0]
+    python bench/bench_mekf.py [--runs 5] [--duration 60] [--seed 0] [--gyro-range DEG_S]
 
 Each run simulates a fresh seeded tumbling truth and sensor stream (not timed), then
 times every filter step with ``time.perf_counter_ns`` around the filter calls only.
 Prints the machine, the command, and the per-step cost distribution (median, p99, min,
 max) pooled over the runs, split into all steps / propagate-only steps / steps with an
-update, and the per-run mean step cost (min / median / max over runs).
+update, and the per-run mean step cost (min / median / max over runs). ``--gyro-range``
+below the body's rates (|w(0)| ~ 0.05 rad/s per axis: e.g. 0.5 deg/s) makes readings
+saturate, so the filter's fault path (replaced axes) is timed.
 """
 import argparse
 import os
@@ -49,7 +51,7 @@ def time_run(stream, cfg):
             update(q)
         ns[k] = clock() - t0
         upd[k] = q is not None
-    return ns, upd
+    return ns, upd, f
 
 
 def describe(label, us):
@@ -62,31 +64,35 @@ def main(argv=None):
     ap.add_argument('--runs', type=int, default=5, help='repeated runs (default 5)')
     ap.add_argument('--duration', type=float, default=60.0, help='simulated s per run')
     ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--gyro-range', type=float, default=GyroConfig().range_deg_s,
+                    help='gyro measurement range, deg/s (default %(default)s)')
     args = ap.parse_args(argv)
 
     print(f'command: {shlex.join([sys.executable] + sys.argv)}')
     print(f'cpu: {cpu_model()} ({os.cpu_count()} logical cpus)')
     print(f'python {platform.python_version()} ({platform.python_implementation()}), '
           f'numpy {np.__version__}, scipy {scipy.__version__}, {platform.platform()}')
-    star, gyro = StarTrackerConfig(), GyroConfig()
+    star, gyro = StarTrackerConfig(), GyroConfig(range_deg_s=args.gyro_range)
     cfg = MekfConfig.from_sensors(star, gyro)
-    print(f'sensors: gyro {gyro.rate_hz:g} Hz, star tracker {star.rate_hz:g} Hz; '
-          f'{args.runs} runs x {args.duration:g} s')
+    print(f'sensors: gyro {gyro.rate_hz:g} Hz (range {gyro.range_deg_s:g} deg/s), star '
+          f'tracker {star.rate_hz:g} Hz; {args.runs} runs x {args.duration:g} s')
 
     rng = np.random.default_rng(args.seed)
     truths = sg.Truth.torque_free_batch(Rotation.random(args.runs, rng).as_quat(),
                                         rng.normal(0.0, 0.05, (args.runs, 3)),
                                         args.duration, gyro.dt, substeps=1)
-    all_ns, all_upd, per_run = [], [], []
+    all_ns, all_upd, per_run, replaced = [], [], [], 0
     for i, truth in enumerate(truths):
         stream = sg.simulate_sensors(truth, star, gyro, seed=args.seed * 1000 + i)
-        ns, upd = time_run(stream, cfg)
+        ns, upd, f = time_run(stream, cfg)
+        replaced += f.stats.gyro_replaced
         all_ns.append(ns)
         all_upd.append(upd)
         per_run.append(ns.mean() / 1e3)
     us = np.concatenate(all_ns) / 1e3
     upd = np.concatenate(all_upd)
-    print('per 100 Hz step (propagate + update when due), pooled over runs:')
+    print(f'per 100 Hz step (propagate + update when due), pooled over runs '
+          f'({replaced} of {len(us)} gyro samples with an axis replaced):')
     print('  ' + describe('all steps', us))
     print('  ' + describe('propagate only', us[~upd]))
     print('  ' + describe('propagate + update', us[upd]))
