@@ -20,6 +20,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <!-- plots of the simulator CLI and the demo recorder -->
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- progress bars of the sweep, Monte Carlo and paper-table command lines -->
+  <exec_depend>python3-tqdm</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -17,15 +17,15 @@ Two ways to close the loop:
   measurements only; the guard is off (there is no sample period).
 
 ``python -m attitude_ftc.simulate --scenario fig2_disturbance`` runs a scenario, prints a summary
-table and writes log-scale plots of |sigma|, |omega| and |u| (PNG).
+table and writes log-scale plots of the errors and |u| (PNG); see :data:`USAGE`.
 """
-import argparse
 import math
 import os
 import sys
 
 import numpy as np
 
+from . import cli
 from . import scenarios as scen_mod
 from .constants import MACHINE_ZERO
 from .control import FiniteTimeController
@@ -98,6 +98,31 @@ def _format_inertia(J):
                               for i in (0, 3, 6))
 
 
+def error_names(tracking):
+    """The names of the attitude and rate errors: |sigma|, |omega| when regulating,
+    |delta sigma|, |delta omega| when tracking (tables and plots alike)."""
+    if tracking:
+        return '|delta sigma|', '|delta omega| [rad/s]'
+    return '|sigma|', '|omega| [rad/s]'
+
+
+def table_times(end, rows=8):
+    """Times for a summary table of a run ending at ``end`` [s]: 0, then steps of a round
+    size (1, 2 or 5 x 10^k s) with at most ``rows`` steps, and the end."""
+    if end <= 0.0:
+        return (0.0,)
+    step = 10.0 ** math.floor(math.log10(end / rows))
+    for m in (1.0, 2.0, 5.0, 10.0):
+        if end / (m * step) <= rows + 1e-9:
+            step *= m
+            break
+    n = int(math.floor(end / step + 1e-9))
+    times = [round(i * step, 12) for i in range(n + 1)]
+    if end - times[-1] > 1e-9:
+        times.append(end)
+    return tuple(times)
+
+
 class Result:
     """Time histories of one run (arrays over the sample times t)."""
 
@@ -139,18 +164,30 @@ class Result:
             return None
         return float(self.t[bad[-1] + 1])
 
-    def summary(self, times=(0.0, 5.0, 10.0, 15.0, 20.0, 22.0, 25.0, 29.0, 30.0), last=10.0):
+    def tracking(self):
+        """True when the errors are tracking errors (delta sigma, delta omega)."""
+        return self.scenario.reference is not None
+
+    def summary(self, times=None, last=10.0):
+        """Rows (t, |ds|, |dw|, |u|, mu) at ``times`` (default :func:`table_times`; times
+        past the end are left out) and statistics; the tail statistics cover the last
+        ``last`` seconds, or the whole run if it is shorter (``tail_from`` says from when)."""
         ns, nw, nu = self.norms()
+        end = float(self.t[-1])
+        if times is None:
+            times = table_times(end)
         rows = []
         for tt in times:
-            if tt <= self.t[-1] + 1e-9:
+            if tt <= end + 1e-9:
                 i = self.at(tt)
                 rows.append((float(self.t[i]), ns[i], nw[i], nu[i], float(self.mu[i])))
-        tail = self.t >= self.t[-1] - last - 1e-9
+        tail_from = max(float(self.t[0]), end - last)
+        tail = self.t >= tail_from - 1e-9
         return {
             'rows': rows,
             'peak_torque': float(nu.max()),
             'mean_torque': float(nu.mean()),
+            'tail_from': tail_from,
             'mean_torque_last': float(nu[tail].mean()),
             'rms_dsigma_last': float(np.sqrt(np.mean(ns[tail] ** 2))),
             'rms_domega_last': float(np.sqrt(np.mean(nw[tail] ** 2))),
@@ -160,16 +197,15 @@ class Result:
         }
 
     def format_summary(self, times=None):
-        s = self.summary() if times is None else self.summary(times=times)
-        err = 'delta-' if self.scenario.reference is not None else ''
+        s = self.summary(times=times)
+        sig, om = error_names(self.tracking())
         lines = ['%s [%s]' % (self.scenario.description, self.mode),
-                 '%8s %14s %14s %14s %10s' % ('t [s]', '|%ssigma|' % err,
-                                              '|%somega|' % err, '|u| [N m]', 'mu')]
+                 '%8s %15s %22s %12s %10s' % ('t [s]', sig, om, '|u| [N m]', 'mu')]
         for t, a, b, c, m in s['rows']:
-            lines.append('%8.2f %14.4e %14.4e %14.4e %10.4g' % (t, a, b, c, m))
+            lines.append('%8.2f %15.4e %22.4e %12.4e %10.4g' % (t, a, b, c, m))
         scn = self.scenario
         Jp, Jc, Jr = scn.plant_inertia, scn.controller_inertia, scn.reference_body_inertia
-        tracked = scn.reference is not None
+        tracked = self.tracking()
         if Jp == Jc and (Jr == Jc or not tracked):
             lines.append('inertia [kg m^2]: plant = controller%s = %s' % (
                 ' = reference' if tracked else '', _format_inertia(Jp)))
@@ -177,21 +213,30 @@ class Result:
             lines.append('inertia [kg m^2] (model mismatch): plant %s, controller %s%s' % (
                 _format_inertia(Jp), _format_inertia(Jc),
                 ', reference %s' % _format_inertia(Jr) if tracked else ''))
-        lines.append('mu capped at t = %s s (%s)' % (
-            '%.3f' % s['cap_time'] if s['cap_time'] is not None else 'never',
-            s['cap_reason'] or '-'))
+        if s['cap_time'] is None:
+            lines.append('mu never capped')
+        else:
+            lines.append('mu capped at t = %.3f s (%s)' % (s['cap_time'], s['cap_reason']))
         if self.guard is not None:
             lines.append('sampled-data guard: mu_critical = %.4g, cap = %.4g (h = %g s)'
                          % (self.guard.mu_critical, self.guard.mu_cap, self.guard.h))
-        lines.append('peak |u| = %.4g N m, mean |u| = %.4g N m, mean |u| over last 10 s = '
-                     '%.4g N m' % (s['peak_torque'], s['mean_torque'], s['mean_torque_last']))
-        lines.append('rms over last 10 s: |%ssigma| = %.3e, |%somega| = %.3e rad/s'
-                     % (err, s['rms_dsigma_last'], err, s['rms_domega_last']))
+        end = float(self.t[-1])
+        window = ('t = %g s (the only sample)' % end if s['tail_from'] >= end
+                  else 't = %g..%g s%s' % (s['tail_from'], end,
+                                           ' (the whole run)' if s['tail_from'] <= self.t[0]
+                                           else ''))
+        lines.append('peak |u| = %.4g N m, mean |u| = %.4g N m' % (s['peak_torque'],
+                                                                   s['mean_torque']))
+        lines.append('over %s: mean |u| = %.4g N m, rms %s = %.3e, rms %s = %.3e rad/s'
+                     % (window, s['mean_torque_last'], sig, s['rms_dsigma_last'],
+                        om.replace(' [rad/s]', ''), s['rms_domega_last']))
         b = s['below_1e-14']
-        lines.append('errors below 1e-14 from t = %s s' % ('%.2f' % b if b is not None
-                                                            else 'never'))
+        pair = '%s and %s' % (sig, om.replace(' [rad/s]', ''))
+        if b is None:
+            lines.append('%s never stayed below 1e-14 up to t = %g s' % (pair, end))
+        else:
+            lines.append('%s below 1e-14 from t = %.2f s on' % (pair, b))
         return '\n'.join(lines)
-
 
 def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None):
     """One run of the sampled-data loop at h = scn.h (:func:`closed_loop`).
@@ -362,69 +407,190 @@ def simulate(scenario, sampled=True, seed=None, guard=True, **kw):
     return simulate_continuous(scn, **kw)
 
 
-def plot(results, path, title=None):
-    """Paper-style log plots of |sigma|, |omega|, |u| (values < 2.2e-16 not shown)."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
-    labels = ('|delta sigma|', '|delta omega| [rad/s]', '|u| [N m]')
-    for res in results:
-        for ax, y in zip(axes, res.norms()):
-            yy = np.where(y < MACHINE_ZERO, np.nan, y)
-            ax.semilogy(res.t, yy, lw=1.0, label='%s %s' % (res.scenario.name, res.mode))
-    for ax, lab in zip(axes, labels):
-        ax.set_ylabel(lab)
-        ax.grid(True, which='both', alpha=0.3)
+
+def _short_name(scn):
+    """'Fig. 4 (FKM)' of 'Fig. 4 (FKM): noisy measurements, ...' (the scenario's name if
+    its description has no colon)."""
+    head, colon, _ = scn.description.partition(':')
+    return head if colon else scn.name
+
+
+def run_labels(results):
+    """Legend labels: the mode when every result is of one scenario, else scenario and
+    mode."""
+    if len({r.scenario.name for r in results}) == 1:
+        return [r.mode for r in results]
+    return ['%s, %s' % (_short_name(r.scenario), r.mode) for r in results]
+
+
+def figure(results, title=None):
+    """The paper-style figure of one or more runs on the same axes (a matplotlib Figure).
+
+    Log panels of the attitude error, the rate error and |u| (|sigma|, |omega| when
+    regulating, |delta sigma|, |delta omega| when tracking), one colour per run; each run's
+    mu-cap time as a dashed vertical line of its colour; values below machine zero
+    (2.2e-16, constants.MACHINE_ZERO) drawn on a dotted floor line, so that they read as
+    zero rather than as missing data. When a scenario has a disturbance, a fourth panel
+    shows the torque components u_x, u_y, u_z (symmetric log scale) beside -d, the value
+    they must reach (Fig. 2). The title is the scenarios' descriptions."""
+    from matplotlib.figure import Figure
+    disturbed = [r for r in results if any(x != 0.0 for x in r.scenario.disturbance)]
+    rows = 4 if disturbed else 3
+    fig = Figure(figsize=(7.5, 2.4 * rows + 0.9), layout='constrained')
+    axes = fig.subplots(rows, 1, sharex=True)
+    tracking = {r.tracking() for r in results}
+    names = [error_names(t) for t in sorted(tracking)]
+    ylabels = (' / '.join(n[0] for n in names), ' / '.join(n[1] for n in names), '|u| [N m]')
+    labels = run_labels(results)
+    colors = ['C%d' % (i % 10) for i in range(len(results))]
+    floor_label = 'machine zero %.1e: smaller values drawn on it' % MACHINE_ZERO
+    for k, (ax, ylabel) in enumerate(zip(axes, ylabels)):
+        below = False
+        for res, label, color in zip(results, labels, colors):
+            y = res.norms()[k]
+            with np.errstate(invalid='ignore'):
+                below = below or bool(np.any(y < MACHINE_ZERO))
+                yy = np.maximum(y, MACHINE_ZERO)
+            ax.semilogy(res.t, yy, lw=1.0, color=color, label=label)
+        if below:
+            ax.axhline(MACHINE_ZERO, color='0.4', ls=':', lw=1.0, label=floor_label)
+            ax.set_ylim(bottom=MACHINE_ZERO / 30.0)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, which='major', alpha=0.3)
+    if disturbed:
+        ax = axes[3]
+        styles = ('-', '--', '-.', ':')
+        for j, res in enumerate(disturbed):
+            ls = styles[j % len(styles)]
+            for c, comp in enumerate('xyz'):
+                ax.plot(res.t, res.u[:, c], lw=1.0, ls=ls, color='C%d' % (c + 3),
+                        label='u_%s' % comp if j == 0 else None)
+        if len(disturbed) > 1:          # which line style is which run
+            for j, res in enumerate(disturbed):
+                ax.plot([], [], color='0.3', lw=1.0, ls=styles[j % len(styles)],
+                        label=labels[results.index(res)])
+        for d in sorted({x for r in disturbed for x in r.scenario.disturbance}):
+            ax.axhline(-d, color='k', ls=':', lw=1.0, label='-d = %g N m' % -d)
+        ax.set_yscale('symlog', linthresh=1.0)
+        ax.set_ylabel('torque components [N m]')
+        ax.grid(True, which='major', alpha=0.3)
+        ax.legend(fontsize=7, ncol=2, loc='upper right')
+    several = len({r.scenario.name for r in results}) > 1
+    for res, color in zip(results, colors):
+        if res.cap_time is not None:
+            cap = '%smu capped at %.2f s (%s)' % (
+                _short_name(res.scenario) + ': ' if several else '', res.cap_time,
+                res.cap_reason)
+            for k, ax in enumerate(axes):
+                ax.axvline(res.cap_time, color=color, ls='--', lw=0.8,
+                           label=cap if k == 0 else None)
     axes[-1].set_xlabel('t [s]')
-    axes[0].legend(fontsize=7)
-    fig.suptitle(title or results[0].scenario.description, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    axes[0].legend(fontsize=7, loc='upper right')
+    for ax in axes[1:3]:
+        if any(line.get_label() == floor_label for line in ax.get_lines()) \
+                and not any(line.get_label() == floor_label for line in axes[0].get_lines()):
+            ax.legend(handles=[line for line in ax.get_lines()
+                               if line.get_label() == floor_label], fontsize=7,
+                      loc='upper right')
+            break
+    descriptions = list(dict.fromkeys(r.scenario.description for r in results))
+    fig.suptitle(title or '\n'.join(descriptions), fontsize=10)
+    return fig
+
+
+def plot(results, path, title=None):
+    """Write :func:`figure` of ``results`` to the PNG ``path``; returns the path."""
+    figure(results, title).savefig(path, dpi=110)
     return path
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(prog='python -m attitude_ftc.simulate', description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--scenario', default='fig1_regulation', choices=sorted(scen_mod.SCENARIOS))
+USAGE = """Run a scenario of the paper through the headless closed loop (no ROS).
+
+Prints a summary per run: errors, |u| and mu at round times, the inertias, when (and
+why) mu was capped, peak and mean |u|, rms errors over the last 10 s (or the whole run
+if shorter) and when the errors stayed below 1e-14. Draws |sigma|, |omega| and |u|
+(|delta sigma|, |delta omega| when tracking) on log axes, the mu-cap times as dashed
+lines, a floor line at machine zero (2.2e-16) on which smaller values are drawn, and the
+torque components beside -d when the scenario has a disturbance (Fig. 2).
+
+Default: the sampled 100 Hz loop of the ROS nodes, with the sampled-data guard.
+--continuous: the law inside an adaptive integrator, as the paper computed its figures.
+"""
+
+
+def build_parser():
+    p = cli.Parser(
+        prog='python -m attitude_ftc.simulate', description=USAGE,
+        epilog=cli.scenarios_epilog() + '\n\nexamples:\n'
+        '  python -m attitude_ftc.simulate --scenario fig2_disturbance\n'
+        '  python -m attitude_ftc.simulate --scenario fig1_regulation --both\n'
+        '  python -m attitude_ftc.simulate --scenario fig4_noise_fkm --compare fig4_noise_fft'
+        '\n      (the paper\'s Fig. 4: FKM and FFT on the same axes, cap times marked)')
+    cli.add_scenario_argument(p, 'fig1_regulation')
+    p.add_argument('--compare', type=cli.scenario, default=None, metavar='NAME',
+                   help='a second scenario, run with the same options, summarised after the '
+                        'first and drawn on the same axes (plot <scenario>_vs_<NAME>.png)')
     p.add_argument('--continuous', action='store_true',
-                   help='law inside an adaptive integrator (as the paper); default sampled')
+                   help='law inside an adaptive integrator (as the paper); default sampled; '
+                        'perfect measurements only (a noisy scenario runs sampled, with a '
+                        'note)')
     p.add_argument('--both', action='store_true', help='continuous and sampled side by side')
     p.add_argument('--no-guard', action='store_true', help='disable the sampled-data mu cap')
-    p.add_argument('--seed', type=int, default=None, help='noise seed (noisy scenarios)')
-    p.add_argument('--duration', type=float, default=None, help='[s] simulated time')
-    p.add_argument('--out', default='out', help='directory for the PNG plot')
-    p.add_argument('--times', default=None,
-                   help='comma-separated times [s] for the summary table '
-                        '(default 0,5,10,15,20,22,25,29,30)')
-    p.add_argument('--no-plot', action='store_true')
+    p.add_argument('--seed', type=cli.integer(lo=0), default=None,
+                   help='noise seed of the noisy scenarios (integer >= 0)')
+    p.add_argument('--duration', type=cli.number(lo=0.0, hi=MAX_DURATION, lo_open=True,
+                                                 unit='s'), default=None,
+                   help='[s] simulated time, > 0 and <= %g (default: the scenario\'s, 30 s)'
+                        % MAX_DURATION)
+    p.add_argument('--out', default='out', metavar='DIR',
+                   help='directory for the PNG plot (made if missing; default out)')
+    p.add_argument('--times', type=cli.number_list(lo=0.0, unit='s', distinct=False),
+                   default=None, help='comma-separated times [s] for the summary table, '
+                                      'within the duration (default: 0 to the end in round '
+                                      'steps)')
+    p.add_argument('--no-plot', action='store_true', help='summary only, no PNG')
+    return p
+
+
+#: [s] the longest --duration (3.6e5 samples at 100 Hz, about 3 min on one core)
+MAX_DURATION = 3600.0
+
+
+def main(argv=None):
+    p = build_parser()
     a = p.parse_args(argv)
-    scn = scen_mod.get(a.scenario)
+    names = [a.scenario] + ([a.compare] if a.compare else [])
+    scns = [scen_mod.get(n) for n in names]
     if a.duration is not None:
-        scn = scn.replace(duration=a.duration)
-    runs = []
-    if a.both or a.continuous:
-        if scn.noisy:
-            print('note: %s is noisy; continuous mode needs perfect measurements, skipped'
-                  % scn.name, file=sys.stderr)
-        else:
-            runs.append(simulate(scn, sampled=False))
-    if a.both or not a.continuous:
-        runs.append(simulate(scn, sampled=True, seed=a.seed, guard=not a.no_guard))
-    times = None
-    if a.times:
+        scns = [s.replace(duration=a.duration) for s in scns]
+    end = min(s.duration for s in scns)
+    if a.times and max(a.times) > end + 1e-9:
+        p.error('--times %g is after the end of the run (t = %g s)' % (max(a.times), end))
+    if not a.no_plot:
         try:
-            times = tuple(float(x) for x in a.times.split(','))
-        except ValueError:
-            p.error('--times takes numbers separated by commas, got %r' % a.times)
+            cli.output_dir(a.out)
+        except ValueError as e:
+            p.error('--out: %s' % e)
+    runs = []
+    for scn in scns:
+        sampled = a.both or not a.continuous
+        if a.both or a.continuous:
+            if not scn.noisy:
+                runs.append(simulate(scn, sampled=False))
+            elif sampled:
+                print('note: %s is noisy; continuous mode needs perfect measurements, only '
+                      'the sampled loop is run' % scn.name, file=sys.stderr)
+            else:
+                print('note: %s is noisy; continuous mode needs perfect measurements, the '
+                      'sampled loop is run instead' % scn.name, file=sys.stderr)
+                sampled = True
+        if sampled:
+            runs.append(simulate(scn, sampled=True, seed=a.seed, guard=not a.no_guard))
     for r in runs:
-        print(r.format_summary(times))
+        print(r.format_summary(a.times))
         print()
-    if not a.no_plot and runs:
-        os.makedirs(a.out, exist_ok=True)
-        path = plot(runs, os.path.join(a.out, '%s.png' % scn.name))
+    if not a.no_plot:
+        path = plot(runs, os.path.join(a.out, '_vs_'.join(names) + '.png'))
         print('plot: %s' % path)
     return 0
 
