@@ -39,6 +39,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from . import cli
 from . import scenarios as scen_mod
 from .control import FiniteTimeController
 from .dynamics import RigidBody
@@ -46,7 +47,7 @@ from .estimators import PaperNoiseEstimator, PerRunEstimators
 from .mrp import compose_t, from_rotation_vector_t
 from .quaternion import wire_t
 from .schedule import CAP_REASONS
-from .simulate import closed_loop, reference_of
+from .simulate import closed_loop, error_names, reference_of
 from .vec3 import as_tuple, component
 
 METRICS = ('terminal_sigma', 'terminal_omega', 'peak_torque', 'mean_torque', 'cap_time',
@@ -77,6 +78,18 @@ class Dispersion:
         if self.inertia_std >= 0.3:
             raise ValueError('inertia_std must be < 0.3 (moments are scaled by 1 + e)')
         return self
+
+    def describe(self):
+        """The dispersions in words, e.g. for a campaign's header."""
+        parts = [('initial attitude %g rad' % self.attitude_std) if self.attitude_std else '',
+                 ('initial rate %g rad/s' % self.rate_std) if self.rate_std else '',
+                 ('inertia %g %%' % (100.0 * self.inertia_std)) if self.inertia_std else '',
+                 ('disturbance %g N m' % self.disturbance_std) if self.disturbance_std
+                 else '']
+        parts = [x for x in parts if x]
+        text = ('1-sigma dispersion of ' + ', '.join(parts)) if parts else 'no dispersion'
+        return text + ('; a fresh noise seed per run' if self.noise_seed
+                       else "; the scenario's noise seed in every run")
 
 
 def run_seeds(seed, i):
@@ -342,21 +355,25 @@ def _default_batch(runs, workers):
 
 
 def run_campaign(campaign, workers=1, batch_size=None, engine='local', scheduler=None,
-                 client=None):
+                 client=None, progress=None):
     """Run a :class:`Campaign`; returns a :class:`CampaignResult`.
 
     engine 'local': ``workers`` processes (1 = in this process). engine 'dask': the
     batches are tasks on a Dask cluster: ``client`` (a distributed.Client), else
     ``scheduler`` (its address, e.g. 'tcp://10.0.0.5:8786'), else a LocalCluster of
     ``workers`` single-threaded worker processes started and closed here. Results do
-    not depend on engine, workers or batch_size."""
-    return run_campaigns([campaign], workers, batch_size, engine, scheduler, client)[0]
+    not depend on engine, workers or batch_size. ``progress``: None, or a callable
+    given the number of runs of each batch as it finishes (e.g. a progress bar's
+    ``update``)."""
+    return run_campaigns([campaign], workers, batch_size, engine, scheduler, client,
+                         progress)[0]
 
 
 def run_campaigns(campaigns, workers=1, batch_size=None, engine='local', scheduler=None,
-                  client=None):
+                  client=None, progress=None):
     """Several campaigns (e.g. the points of a parameter sweep) as one pool of batches;
-    returns one :class:`CampaignResult` per campaign (``wall`` is the whole pool's)."""
+    returns one :class:`CampaignResult` per campaign (``wall`` is the whole pool's).
+    ``progress`` as for :func:`run_campaign`."""
     campaigns = [c.validate() for c in campaigns]
     if engine not in ('local', 'dask'):
         raise ValueError("engine must be 'local' or 'dask'")
@@ -371,17 +388,27 @@ def run_campaigns(campaigns, workers=1, batch_size=None, engine='local', schedul
              for a, b in _chunks(c.runs, bs)]
     args = ([campaigns[k] for k, _, _ in tasks], [a for _, a, _ in tasks],
             [b for _, _, b in tasks])
+    done = progress or (lambda runs: None)
     t_start = time.perf_counter()
     if engine == 'dask':
-        parts = _run_dask(args, workers, scheduler, client)
+        parts = _run_dask(args, workers, scheduler, client, done)
     elif workers == 1 or len(tasks) == 1:
-        parts = list(map(run_chunk, *args))
+        parts = []
+        for c, a, b in zip(*args):
+            parts.append(run_chunk(c, a, b))
+            done(b - a)
     else:
         import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import ProcessPoolExecutor, as_completed
         ctx = multiprocessing.get_context('spawn')
         with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx) as pool:
-            parts = list(pool.map(run_chunk, *args))
+            futures = {pool.submit(run_chunk, c, a, b): j
+                       for j, (c, a, b) in enumerate(zip(*args))}
+            parts = [None] * len(futures)
+            for f in as_completed(futures):
+                j = futures[f]
+                parts[j] = f.result()
+                done(args[2][j] - args[1][j])
     wall = time.perf_counter() - t_start
     out = []
     for k, (c, bs) in enumerate(zip(campaigns, sizes)):
@@ -392,8 +419,8 @@ def run_campaigns(campaigns, workers=1, batch_size=None, engine='local', schedul
     return out
 
 
-def _run_dask(args, workers, scheduler, client):
-    from dask.distributed import Client, LocalCluster
+def _run_dask(args, workers, scheduler, client, done):
+    from dask.distributed import Client, LocalCluster, as_completed
     own = []
     try:
         if client is None:
@@ -407,7 +434,12 @@ def _run_dask(args, workers, scheduler, client):
                 client = Client(cluster)
                 client.wait_for_workers(workers)    # else early tasks pile on one worker
             own.insert(0, client)
-        return client.gather(client.map(run_chunk, *args, pure=False))
+        futures = client.map(run_chunk, *args, pure=False)
+        index = {f.key: j for j, f in enumerate(futures)}
+        for f in as_completed(futures):
+            j = index[f.key]
+            done(args[2][j] - args[1][j])
+        return client.gather(futures)
     finally:
         for obj in own:
             obj.close()
@@ -460,22 +492,29 @@ class CampaignResult:
         units = {'terminal_sigma': '[-]', 'terminal_omega': '[rad/s]',
                  'peak_torque': '[N m]', 'mean_torque': '[N m]', 'cap_time': '[s]',
                  'fft_time': '[s]', 'handover_time': '[s]', 'settle_time': '[s]'}
-        lines = ['%s: %d runs, seed %d, %s' % (c.scenario.description, c.runs, c.seed,
-                                               c.dispersion),
+        lines = ['%s: %d runs, seed %d' % (c.scenario.description, c.runs, c.seed),
+                 c.dispersion.describe(),
                  'engine %s, %d worker(s), batch %d: %.3f s wall (%.1f runs/s)'
                  % (self.engine, self.workers, self.batch_size, self.wall,
-                    self.runs / self.wall if self.wall > 0 else math.inf),
-                 '%-16s %8s' % ('metric', 'n') + ''.join('%11s' % ('p%d' % q)
-                                                        for q in PERCENTILES)]
-        for m in METRICS:
+                    self.runs / self.wall if self.wall > 0 else math.inf)]
+        names = ['%s %s' % (m, units[m]) for m in METRICS]
+        width = max(len(x) for x in names)
+        lines.append('%-*s %6s' % (width, 'metric', 'runs') + ''.join(
+            '%11s' % ('p%d' % q) for q in PERCENTILES))
+        for m, name in zip(METRICS, names):
             n = int(np.isfinite(self.stats[m]).sum())
-            lines.append('%-16s %8d' % (m + ' ' + units[m], n) + ''.join(
-                '%11.3e' % x for x in self.percentiles(m)))
-        t_from = min(c.scenario.controller.t_f, c.scenario.duration)
-        lines.append('met tolerance (|ds| <= %g, |dw| <= %g rad/s from t = %g s on): '
-                     '%.1f %% (%d/%d)' % (c.tolerance[0], c.tolerance[1], t_from,
-                                          100.0 * sm['fraction_met'],
-                                          int(self.stats['met'].sum()), self.runs))
+            lines.append('%-*s %6d' % (width, name, n) + ''.join(
+                '%11s' % ('-' if math.isnan(x) else '%.3e' % x)
+                for x in self.percentiles(m)))
+        t_f = c.scenario.controller.t_f
+        sig, om = error_names(c.scenario.reference is not None)
+        when = ('from t_f = %g s on' % t_f if t_f <= c.scenario.duration else
+                'at the end, t = %g s (the runs stop before t_f = %g s)'
+                % (c.scenario.duration, t_f))
+        lines.append('met tolerance (%s <= %g, %s <= %g rad/s %s): %.1f %% (%d/%d)'
+                     % (sig, c.tolerance[0], om.replace(' [rad/s]', ''), c.tolerance[1],
+                        when, 100.0 * sm['fraction_met'], int(self.stats['met'].sum()),
+                        self.runs))
         lines.append('mu cap: %s; diverged: %d' % (
             ', '.join('%s %d' % kv for kv in sm['cap_reasons'].items()), sm['diverged']))
         return '\n'.join(lines)
@@ -499,37 +538,64 @@ class CampaignResult:
 # ---------------------------------------------------------------------------------
 
 def _tolerance(text):
-    vals = [float(x) for x in text.split(',')]
+    """S or S,W: the |delta sigma| and |delta omega| tolerances (S,S for one number)."""
+    one = cli.number(lo=0.0, lo_open=True)
+    try:
+        vals = [one(x) for x in text.split(',')]
+    except argparse.ArgumentTypeError:
+        vals = []
     if len(vals) == 1:
         vals *= 2
-    if len(vals) != 2 or not all(v > 0.0 for v in vals):
-        raise argparse.ArgumentTypeError('tolerance is S or S,W with numbers > 0')
+    if len(vals) != 2:
+        raise argparse.ArgumentTypeError('expected S or S,W with finite numbers > 0 '
+                                         '(|delta sigma|, |delta omega| rad/s), got %r' % text)
     return tuple(vals)
 
 
-def add_campaign_arguments(p):
+def add_campaign_arguments(p, default_scenario='fig4_noise_fft'):
     """Options shared by the montecarlo and sweep commands."""
     d = Dispersion()
-    p.add_argument('--scenario', default='fig4_noise_fft', choices=sorted(scen_mod.SCENARIOS))
-    p.add_argument('--seed', type=int, default=0, help='campaign seed (>= 0)')
-    p.add_argument('--tolerance', type=_tolerance, default=(1e-4, 1e-3),
+    std = cli.number(lo=0.0)
+    cli.add_scenario_argument(p, default_scenario, help='base scenario (default %(default)s)')
+    p.add_argument('--seed', type=cli.integer(lo=0), default=0,
+                   help='campaign seed, an integer >= 0 (default 0)')
+    p.add_argument('--tolerance', type=_tolerance, default=(1e-4, 1e-3), metavar='S[,W]',
                    help='|delta sigma|[,|delta omega| rad/s] to meet from t_f on '
                         '(default 1e-4,1e-3)')
-    p.add_argument('--attitude-std', type=float, default=d.attitude_std, help='[rad]')
-    p.add_argument('--rate-std', type=float, default=d.rate_std, help='[rad/s]')
-    p.add_argument('--inertia-std', type=float, default=d.inertia_std, help='[-] relative')
-    p.add_argument('--disturbance-std', type=float, default=d.disturbance_std,
-                   help='[N m]')
+    p.add_argument('--attitude-std', type=std, default=d.attitude_std, metavar='RAD',
+                   help='[rad] 1-sigma initial attitude dispersion, >= 0 (default %(default)g)')
+    p.add_argument('--rate-std', type=std, default=d.rate_std, metavar='RAD_S',
+                   help='[rad/s] 1-sigma initial rate dispersion, >= 0 (default %(default)g)')
+    p.add_argument('--inertia-std', type=cli.number(lo=0.0, hi=0.3, hi_open=True),
+                   default=d.inertia_std, metavar='REL',
+                   help='[-] 1-sigma relative dispersion of each principal moment, in '
+                        '[0, 0.3) (default %(default)g)')
+    p.add_argument('--disturbance-std', type=std, default=d.disturbance_std, metavar='NM',
+                   help='[N m] 1-sigma dispersion of the constant disturbance, >= 0 '
+                        '(default %(default)g)')
     p.add_argument('--same-noise', action='store_true',
                    help="every run uses the scenario's noise seed")
-    p.add_argument('--duration', type=float, default=None, help='[s] simulated time')
-    p.add_argument('--no-guard', action='store_true')
-    p.add_argument('--workers', type=int, default=os.cpu_count() or 1)
-    p.add_argument('--batch-size', type=int, default=None)
-    p.add_argument('--engine', choices=('local', 'dask'), default='local')
+    p.add_argument('--duration', type=cli.number(lo=0.0, hi=MAX_DURATION, lo_open=True,
+                                                 unit='s'),
+                   default=None, help="[s] simulated time (default: the scenario's)")
+    p.add_argument('--no-guard', action='store_true', help='disable the sampled-data mu cap')
+    p.add_argument('--workers', type=cli.integer(lo=1), default=os.cpu_count() or 1,
+                   help='worker processes, >= 1 (default: the CPU count, %(default)s)')
+    p.add_argument('--batch-size', type=cli.integer(lo=1), default=None,
+                   help='runs per batch, >= 1 (default: the runs spread over the workers, '
+                        'at most 500)')
+    p.add_argument('--engine', choices=('local', 'dask'), default='local',
+                   help='local processes or a Dask cluster (default local)')
     p.add_argument('--scheduler', default=None,
                    help='Dask scheduler address (engine dask), e.g. tcp://host:8786; '
                         'default: a LocalCluster of --workers processes')
+    cli.add_quiet_argument(p)
+
+
+def check_campaign_arguments(p, a):
+    """The checks that need several options together (argparse has checked each)."""
+    if a.scheduler and a.engine != 'dask':
+        p.error('--scheduler needs --engine dask')
 
 
 def dispersion_from_args(a):
@@ -537,25 +603,53 @@ def dispersion_from_args(a):
                       not a.same_noise)
 
 
+#: [s] the longest --duration (as for python -m attitude_ftc.simulate)
+MAX_DURATION = 3600.0
+
+USAGE = """Monte Carlo campaign of a scenario: dispersed runs of the sampled 100 Hz loop.
+
+Run i of a campaign draws its initial attitude and rate, plant inertia, disturbance and
+noise seed from (campaign seed, i) alone, so results do not depend on --workers,
+--batch-size or --engine. Prints the percentiles over the runs of the terminal errors,
+peak and mean |u|, the mu-cap, FFT, hand-over and settling times, the fraction of runs
+within --tolerance from t_f on, and the cap reasons; --csv writes one row per run.
+A progress bar runs on stderr when it is a terminal (not with --quiet).
+
+example:
+  python -m attitude_ftc.montecarlo --scenario fig4_noise_fft --runs 1000 --seed 1 --workers 2
+"""
+
+
 def main(argv=None):
-    p = argparse.ArgumentParser(prog='python -m attitude_ftc.montecarlo', description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--runs', type=int, default=100)
+    p = cli.Parser(prog='python -m attitude_ftc.montecarlo', description=USAGE,
+                   epilog=cli.scenarios_epilog())
+    p.add_argument('--runs', type=cli.integer(lo=1), default=100,
+                   help='runs of the campaign, >= 1 (default %(default)s)')
     add_campaign_arguments(p)
-    p.add_argument('--csv', default=None, help='write one row per run to this file')
+    p.add_argument('--csv', default=None, metavar='FILE',
+                   help='write one row per run to this file (checked before the runs)')
     a = p.parse_args(argv)
+    check_campaign_arguments(p, a)
     scn = scen_mod.get(a.scenario)
     if a.duration is not None:
         scn = scn.replace(duration=a.duration)
+    if a.csv:
+        try:
+            cli.output_file(a.csv)
+        except ValueError as e:
+            p.error('--csv: %s' % e)
     camp = Campaign(scn, a.runs, a.seed, dispersion_from_args(a), a.tolerance,
                     not a.no_guard)
+    bar = cli.progress(a.runs, scn.name, 'run', a.quiet)
     try:
-        res = run_campaign(camp, a.workers, a.batch_size, a.engine, a.scheduler)
+        res = run_campaign(camp, a.workers, a.batch_size, a.engine, a.scheduler,
+                           progress=bar.update)
     except ValueError as e:
         p.error(str(e))
+    finally:
+        bar.close()
     print(res.format())
     if a.csv:
-        os.makedirs(os.path.dirname(os.path.abspath(a.csv)), exist_ok=True)
         print('per-run csv: %s' % res.to_csv(a.csv))
     return 0
 
