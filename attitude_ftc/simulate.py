@@ -188,6 +188,7 @@ class Result:
             'peak_torque': float(nu.max()),
             'mean_torque': float(nu.mean()),
             'tail_from': tail_from,
+            'end': end,
             'mean_torque_last': float(nu[tail].mean()),
             'rms_dsigma_last': float(np.sqrt(np.mean(ns[tail] ** 2))),
             'rms_domega_last': float(np.sqrt(np.mean(nw[tail] ** 2))),

@@ -1,82 +1,97 @@
 """Print the README's table of the paper's figures beside this package's (headless core).
 
-    python bench/paper_table.py [--seeds 20]
+    python bench/paper_table.py [--seeds 20] [--quiet]
 
 Figs. 1-3 continuous (law inside DOP853, as the paper) and 100 Hz sampled with the
 sampled-data guard; Fig. 4 over N noise seeds (FKM vs FFT), and the MEKF estimator.
+A progress bar runs on stderr when it is a terminal (not with --quiet); the table on
+stdout holds results only.
 """
-import argparse
 import os
 import sys
-import time
 
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
+from attitude_ftc import cli  # noqa: E402
 from attitude_ftc.estimators import MekfEstimator  # noqa: E402
 from attitude_ftc.simulate import simulate  # noqa: E402
 
 
-def fmt(x):
-    return 'never' if x is None else ('%.3g' % x)
+def from_text(t):
+    """The cell of a 'from t' time: '20.2 s', or 'never' when the errors never stayed
+    below the threshold."""
+    return 'never' if t is None else '%.3g s' % t
 
 
-def main():
-    p = argparse.ArgumentParser()
-    p.add_argument('--seeds', type=int, default=20)
-    a = p.parse_args()
-    t0 = time.time()
+def main(argv=None):
+    p = cli.Parser(prog='bench/paper_table.py', description=__doc__)
+    p.add_argument('--seeds', type=cli.integer(lo=1, hi=1000), default=20,
+                   help='noise seeds of the Fig. 4 rows, 1..1000 (default %(default)s)')
+    cli.add_quiet_argument(p)
+    a = p.parse_args(argv)
+    bar = cli.progress(6 + 3 * a.seeds, 'paper table', 'run', a.quiet)
+
+    def run(*args, **kw):
+        res = simulate(*args, **kw)
+        bar.update(1)
+        return res
     print('| figure | paper | continuous (DOP853) | 100 Hz sampled + guard |')
     print('|---|---|---|---|')
-    r1c, r1s = simulate('fig1_regulation', sampled=False), simulate('fig1_regulation')
-    print('| Fig. 1: errors < 1e-14 from | "after 20 s" | %s s | %s s |'
-          % (fmt(r1c.first_below(1e-14)), fmt(r1s.first_below(1e-14))))
+    r1c, r1s = run('fig1_regulation', sampled=False), run('fig1_regulation')
+    print('| Fig. 1: errors < 1e-14 from | "after 20 s" | %s | %s |'
+          % (from_text(r1c.first_below(1e-14)), from_text(r1s.first_below(1e-14))))
     print('| Fig. 1: max \\|u\\| for t >= 22 s | -> 0 | %.2e N m | %.2e N m |'
           % (r1c.norms()[2][r1c.t >= 22].max(), r1s.norms()[2][r1s.t >= 22].max()))
     print('| Fig. 1: mu cap | kappa = 0.995 (mu 200 at 29.85 s) | %s (%.4g at %.2f s) | '
           '%s (%.4g at %.2f s) |' % (r1c.cap_reason, r1c.mu.max(), r1c.cap_time,
                                      r1s.cap_reason, r1s.mu.max(), r1s.cap_time))
-    r2c, r2s = simulate('fig2_disturbance', sampled=False), simulate('fig2_disturbance')
+    r2c, r2s = run('fig2_disturbance', sampled=False), run('fig2_disturbance')
     print('| Fig. 2: \\|sigma(t_f)\\| | 3.62e-12 | %.3g | %.3g |'
           % (r2c.norms()[0][-1], r2s.norms()[0][-1]))
     print('| Fig. 2: \\|omega(t_f)\\| | machine zero before t_f | %.2g rad/s | %.2g rad/s |'
           % (r2c.norms()[1][-1], r2s.norms()[1][-1]))
     print('| Fig. 2: u(t_f) | -> [-1, -1, -1] | [%.7f, %.7f, %.7f] | [%.7f, %.7f, %.7f] |'
           % (*r2c.u[-1], *r2s.u[-1]))
-    r3c, r3s = simulate('fig3_tracking', sampled=False), simulate('fig3_tracking')
-    print('| Fig. 3: errors < 1e-14 from | "after about 20 s" | %s s | %s s (floor %.1e) |'
-          % (fmt(r3c.first_below(1e-14)), fmt(r3s.first_below(1e-14)),
-             r3s.norms()[1][r3s.t >= 22].max()))
+    r3c, r3s = run('fig3_tracking', sampled=False), run('fig3_tracking')
+    below3 = r3s.first_below(1e-14)
+    print('| Fig. 3: errors < 1e-14 from | "after about 20 s" | %s | %s |'
+          % (from_text(r3c.first_below(1e-14)), from_text(below3) if below3 is not None
+             else 'never: \\|delta omega\\| stays at round-off, at most %.1e after 22 s'
+             % r3s.norms()[1][r3s.t >= 22].max()))
     print('| Fig. 3: NaN anywhere | - | %s | %s |'
           % (bool(np.isnan(r3c.u).any()), bool(np.isnan(r3s.u).any())))
     fft, fkm, mekf = [], [], []
     for seed in range(a.seeds):
-        fft.append(simulate('fig4_noise_fft', seed=seed).summary())
-        fkm.append(simulate('fig4_noise_fkm', seed=seed).summary())
-        mekf.append(simulate('fig4_noise_fft', seed=seed, estimator=MekfEstimator(seed=seed))
+        fft.append(run('fig4_noise_fft', seed=seed).summary())
+        fkm.append(run('fig4_noise_fkm', seed=seed).summary())
+        mekf.append(run('fig4_noise_fft', seed=seed, estimator=MekfEstimator(seed=seed))
                     .summary())
     caps = np.array([x['cap_time'] for x in fft])
     m = lambda rows, k: np.mean([x[k] for x in rows])  # noqa: E731
     print()
-    print('Fig. 4 over %d seeds (100 Hz, noisy; last 10 s):' % a.seeds)
+    print('Fig. 4 over %d seeds (100 Hz, noisy; mean and rms over t = %g..%g s):'
+          % (a.seeds, fft[0]['tail_from'], fft[0]['end']))
     print()
     print('| quantity | paper | FKM (kappa 0.85) | FFT | FFT + MEKF estimator |')
     print('|---|---|---|---|---|')
-    print('| mu cap time | FKM 25.5 s, FFT 12.22 s | %.2f s | %.2f +- %.2f s (%.2f..%.2f) | '
-          '%.2f s |' % (m(fkm, 'cap_time'), caps.mean(), caps.std(ddof=1), caps.min(),
-                        caps.max(), m(mekf, 'cap_time')))
+    spread = ('%.2f +- %.2f s (%.2f..%.2f)' % (caps.mean(), caps.std(ddof=1), caps.min(),
+                                                caps.max()) if caps.size > 1
+              else '%.2f s' % caps[0])
+    print('| mu cap time | FKM 25.5 s, FFT 12.22 s | %.2f s | %s | %.2f s |'
+          % (m(fkm, 'cap_time'), spread, m(mekf, 'cap_time')))
     print('| mean \\|u\\| | FKM > FFT | %.3g N m | %.3g N m | %.3g N m |'
           % (m(fkm, 'mean_torque_last'), m(fft, 'mean_torque_last'),
              m(mekf, 'mean_torque_last')))
-    print('| rms \\|delta sigma\\| | FKM < FFT | %.3g | %.3g | %.3g |'
+    print('| rms \\|sigma\\| | FKM < FFT | %.3g | %.3g | %.3g |'
           % (m(fkm, 'rms_dsigma_last'), m(fft, 'rms_dsigma_last'), m(mekf, 'rms_dsigma_last')))
-    print('| rms \\|delta omega\\| | FKM > FFT | %.3g rad/s | %.3g rad/s | %.3g rad/s |'
+    print('| rms \\|omega\\| | FKM > FFT | %.3g rad/s | %.3g rad/s | %.3g rad/s |'
           % (m(fkm, 'rms_domega_last'), m(fft, 'rms_domega_last'),
              m(mekf, 'rms_domega_last')))
-    print()
-    print('(%.1f s on %s)' % (time.time() - t0, os.uname().nodename))
+    bar.close()
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())
