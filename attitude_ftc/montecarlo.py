@@ -620,7 +620,7 @@ example:
 """
 
 
-def main(argv=None):
+def build_parser():
     p = cli.Parser(prog='python -m attitude_ftc.montecarlo', description=USAGE,
                    epilog=cli.scenarios_epilog())
     p.add_argument('--runs', type=cli.integer(lo=1), default=100,
@@ -628,6 +628,11 @@ def main(argv=None):
     add_campaign_arguments(p)
     p.add_argument('--csv', default=None, metavar='FILE',
                    help='write one row per run to this file (checked before the runs)')
+    return p
+
+
+def main(argv=None):
+    p = build_parser()
     a = p.parse_args(argv)
     check_campaign_arguments(p, a)
     scn = scen_mod.get(a.scenario)

@@ -105,9 +105,15 @@ def swept_text(t_fs, ks, kappas):
 
 
 def plot(rows, path, title, tracking=False):
+    """Write :func:`figure` of ``rows`` to the PNG ``path``; returns the path."""
+    figure(rows, title, tracking).savefig(path, dpi=110)
+    return path
+
+
+def figure(rows, title, tracking=False):
     """Heat maps over (k, kappa), one column per t_f: log10 median terminal |sigma|
     (|delta sigma| when ``tracking``; top) and median peak |u| (bottom), each cell
-    annotated."""
+    annotated (a matplotlib Figure)."""
     from matplotlib.figure import Figure
     t_fs = sorted({r['t_f'] for r in rows})
     ks = sorted({r['k'] for r in rows})
@@ -144,8 +150,7 @@ def plot(rows, path, title, tracking=False):
     width = int(12 * fig.get_figwidth())          # characters of a 9 pt line
     fig.suptitle('\n'.join(textwrap.fill(line, width) for line in title.split('\n')),
                  fontsize=9)
-    fig.savefig(path, dpi=110)
-    return path
+    return fig
 
 
 USAGE = """Parameter sweep: a Monte Carlo campaign at every point of a (t_f, k, kappa) grid.
@@ -164,7 +169,7 @@ example:
 """
 
 
-def main(argv=None):
+def build_parser():
     p = cli.Parser(prog='python -m attitude_ftc.sweep', description=USAGE,
                    epilog=cli.scenarios_epilog())
     p.add_argument('--t-f', type=cli.number_list(lo=0.0, lo_open=True, unit='s'),
@@ -184,6 +189,11 @@ def main(argv=None):
     p.add_argument('--out', default='out', metavar='DIR',
                    help='directory for the CSV and PNG (made if missing; default out)')
     mc.add_campaign_arguments(p, 'fig4_noise_fkm')
+    return p
+
+
+def main(argv=None):
+    p = build_parser()
     a = p.parse_args(argv)
     mc.check_campaign_arguments(p, a)
     if a.duration is not None:
