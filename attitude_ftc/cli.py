@@ -163,8 +163,10 @@ def output_file(path):
 
 
 def progress(total, desc, unit, quiet=False):
-    """A tqdm progress bar on stderr (call ``update(n)``, then ``close()``); disabled with
-    ``quiet`` or when stderr is not a terminal."""
+    """A tqdm progress bar on stderr (call ``update(n)``, n may be fractional, then
+    ``close()``); disabled with ``quiet`` or when stderr is not a terminal."""
     from tqdm import tqdm
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr,
-                disable=True if quiet else None, leave=False, dynamic_ncols=True)
+                disable=True if quiet else None, leave=False, dynamic_ncols=True,
+                bar_format='{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total_fmt} '
+                           + unit + 's [{elapsed}<{remaining}]')

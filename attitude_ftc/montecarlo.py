@@ -248,7 +248,8 @@ def _tf_index(scn, n):
     return min(n, int(math.ceil(scn.controller.t_f / scn.h - 1e-9)))
 
 
-def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estimators=None):
+def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estimators=None,
+                   progress=None):
     """Run every scenario of ``scns`` through the sampled loop at once.
 
     The scenarios may differ in sigma0, omega0, the plant's inertia, disturbance and seed;
@@ -260,7 +261,8 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
     Returns a :class:`BatchResult`; with ``record`` it also holds the histories
     sigma, omega, u, dsigma, domega (N, n+1, 3), mu and V (N, n+1) and sigma_d (tracking),
     NaN from the sample at which a run's state went non-finite on, as simulate_sampled
-    reports them."""
+    reports them. ``progress``: None, or a callable given the runs simulated since its
+    last call (in fractions of a run, about 50 calls adding up to the batch's runs)."""
     scns = list(scns)
     if not scns:
         raise ValueError('simulate_batch needs at least one scenario')
@@ -286,9 +288,20 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
     else:
         est = None
     rec = _BatchRecord(n, N, record, s0.reference is not None)
+    sink = rec
+    if progress is not None:
+        every = max(1, (n + 1) // 50)
+        share = N * every / (n + 1)
+
+        def sink(*sample):
+            rec(*sample)
+            if rec.i % every == 0:
+                progress(share)
     with np.errstate(all='ignore'):     # a diverging run (no guard) is NaN, not a warning
         closed_loop(n, h, s0.substeps, plant, ctl, sigma, omega, d, est, reference_of(s0),
-                    rec)
+                    sink)
+    if progress is not None:
+        progress(N - (rec.i // every) * share)
     rec.finish()
     t = np.arange(n + 1) * h
     ns, nw, nu = rec.NS.T.copy(), rec.NW.T.copy(), rec.NU.T.copy()
@@ -339,10 +352,30 @@ def single_run_stats(scn, guard=True, tolerance=(1e-4, 1e-3)):
 # Campaign runners
 # ---------------------------------------------------------------------------------
 
-def run_chunk(campaign, start, stop):
-    """Runs [start, stop) of a campaign as one batch -> (start, stats dict)."""
+# In a worker process of run_campaigns: the shared counter of runs simulated (in
+# fractions of a run) that its progress report reads, or None.
+_RUNS_DONE = None
+
+
+def _init_worker(counter):
+    global _RUNS_DONE
+    _RUNS_DONE = counter
+
+
+def _count_runs(runs):
+    with _RUNS_DONE.get_lock():
+        _RUNS_DONE.value += runs
+
+
+def run_chunk(campaign, start, stop, progress=None):
+    """Runs [start, stop) of a campaign as one batch -> (start, stats dict); ``progress``
+    as for :func:`simulate_batch` (in a worker process of :func:`run_campaigns`: the
+    shared counter)."""
+    if progress is None and _RUNS_DONE is not None:
+        progress = _count_runs
     scns = [campaign.run_scenario(i) for i in range(start, stop)]
-    res = simulate_batch(scns, guard=campaign.guard, tolerance=campaign.tolerance)
+    res = simulate_batch(scns, guard=campaign.guard, tolerance=campaign.tolerance,
+                         progress=progress)
     return start, res.stats()
 
 
@@ -363,8 +396,9 @@ def run_campaign(campaign, workers=1, batch_size=None, engine='local', scheduler
     ``scheduler`` (its address, e.g. 'tcp://10.0.0.5:8786'), else a LocalCluster of
     ``workers`` single-threaded worker processes started and closed here. Results do
     not depend on engine, workers or batch_size. ``progress``: None, or a callable
-    given the number of runs of each batch as it finishes (e.g. a progress bar's
-    ``update``)."""
+    given the runs simulated since its last call (e.g. a progress bar's ``update``): in
+    fractions of a run as the batches advance (engine local), or a batch's runs as it
+    finishes (engine dask)."""
     return run_campaigns([campaign], workers, batch_size, engine, scheduler, client,
                          progress)[0]
 
@@ -393,22 +427,26 @@ def run_campaigns(campaigns, workers=1, batch_size=None, engine='local', schedul
     if engine == 'dask':
         parts = _run_dask(args, workers, scheduler, client, done)
     elif workers == 1 or len(tasks) == 1:
-        parts = []
-        for c, a, b in zip(*args):
-            parts.append(run_chunk(c, a, b))
-            done(b - a)
+        parts = [run_chunk(c, a, b, progress) for c, a, b in zip(*args)]
     else:
         import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
         ctx = multiprocessing.get_context('spawn')
-        with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx) as pool:
+        counter = ctx.Value('d', 0.0)       # runs simulated, reported by the workers
+        with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx,
+                                 initializer=_init_worker, initargs=(counter,)) as pool:
             futures = {pool.submit(run_chunk, c, a, b): j
                        for j, (c, a, b) in enumerate(zip(*args))}
             parts = [None] * len(futures)
-            for f in as_completed(futures):
-                j = futures[f]
-                parts[j] = f.result()
-                done(args[2][j] - args[1][j])
+            pending, shown = set(futures), 0.0
+            while pending:
+                finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    parts[futures[f]] = f.result()
+                runs = counter.value
+                if runs > shown:
+                    done(runs - shown)
+                    shown = runs
     wall = time.perf_counter() - t_start
     out = []
     for k, (c, bs) in enumerate(zip(campaigns, sizes)):

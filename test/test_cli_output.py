@@ -203,3 +203,14 @@ def test_progress_bar_on_a_terminal_only():
                            env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert piped.returncode == 0 and piped.stderr == ''
     assert 'met tolerance' in piped.stdout
+
+
+def test_campaign_progress_advances_within_a_batch_and_adds_up_to_the_runs():
+    camp = mc.Campaign(S.get('fig1_regulation').replace(duration=1.0), 3, seed=2)
+    steps = []
+    res = mc.run_campaign(camp, workers=1, batch_size=3, progress=steps.append)
+    assert len(steps) > 10                      # not one jump at the end of the batch
+    assert sum(steps) == pytest.approx(3.0, abs=1e-9) and min(steps) > 0.0
+    plain = mc.run_campaign(camp, workers=1, batch_size=3)
+    for key in plain.stats:                     # reporting changes nothing
+        assert np.array_equal(plain.stats[key], res.stats[key], equal_nan=True), key
