@@ -676,6 +676,9 @@ def main(argv=None):
     scn = scen_mod.get(a.scenario)
     if a.duration is not None:
         scn = scn.replace(duration=a.duration)
+        if scn.duration < scn.h:
+            p.error('--duration %g s is shorter than one control period (h = %g s)'
+                    % (a.duration, scn.h))
     if a.csv:
         try:
             cli.output_file(a.csv)

@@ -564,6 +564,10 @@ def main(argv=None):
     scns = [scen_mod.get(n) for n in names]
     if a.duration is not None:
         scns = [s.replace(duration=a.duration) for s in scns]
+    short = [s for s in scns if s.duration < s.h]
+    if short:
+        p.error('--duration %g s is shorter than one control period (h = %g s)'
+                % (a.duration, short[0].h))
     end = min(s.duration for s in scns)
     if a.times and max(a.times) > end + 1e-9:
         p.error('--times %g is after the end of the run (t = %g s)' % (max(a.times), end))

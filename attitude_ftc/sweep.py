@@ -202,11 +202,15 @@ def main(argv=None):
     if longest > mc.MAX_DURATION:
         p.error('--duration-factor x t_f = %g s is longer than %g s'
                 % (longest, mc.MAX_DURATION))
+    scn = scen_mod.get(a.scenario)
+    shortest = a.duration_factor * min(a.t_f)
+    if shortest < scn.h:
+        p.error('--duration-factor x t_f = %g s is shorter than one control period '
+                '(h = %g s)' % (shortest, scn.h))
     try:
         cli.output_dir(a.out)
     except ValueError as e:
         p.error('--out: %s' % e)
-    scn = scen_mod.get(a.scenario)
     points = len(a.t_f) * len(a.k) * len(a.kappa)
     name = '%s (%s)' % (scn.description.partition(':')[0], scn.name)
     print('sweep of %s over %s: %d grid points x %d runs, seed %d'
