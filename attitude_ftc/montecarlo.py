@@ -692,6 +692,10 @@ def main(argv=None):
                            progress=bar.update)
     except ValueError as e:
         p.error(str(e))
+    except OSError as e:
+        if not a.scheduler:
+            raise
+        p.error('--scheduler %s: %s' % (a.scheduler, e))
     finally:
         bar.close()
     print(res.format())

@@ -192,3 +192,13 @@ def test_paper_table_help():
     r = subprocess.run([sys.executable, *TABLE, '-h'], env=_env(), capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 0 and '--seeds' in r.stdout and '--quiet' in r.stdout
+
+
+def test_unreachable_dask_scheduler_is_one_line(workdir, capsys):
+    import dask          # requirements.txt (the dask engine)
+    with dask.config.set({'distributed.comm.timeouts.connect': '1s'}):
+        with pytest.raises(SystemExit) as e:
+            montecarlo.main(['--engine', 'dask', '--scheduler', 'tcp://127.0.0.1:1',
+                             '--runs', '2', '--duration', '0.1', '--quiet'])
+    out, err = capsys.readouterr()
+    _check(MC, '--scheduler tcp://127.0.0.1:1: ', out, err, e.value.code)
