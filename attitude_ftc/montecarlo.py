@@ -636,6 +636,22 @@ def check_campaign_arguments(p, a):
         p.error('--scheduler needs --engine dask')
 
 
+def run_with_progress(p, a, runs, desc, work):
+    """``work(progress)`` under a progress bar of ``runs`` runs (see cli.progress);
+    a ValueError, or an unreachable --scheduler, is a one-line error of the parser ``p``."""
+    bar = cli.progress(runs, desc, 'run', a.quiet)
+    try:
+        return work(bar.update)
+    except ValueError as e:
+        p.error(str(e))
+    except OSError as e:
+        if not a.scheduler:
+            raise
+        p.error('--scheduler %s: %s' % (a.scheduler, e))
+    finally:
+        bar.close()
+
+
 def dispersion_from_args(a):
     return Dispersion(a.attitude_std, a.rate_std, a.inertia_std, a.disturbance_std,
                       not a.same_noise)
@@ -686,18 +702,8 @@ def main(argv=None):
             p.error('--csv: %s' % e)
     camp = Campaign(scn, a.runs, a.seed, dispersion_from_args(a), a.tolerance,
                     not a.no_guard)
-    bar = cli.progress(a.runs, scn.name, 'run', a.quiet)
-    try:
-        res = run_campaign(camp, a.workers, a.batch_size, a.engine, a.scheduler,
-                           progress=bar.update)
-    except ValueError as e:
-        p.error(str(e))
-    except OSError as e:
-        if not a.scheduler:
-            raise
-        p.error('--scheduler %s: %s' % (a.scheduler, e))
-    finally:
-        bar.close()
+    res = run_with_progress(p, a, a.runs, scn.name, lambda progress: run_campaign(
+        camp, a.workers, a.batch_size, a.engine, a.scheduler, progress=progress))
     print(res.format())
     if a.csv:
         print('per-run csv: %s' % res.to_csv(a.csv))

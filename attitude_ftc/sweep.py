@@ -217,20 +217,11 @@ def main(argv=None):
           % (name, swept_text(a.t_f, a.k, a.kappa), points, a.runs, a.seed))
     print('fixed: %s; simulated for %g x t_f' % (fixed_text(scn), a.duration_factor))
     sys.stdout.flush()
-    bar = cli.progress(points * a.runs, 'sweep', 'run', a.quiet)
-    try:
-        rows, results = sweep(scn, a.t_f, a.k, a.kappa, a.runs, a.seed,
-                              mc.dispersion_from_args(a), a.tolerance, a.duration_factor,
-                              not a.no_guard, a.workers, a.engine, a.scheduler,
-                              progress=bar.update)
-    except ValueError as e:
-        p.error(str(e))
-    except OSError as e:
-        if not a.scheduler:
-            raise
-        p.error('--scheduler %s: %s' % (a.scheduler, e))
-    finally:
-        bar.close()
+    def work(progress):
+        return sweep(scn, a.t_f, a.k, a.kappa, a.runs, a.seed, mc.dispersion_from_args(a),
+                     a.tolerance, a.duration_factor, not a.no_guard, a.workers, a.engine,
+                     a.scheduler, progress=progress)
+    rows, results = mc.run_with_progress(p, a, points * a.runs, 'sweep', work)
     print('%s engine, %d worker(s): %.2f s wall' % (a.engine, a.workers, results[0].wall))
     sig, om = (x.replace(' [rad/s]', '') for x in error_names(scn.reference is not None))
     head = ('%s(t_f) p50' % sig, '%s(t_f) p50' % om)
