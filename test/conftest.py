@@ -1,6 +1,10 @@
 """Shared fixtures. ROS isolation comes first: before anything imports rclpy, every test
-run gets a private DDS domain (derived from the pid, 1..200, unless ROS_DOMAIN_ID is
-already set) and discovery restricted to this machine's loopback.
+run gets a private DDS domain (unless ROS_DOMAIN_ID is already set) and discovery
+restricted to this machine's loopback. The domain is one of 1..101 (the ids whose DDS
+ports stay below Linux's ephemeral port range) that no other test run on this machine
+holds: each run keeps an exclusive lock on ``<tmp>/attitude_ftc_ros_domain_<id>.lock``
+for its lifetime, so two runs at once (several worktrees, CI beside a developer) never
+share a domain.
 
 ROS fixtures:
 * ``ros_context``   -- a fresh rclpy Context per test, always shut down afterwards.
@@ -10,10 +14,33 @@ ROS fixtures:
 * ``ros_processes`` -- starts installed executables, and stops (SIGINT, then SIGKILL)
   every one of them when the test ends, passed or failed.
 """
+import fcntl
 import os
+import tempfile
+
+DOMAINS = range(1, 102)     # 0..101 keep clear of the ephemeral ports; 0 is everyone's
+
+
+def _claim_domain():
+    """A free domain id (searched from one derived from the pid) and the open lock file
+    that holds it, or (an id from the pid, None) if all are held."""
+    first = os.getpid() % len(DOMAINS)
+    for i in range(len(DOMAINS)):
+        domain = DOMAINS[(first + i) % len(DOMAINS)]
+        path = os.path.join(tempfile.gettempdir(), 'attitude_ftc_ros_domain_%d.lock' % domain)
+        f = open(path, 'a')
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        return domain, f
+    return DOMAINS[first], None
+
 
 if not os.environ.get('ROS_DOMAIN_ID'):
-    os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 200)
+    _DOMAIN, _DOMAIN_LOCK = _claim_domain()     # the lock lives as long as this process
+    os.environ['ROS_DOMAIN_ID'] = str(_DOMAIN)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 
@@ -59,12 +86,13 @@ class RosSession:
         executor.add_node(node)
         return node
 
-    def spin_until(self, executor, done, timeout=120.0):
-        """Spin until ``done()`` is true (a guard against hangs, not a timing check)."""
+    def spin_until(self, executor, done, timeout=120.0, what='the condition'):
+        """Spin until ``done()`` is true (a guard against hangs, not a timing check);
+        fail naming ``what`` never happened."""
         deadline = time.monotonic() + timeout
         while not done():
             if time.monotonic() > deadline:
-                raise AssertionError('gave up waiting after %.0f s' % timeout)
+                raise AssertionError('gave up waiting for %s after %.0f s' % (what, timeout))
             executor.spin_once(timeout_sec=0.05)
 
     def wait(self, executor, future, timeout=120.0):
