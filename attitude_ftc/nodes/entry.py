@@ -42,10 +42,14 @@ def spin(executor, future=None, period=1.0):
             executor.spin_until_future_complete(future, timeout_sec=period)
             glitches = 0
         except RuntimeError as exc:
-            # The 7.1.6 EventsExecutor sometimes fails to hand an event to Python while
-            # SIGINT is shutting the context down ("Unable to convert call argument");
-            # the loop condition then sees the shutdown. Anything else, or the same
-            # error repeating while the context stays up, is a real error.
+            # SIGINT shuts the context down between two callbacks or during one: a
+            # callback then fails to publish ("publisher's context is invalid", an
+            # RCLError), or the 7.1.6 EventsExecutor fails to hand an event to Python
+            # ("Unable to convert call argument"). Either way the process is stopping.
+            # Anything else, or the latter repeating while the context stays up, is a
+            # real error.
+            if not executor.context.ok():
+                break
             glitches += 1
             if 'Unable to convert call argument' not in str(exc) or glitches > 100:
                 raise
