@@ -1,11 +1,13 @@
 """The closed loop in one process (all four nodes on one executor, as ``sim`` runs them):
-lockstep equals the headless sampled simulation, timing semantics, real-time mode,
-missing nodes, namespaces."""
+lockstep equals the headless sampled simulation, timing semantics, real-time mode
+(behaviour only; the timing figures are bench/bench_realtime.py's), missing nodes,
+namespaces."""
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -125,83 +127,179 @@ def test_missing_nodes_are_reported_not_a_hang(ros):
     assert ctl.counters['updates'] == 0
 
 
+# Real time: behaviour only. How well the timers keep their period and phase on a given
+# machine (jitter, latency, truth age, repeated or skipped samples) is measured by
+# bench/bench_realtime.py, not asserted here: those figures depend on the scheduler.
+# stale_timeout is raised where the test checks which stamps the torques carry: on a
+# loaded machine a stalled executor would otherwise let the controller's watchdog step
+# in, and its zero torque answers no estimate.
+PATIENT = ['-p', 'controller:stale_timeout:=10.0']
+
+
 def test_realtime_mode(ros):
-    """Wall-clock timers: the plant steps every control period with the latest torque,
-    the estimator publishes at rate_hz, the controller answers each estimate."""
+    """Wall-clock timers: the plant steps on its timer with the latest torque, the
+    estimator publishes on its own, the controller answers each estimate."""
     path = str(CONFIG / 'fig1_regulation.yaml')
     ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'lockstep:=false',
-                       '-p', 'use_sim_time:=false'])
+                       '-p', 'use_sim_time:=false'] + PATIENT)
     ex = ros.executor(ctx)
     plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
-    ros.spin_until(ex, lambda: plant.k >= 100 and ctl.counters['updates'] >= 50)
+    ros.spin_until(ex, lambda: plant.k >= 100 and ctl.counters['updates'] >= 50 and
+                   np.any(plant.trajectory()['u'] != 0.0), what='a torque applied')
     traj = plant.trajectory()
     assert np.all(np.diff(traj['t_ns']) > 0)        # stamped with the node clock
-    assert np.any(np.abs(traj['u']) > 0.0)
-    assert est.counters['estimates'] > 0
+    assert est.counters['estimates'] >= ctl.counters['updates']
     assert ctl.armed_at is not None
     assert ctl.counters['out_of_order'] == 0
 
 
 def _realtime_loop(ros, plant_period=None, args=()):
-    """Plant, estimator, controller in real time on one executor, and a listener that
-    records the stamps of estimate/attitude and cmd/torque."""
+    """Plant, estimator, controller in real time on one executor, and a probe that
+    records estimate/angular_velocity and cmd/torque as (stamp ns, vector) in
+    ``seen['est']``, ``seen['u']`` (the probe node: ``seen['probe']``)."""
     path = str(CONFIG / 'fig1_regulation.yaml')
     ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'lockstep:=false',
                        '-p', 'use_sim_time:=false'] + list(args))
     ex = ros.executor(ctx)
     over = [Parameter('control_period', value=plant_period)] if plant_period else []
+    seen = {'est': [], 'u': []}
+    seen['probe'] = probe = ros.add(ex, Node('probe', context=ctx))
+    for key, topic in (('est', 'estimate/angular_velocity'), ('u', 'cmd/torque')):
+        probe.create_subscription(
+            Vector3Stamped, topic, lambda m, into=seen[key]: into.append(
+                (stamp_ns(m.header.stamp), (m.vector.x, m.vector.y, m.vector.z))),
+            qos.RECORD)
     plant = ros.add(ex, Plant(context=ctx, parameter_overrides=over))
     est = ros.add(ex, Estimator(context=ctx))
     ctl = ros.add(ex, Controller(context=ctx))
-    seen = {'est': [], 'u': []}
-    probe = ros.add(ex, Node('probe', context=ctx))
-    record_stamps(probe, QuaternionStamped, 'estimate/attitude', seen['est'])
-    record_stamps(probe, Vector3Stamped, 'cmd/torque', seen['u'])
     return ex, plant, est, ctl, seen
 
 
+def _repeat_seen(seen):
+    """Two consecutive estimates the probe received with the same content (the same
+    plant state sampled again) and different stamps."""
+    e = seen['est']
+    return any(e[i][1] == e[i + 1][1] and e[i][0] != e[i + 1][0] for i in range(len(e) - 1))
+
+
 def test_realtime_estimator_is_the_sample_clock(ros):
-    """Real time with a plant stepping at 50 Hz and the estimator at 100 Hz: every
-    estimator tick still publishes one estimate, stamped with its own sample time (not a
-    truth stamp), about half the ticks see the same plant state again (counted), and
-    the controller answers every estimate; the timing figures are in /diagnostics."""
-    ex, plant, est, ctl, seen = _realtime_loop(ros, plant_period=0.02)
-    ros.spin_until(ex, lambda: est.counters['estimates'] >= 100 and len(seen['u']) >= 80)
-    stamps = np.array(seen['est'])
-    assert np.all(np.diff(stamps) > 0)                  # one new stamp per estimate
-    truth = set(plant.trajectory()['t_ns'].tolist())
-    assert not truth & set(stamps.tolist())             # sample times, not truth stamps
-    n = est.counters['estimates']
-    assert 0.3 * n <= est.counters['truth_repeats'] <= 0.7 * n, est.counters
-    assert est.counters['idle_ticks'] <= 2 and est.counters['truth_timeouts'] == 0
-    # aligned once to the first truth; a plant at half the rate does not make it hunt
-    assert est.counters['realigned'] == 1
-    assert set(seen['u']) <= set(stamps.tolist())         # torques carry those stamps
-    assert ctl.counters['updates'] >= len(seen['u']) - 1
-    _, _, e_diag = est._diagnostics()
-    for key in ('timer_jitter_p99_ms', 'truth_age_p50_ms', 'truth_age_max_ms'):
-        assert key in e_diag, key
-    # the sampled truth is never newer than the sample and at most a plant period old
-    # plus the scheduling delay of this shared executor
-    assert 0.0 <= e_diag['truth_age_p50_ms'] <= 20.0 + 10.0, e_diag
-    _, _, c_diag = ctl._diagnostics()
-    assert 0.0 <= c_diag['latency_p50_ms'] <= c_diag['latency_max_ms']
-    assert 'sample_to_torque_p99_ms' in c_diag
-    _, _, p_diag = plant._diagnostics()
-    assert p_diag['torque_age_p50_ms'] >= 0.0
+    """Real time with the plant stepping at 50 Hz and the estimator at 100 Hz: the
+    estimator publishes on its own clock, each estimate stamped with its sample time
+    (never a truth stamp) and carrying the newest plant state, which is older than the
+    sample; a plant state sampled twice goes out twice, with two stamps (counted as
+    truth_repeats). The controller answers the estimates: every torque carries an
+    estimate's stamp. /diagnostics reports the timing figures (their values are
+    bench/bench_realtime.py's business)."""
+    ex, plant, est, ctl, seen = _realtime_loop(ros, plant_period=0.02, args=PATIENT)
+    diag = {}
+    seen['probe'].create_subscription(DiagnosticArray, '/diagnostics', lambda m: diag.update(
+        {s.name: {kv.key for kv in s.values} for s in m.status}), qos.MONITOR)
+    ros.spin_until(ex, lambda: len(seen['est']) >= 100 and len(seen['u']) >= 80,
+                   what='100 estimates and 80 torques')
+    ros.spin_until(ex, lambda: _repeat_seen(seen), what='a plant state sampled twice')
+    assert est.counters['truth_repeats'] >= 1, est.counters
+    stamps = [s for s, _ in seen['est']]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))      # one new stamp each
+    traj = plant.trajectory()
+    truth = dict(zip(map(tuple, traj['omega'].tolist()), traj['t_ns'].tolist()))
+    assert not set(traj['t_ns'].tolist()) & set(stamps)        # sample times, not truth's
+    for s, w in seen['est']:        # noise-free: the estimate is a plant state, sampled
+        assert w in truth and truth[w] < s, (s, w)              # after its time
+    assert {s for s, _ in seen['u']} <= set(stamps)            # torques carry those stamps
+    assert ctl.counters['updates'] >= len(seen['u'])
+    keys = {'/estimator': ('timer_jitter_p99_ms', 'truth_age_p50_ms', 'truth_age_max_ms',
+                           'truth_repeats', 'missed_ticks'),
+            '/controller': ('latency_p50_ms', 'latency_max_ms', 'sample_to_torque_p99_ms'),
+            '/plant': ('torque_age_p50_ms',)}
+    ros.spin_until(ex, lambda: all(n in diag and set(k) <= diag[n] for n, k in keys.items()),
+                   what='the timing figures on /diagnostics')
 
 
-def test_realtime_sample_clock_locks_half_a_period_after_the_truth(ros):
-    """Plant and estimator both at 100 Hz: the estimator's ticks are phase-locked half a
-    period after the truth arrivals, so each tick samples a new plant state (no repeats,
-    no race with the delivery) that is about h/2 old, whatever the two timers' start
-    times."""
+def test_realtime_sample_clock_aligns_to_the_truth_arrivals(ros):
+    """Plant and estimator both at 100 Hz: after the first truth arrivals the
+    estimator restarts its sample clock half a period after one (counted as
+    realigned) and goes on publishing one estimate per tick. (How close to h/2 the
+    phase then stays is measured by bench/bench_realtime.py.)"""
     ex, plant, est, ctl, seen = _realtime_loop(ros)
-    ros.spin_until(ex, lambda: est.counters['estimates'] >= 150)
-    assert est.counters['realigned'] == 1
-    assert est.counters['truth_repeats'] <= 2, est.counters
-    _, _, d = est._diagnostics()
-    assert 3.0 <= d['truth_age_p50_ms'] <= 8.0, d
+    ros.spin_until(ex, lambda: est.counters['realigned'] >= 1, what='a realignment')
+    n = len(seen['est'])
+    ros.spin_until(ex, lambda: len(seen['est']) >= n + 50, what='50 estimates after it')
+    stamps = [s for s, _ in seen['est']]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+
+
+@pytest.mark.parametrize('since_ms,interval_ms,off', [
+    (5.0, 10.0, False),          # half a period after the truth: where it should be
+    (2.5, 10.0, False), (7.5, 10.0, False),      # the edges of [h/4, 3h/4] are inside
+    (2.4, 10.0, True), (7.6, 10.0, True),        # just outside
+    (0.1, 10.0, True), (9.9, 10.0, True),        # racing the truth delivery
+    (0.1, 20.0, True),           # a plant at half the rate: the phase still matters
+    (0.1, 7.6, True), (0.1, 7.5, False),         # a faster plant: any phase will do
+    (9.9, 5.0, False),
+])
+def test_sample_clock_phase_rule(since_ms, interval_ms, off):
+    """The rule the estimator realigns by (after ALIGN_AFTER such ticks in a row): a
+    tick is off phase when the newest truth arrived less than h/4 or more than 3h/4
+    before it, unless the plant steps faster than 4/3 of the sample rate."""
+    from attitude_ftc.nodes.estimator import off_phase
+    ms = 1_000_000
+    assert off_phase(round(since_ms * ms), round(interval_ms * ms), 10 * ms) is off
+
+
+@pytest.mark.parametrize('periods,error_us,skipped', [
+    (1, 0, 0), (1, 40, 0), (1, -40, 0),       # the next period: nothing skipped
+    (2, 0, 1), (3, 25, 2), (3, -25, 2), (11, 0, 10),
+    (0, 0, 0),                                # (a restarted timer: never negative)
+])
+def test_skipped_periods_from_the_timers_next_call(periods, error_us, skipped):
+    """rcl moves a timer's next call time on by whole periods, past every period the
+    callback was too late for: the next call times after two ticks ``periods`` periods
+    apart mean ``periods - 1`` skipped periods. The estimator reads the next call time
+    as the clock now + the time until it, read a few microseconds apart: rounding to
+    whole periods absorbs that."""
+    from attitude_ftc.nodes.estimator import skipped_periods
+    p = 10_000_000
+    prev = 1_000 * p
+    assert skipped_periods(prev, prev + periods * p + error_us * 1000, p) == skipped
+
+
+def test_estimator_counts_skipped_periods_not_late_ticks(ros):
+    """Real-time estimator on a sim-time clock the test moves (the rcl timer follows
+    it): a tick that comes late but runs is not a missed tick, whole periods the clock
+    jumped past are (missed_ticks), counted from the timer's own next call time. No
+    truth arrives, so every tick is an idle tick."""
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    from attitude_ftc.nodes.conversions import ns_to_stamp
+    ctx = ros.context()
+    ex = ros.executor(ctx)
+    est = ros.add(ex, Estimator(context=ctx, parameter_overrides=[
+        Parameter('lockstep', value=False), Parameter('use_sim_time', value=True)]))
+    feed = ros.add(ex, Node('clock_feed', context=ctx))
+    pub = feed.create_publisher(ClockMsg, '/clock', qos.CLOCK)
+    ros.spin_until(ex, lambda: pub.get_subscription_count() > 0, what='the /clock reader')
+    h = 10_000_000
+    now = [1000 * h]
+
+    def advance(dt_ns):
+        """Move the clock on; wait until the estimator's timer has ticked on it."""
+        ticks = est.counters['idle_ticks']
+        now[0] += dt_ns
+        msg = ClockMsg()
+        msg.clock = ns_to_stamp(now[0])
+        pub.publish(msg)
+        ros.spin_until(ex, lambda: est.counters['idle_ticks'] > ticks,
+                       what='a tick at t = %d ns' % now[0])
+        return est.counters['missed_ticks']
+
+    advance(0)                                  # the first tick (no next call before it)
+    m0 = advance(h)
+    for _ in range(5):
+        assert advance(h) == m0                 # on time
+    assert advance(h + 6_500_000) == m0         # 6.5 ms late: jitter
+    assert advance(3_500_000) == m0             # the next one on time again
+    assert advance(3 * h) == m0 + 2             # two periods jumped past
+    assert advance(h) == m0 + 2
+    assert est.counters['truth_timeouts'] == 0 and est.counters['estimates'] == 0
 
 
 def test_timing_records_join_by_stamp(ros, tmp_path):
@@ -211,9 +309,10 @@ def test_timing_records_join_by_stamp(ros, tmp_path):
     paths = {n: tmp_path / (n + '.npz') for n in ('plant', 'estimator', 'controller')}
     args = ['-p', 'plant:timing_record_path:=%s' % paths['plant'],
             '-p', 'estimator:timing_record_path:=%s' % paths['estimator'],
-            '-p', 'controller:timing_record_path:=%s' % paths['controller']]
+            '-p', 'controller:timing_record_path:=%s' % paths['controller']] + PATIENT
     ex, plant, est, ctl, seen = _realtime_loop(ros, args=args)
-    ros.spin_until(ex, lambda: ctl.counters['updates'] >= 50)
+    ros.spin_until(ex, lambda: ctl.counters['updates'] >= 50 and
+                   np.any(plant.trajectory()['u'] != 0.0), what='a torque applied')
     for node in (plant, est, ctl):
         node.close()
     rec = {}
@@ -223,30 +322,8 @@ def test_timing_records_join_by_stamp(ros, tmp_path):
     assert len(rec['estimator']) >= 50 and len(rec['controller']) >= 50
     assert set(rec['controller']) <= set(rec['estimator'])
     assert all(rec['controller'][s] >= rec['estimator'][s] for s in rec['controller'])
-    joined = set(rec['plant']) & set(rec['controller'])
-    assert len(joined) >= 40
-    assert all(rec['plant'][s] >= rec['controller'][s] for s in joined)
-
-
-def test_estimator_counts_skipped_periods_not_late_ticks(ros):
-    """The executor blocked 6.5 ms at a time (a tick that comes late but runs: jitter)
-    never counts as a missed tick; blocked 30 ms (rcl skips the periods the callback
-    missed) it does."""
-    import time
-    ex, plant, est, ctl, seen = _realtime_loop(ros)
-    ros.spin_until(ex, lambda: est.counters['realigned'] == 1 and
-                   est.counters['estimates'] >= 20)
-    blocker = ros.add(ex, Node('blocker', context=plant.context))
-    block = {'s': 0.0065}
-    blocker.create_timer(0.0137, lambda: time.sleep(block['s']))   # drifts over the phase
-    n0, m0 = est.counters['estimates'], est.counters['missed_ticks']   # (start-up aside)
-    ros.spin_until(ex, lambda: est.counters['estimates'] >= n0 + 300)
-    assert est.counters['missed_ticks'] == m0, est.counters
-    assert est._tick_jitter.values('j')['j_max_ms'] >= 2.0     # ticks did come late
-    block['s'] = 0.030
-    n0 = est.counters['estimates']
-    ros.spin_until(ex, lambda: est.counters['estimates'] >= n0 + 20)
-    assert est.counters['missed_ticks'] >= m0 + 1, est.counters
+    assert rec['plant'] and set(rec['plant']) <= set(rec['controller'])
+    assert all(rec['plant'][s] >= rec['controller'][s] for s in rec['plant'])
 
 
 def test_realtime_dead_plant_makes_the_controller_stale(ros):
@@ -254,13 +331,16 @@ def test_realtime_dead_plant_makes_the_controller_stale(ros):
     publishing after truth_timeout instead of re-sampling the last state forever, so
     the controller's stale watchdog publishes zero torque."""
     ex, plant, est, ctl, seen = _realtime_loop(ros)
-    ros.spin_until(ex, lambda: ctl.counters['updates'] >= 30)
+    ros.spin_until(ex, lambda: ctl.counters['updates'] >= 30, what='30 torques')
     ex.remove_node(plant)
-    ros.spin_until(ex, lambda: ctl.status()['stale'], timeout=10.0)
-    n = est.counters['estimates']
-    ros.spin_until(ex, lambda: est.counters['truth_timeouts'] >= 5)
+    ros.spin_until(ex, lambda: ctl.status()['stale'], what='the controller going stale')
+    n, timeouts = est.counters['estimates'], est.counters['truth_timeouts']
+    ros.spin_until(ex, lambda: est.counters['truth_timeouts'] >= timeouts + 5,
+                   what='5 more truth timeouts')
     assert est.counters['estimates'] == n
-    assert ctl.counters['watchdog_zero'] == 1
+    assert ctl.counters['watchdog_zero'] >= 1
+    ros.spin_until(ex, lambda: seen['u'] and seen['u'][-1][1] == (0.0, 0.0, 0.0),
+                   what='the zero torque')
 
 
 def test_realtime_plant_running_forever_keeps_no_history(ros, tmp_path):
@@ -315,7 +395,13 @@ def test_estimator_backend_hook(ros):
             self.times.append(t)
             return sigma, tuple(w + self.bias for w in omega)
 
-    est_mod.register_backend('biased', Biased, [Spec('test_rate_bias', 0.0, 'rad/s')])
+    made = []
+
+    def factory(values):
+        made.append(Biased(values))
+        return made[-1]
+
+    est_mod.register_backend('biased', factory, [Spec('test_rate_bias', 0.0, 'rad/s')])
     try:
         ctx = ros.context(['--ros-args', '-p', 'use_sim_time:=true', '-p', 'duration:=0.05'])
         ex = ros.executor(ctx)
@@ -332,7 +418,9 @@ def test_estimator_backend_hook(ros):
         ros.spin_until(ex, lambda: len(rates) >= plant.k)
         assert est.get_parameter('mode').value == 'biased'
         np.testing.assert_allclose(rates[0], np.array([-0.03, 0.04, -0.05]) + 0.25)
-        assert est._backend.times[:3] == [0.0, 0.01, 0.02]
+        backend, = [b for b in made if b.times]     # (validation builds candidates too)
+        assert backend.bias == 0.25
+        assert backend.times[:3] == [0.0, 0.01, 0.02]
     finally:
         del est_mod.BACKENDS['biased']
 

@@ -63,6 +63,24 @@ _D = DEFAULTS['estimator']
 ALIGN_AFTER = 10
 
 
+def skipped_periods(previous_next_call_ns, next_call_ns, period_ns):
+    """Timer periods skipped between two ticks, from the timer's next call times after
+    each: rcl moves a timer's next call time on by whole periods and skips the periods a
+    callback more than one period late has missed; a tick that came late but ran moved
+    it by one period (that is jitter, not a skipped period)."""
+    return max(0, round((next_call_ns - previous_next_call_ns) / period_ns) - 1)
+
+
+def off_phase(since_arrival_ns, truth_interval_ns, period_ns):
+    """True if a tick ``since_arrival_ns`` after the newest truth arrival is outside
+    [1/4, 3/4] of a period of it (the sample clock should sample half a period after
+    each truth); never for a plant stepping faster (truth interval <= 3/4 period), for
+    which any phase is fine."""
+    p = period_ns
+    return truth_interval_ns > 3 * p // 4 and (since_arrival_ns < p // 4 or
+                                                since_arrival_ns > 3 * p // 4)
+
+
 def _noise_backend(v):
     """The paper's noise model (the core object the headless simulator uses too)."""
     return PaperNoiseEstimator(v['attitude_noise_std'], v['rate_noise_std'], v['seed'])
@@ -290,8 +308,8 @@ class Estimator(Node):
         if until is not None:
             next_call = stamp + until
             if self._next_call is not None:
-                self.counters['missed_ticks'] += max(
-                    0, round((next_call - self._next_call) / p) - 1)
+                self.counters['missed_ticks'] += skipped_periods(self._next_call,
+                                                                 next_call, p)
             self._next_call = next_call
         if self._latest is None:
             self.counters['idle_ticks'] += 1
@@ -302,9 +320,8 @@ class Estimator(Node):
             return
         # phase: the newest truth should have arrived about half a period ago; after
         # ALIGN_AFTER ticks in a row outside [h/4, 3h/4] the sample clock is realigned
-        since = now - arrived
-        if self._truth_dt > 3 * p // 4 and (since < p // 4 or since > 3 * p // 4):
-            self._misaligned += 1       # (a plant stepping faster: any phase is fine)
+        if off_phase(now - arrived, self._truth_dt, p):
+            self._misaligned += 1
             if self._misaligned >= ALIGN_AFTER:
                 self._align_pending = True
         else:
