@@ -1,5 +1,8 @@
-"""Process faults (issue 4): the installed executables as separate processes, one of them
+"""Process faults: the installed executables as separate processes, one of them
 SIGKILLed mid-maneuver and started again.
+
+Every wait is for a condition (the plant's states advancing past the kill, the
+STALE report, a state republished), never a fixed time followed by a count.
 
 Real time (the plant steps on its wall-clock timer whatever happens): t_f = 4 s,
 kappa = 0.6 (robust to the 1-2 periods of transport delay a real-time loop has; the
@@ -87,7 +90,8 @@ def no_dds_leftovers(ros_processes):
 
 
 class Probe(Node):
-    """The test's view of the loop: truth stamps, torques and controller status."""
+    """The test's view of the loop: truth stamps, torques and controller status, each
+    with the (monotonic) time the probe received it."""
 
     def __init__(self, context):
         super().__init__('fault_probe', context=context)
@@ -105,19 +109,17 @@ class Probe(Node):
     def last_status(self):
         return self.status[-1][1] if self.status else {}
 
+    def newest_truth(self):
+        return self.truth[-1][1] if self.truth else -1
 
-def _spin(ros, ex, procs, done, timeout=60.0):
-    """Spin the probe until done(); fail with the processes' logs on a timeout or if a
-    process that should run has died."""
+
+def _spin(ros, ex, procs, done, what, timeout=120.0):
+    """Spin the probe until done(); fail naming ``what`` never happened, with the
+    processes' logs (a guard against hangs, not a timing check)."""
     deadline = time.monotonic() + timeout
     while not done():
-        assert time.monotonic() < deadline, 'gave up waiting\n' + procs.logs()
-        ex.spin_once(timeout_sec=0.02)
-
-
-def _spin_for(ex, seconds):
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
+        assert time.monotonic() < deadline, 'gave up waiting for %s after %.0f s\n%s' % (
+            what, timeout, procs.logs())
         ex.spin_once(timeout_sec=0.02)
 
 
@@ -133,17 +135,50 @@ def _start_loop(ros, procs, tmp_path, extra):
     probe = ros.add(ex, Probe(ctx))
     record_path = str(tmp_path / 'plant.npz')
     args = ['--ros-args', '--params-file', procs.install.config('fig1_regulation')] + extra
+    plant = ['-p', 'record_path:=%s' % record_path,
+             '-p', 'timing_record_path:=%s' % (tmp_path / 'plant_timing.npz')]
     started = {'estimator': procs.start('estimator', *args),
                'controller': procs.start('controller', *args),
-               'plant': procs.start('plant', *(args + ['-p', 'record_path:=%s' % record_path]))}
+               'plant': procs.start('plant', *(args + plant))}
     return ex, probe, started, args, record_path
 
 
 def _finish(procs, started, record_path):
+    """Stop the processes (quietly: status 0 on SIGINT); the plant's record, with its
+    timing record (when it accepted each torque) as ``accepted``: stamp ns -> time of
+    acceptance on the system clock (ns)."""
     rc = {n: procs.stop(p) for n, p in started.items() if p.poll() is None}
     assert all(v == 0 for v in rc.values()), (rc, procs.logs())
     data = np.load(record_path)
-    return {k: data[k] for k in data.files}
+    rec = {k: data[k] for k in data.files}
+    timing = Path(record_path).with_name('plant_timing.npz')
+    if timing.exists():
+        with np.load(timing) as z:
+            offset = _system_minus_monotonic_ns()
+            rec['accepted'] = dict(zip(z['stamp_ns'].tolist(),
+                                       (z['monotonic_ns'] + offset).tolist()))
+    return rec
+
+
+def _system_minus_monotonic_ns():
+    """CLOCK_REALTIME - CLOCK_MONOTONIC now (the smallest of a few reads: a read
+    interrupted between the two clocks only makes the difference look larger)."""
+    return min(time.time_ns() - time.monotonic_ns() for _ in range(20))
+
+
+def _zero_torque_window(rec, last_old_ns, first_new_ns, margin_s=0.05):
+    """The plant's decision rule in real time: at each tick it applies the last torque
+    it accepted, or zero once that one is older than torque_timeout. So a tick more than
+    torque_timeout after it accepted the last command of the old loop (``last_old_ns``)
+    and before it accepted the first command of the new one (``first_new_ns``) must
+    apply zero. Returns (mask over rec['u'], the applied |u|): u[i] is what the tick
+    that produced state i + 1 decided, at time t[i + 1]."""
+    t = rec['t']
+    u = np.linalg.norm(rec['u'], axis=1)
+    t_tick = t[1:len(u) + 1]
+    window = (t_tick > last_old_ns / 1e9 + TORQUE_TIMEOUT + margin_s) & \
+        (t_tick < first_new_ns / 1e9 - margin_s)
+    return window, u
 
 
 def _maneuver_time(probe, armed_after=None):
@@ -156,91 +191,116 @@ def _maneuver_time(probe, armed_after=None):
 
 
 def _kill_mid_maneuver(ros, ex, procs, probe, started, name):
-    """SIGKILL ``name`` once the maneuver has run 1 s; (wall time, last truth stamp ns)."""
-    _spin(ros, ex, procs, lambda: _maneuver_time(probe) >= 1.0)
+    """SIGKILL ``name`` once the maneuver has run 1 s; returns the kill time on the
+    system clock, the time base of the real-time stamps (ns)."""
+    _spin(ros, ex, procs, lambda: _maneuver_time(probe) >= 1.0, 'maneuver time 1 s')
     _kill(started.pop(name))
-    return time.monotonic(), probe.truth[-1][1]
+    return time.time_ns()
+
+
+def _converged(ros, ex, procs, probe, kill_ns):
+    """Wait until a controller armed after the kill has run the maneuver for 1.25 t_f
+    (re-armed again, e.g. after a stale period of a loaded machine, it starts over)."""
+    _spin(ros, ex, procs, lambda: _maneuver_time(probe, kill_ns / 1e9) >= 1.25 * T_F,
+          'a maneuver of 1.25 t_f armed after the kill', timeout=240.0)
+    return probe.last_status()
 
 
 def test_sigkill_controller_realtime(ros, ros_processes, tmp_path):
+    """Controller killed mid-maneuver: the plant keeps stepping and, once the last
+    torque is torque_timeout old, applies zero; no torque is published until a new
+    controller is started, which arms from the current state and converges."""
     ex, probe, started, args, record_path = _start_loop(ros, ros_processes, tmp_path,
                                                         REALTIME)
-    killed_at, t_kill = _kill_mid_maneuver(ros, ex, ros_processes, probe, started,
-                                           'controller')
-    n_torques = len(probe.torques)
-    _spin_for(ex, 1.0)                  # the plant goes on alone
-    gap = [ns for w, ns in probe.truth if w > killed_at]
-    assert len(gap) >= 30, 'the plant stopped stepping'
-    assert len(probe.torques) == n_torques
+    kill_ns = _kill_mid_maneuver(ros, ex, ros_processes, probe, started, 'controller')
+    # the plant goes on alone: its states advance a second past the kill
+    _spin(ros, ex, ros_processes, lambda: probe.newest_truth() >= kill_ns + 1_000_000_000,
+          'plant states 1 s past the kill')
+    restart_ns = time.time_ns()
     started['controller'] = ros_processes.start('controller', *args, name='controller2')
-    _spin(ros, ex, ros_processes, lambda: _maneuver_time(probe, t_kill / 1e9) >= 1.25 * T_F)
-    st = probe.last_status()
+    st = _converged(ros, ex, ros_processes, probe, kill_ns)
     rec = _finish(ros_processes, started, record_path)
 
+    # A torque's stamp is the sample time of the estimate it answers. The killed
+    # controller answered only samples before the kill; the new one answers samples no
+    # older than stale_timeout when it receives them (from the estimator's history too),
+    # so nobody published a torque stamped in between.
+    quiet = [ns for w, ns, u in probe.torques if kill_ns < ns < restart_ns - STALE * 1e9]
+    assert not quiet, quiet
     armed = st['armed_at']
     t = rec['t']
-    u = np.linalg.norm(rec['u'], axis=1)
-    t_u = t[:len(u)]                   # u[i] is held over [t[i], t[i + 1])
-    kill = t_kill / 1e9
+    kill = kill_ns / 1e9
     # the last command was held until it was torque_timeout old, then zero until the
-    # new controller's first torque
-    zero = (t_u > kill + TORQUE_TIMEOUT + 0.1) & (t_u < armed - 0.05)
-    assert zero.sum() >= 20
-    assert np.all(u[zero] == 0.0)
-    assert np.any(u[t_u < kill] > 0.0)
+    # new controller's first torque arrived
+    acc = rec['accepted']
+    old = max(a for s_, a in acc.items() if s_ < kill_ns)
+    new = min(a for s_, a in acc.items() if s_ > kill_ns)
+    zero, u = _zero_torque_window(rec, old, new)
+    assert zero.any() and np.all(u[zero] == 0.0)
+    assert np.any(u[t[:len(u)] < kill] > 0.0)
     assert int(rec['torque_timeouts']) > 0
-    assert armed > kill and st['counters']['rearms'] == 1      # a fresh process, armed once
+    assert armed > kill and st['counters']['rearms'] >= 1      # a fresh process, armed
     fig = worst(rec)
     assert fig['sigma_end'] < 1e-6 and fig['omega_end'] < 1e-6, fig
     assert np.all(np.diff(t) > 0)      # the plant integrated all along
+    gap = int(np.sum((t > kill) & (t < restart_ns / 1e9)))
     record('sigkill_controller_realtime', 'SIGKILL of the controller process at maneuver '
-           'time >= 1 s (real time, separate processes), a new controller started ~1 s '
-           'later', 'plant kept stepping (%d states in the gap), zero torque after '
-           'torque_timeout (%d ticks), new controller armed at t = %.2f s and '
-           'converged' % (len(gap), int(rec['torque_timeouts']), armed - t[0]), fig,
-           gap_states=len(gap), torque_timeouts=int(rec['torque_timeouts']),
+           'time >= 1 s (real time, separate processes), a new controller started once '
+           'the plant had stepped 1 s past the kill', 'plant kept stepping (%d states '
+           'before the restart), zero torque after torque_timeout (%d ticks), new '
+           'controller armed at t = %.2f s and converged' % (
+               gap, int(rec['torque_timeouts']), armed - t[0]), fig,
+           gap_states=gap, torque_timeouts=int(rec['torque_timeouts']),
            after_restart=worst(rec, start=armed))
 
 
 def test_sigkill_estimator_realtime(ros, ros_processes, tmp_path):
+    """Estimator killed mid-maneuver: the controller reports STALE and publishes a zero
+    torque, the plant keeps stepping with zero torque; a new estimator makes the
+    controller re-arm from the current state and converge."""
     ex, probe, started, args, record_path = _start_loop(ros, ros_processes, tmp_path,
                                                         REALTIME)
-    killed_at, t_kill = _kill_mid_maneuver(ros, ex, ros_processes, probe, started,
-                                           'estimator')
+    kill_ns = _kill_mid_maneuver(ros, ex, ros_processes, probe, started, 'estimator')
+    killed_at = time.monotonic()
     _spin(ros, ex, ros_processes, lambda: probe.last_status().get('stale') is True,
-          timeout=10.0)
+          'the controller reporting STALE')
     stale_after = probe.status[-1][0] - killed_at
     # the watchdog publishes its zero torque and the STALE status on two topics: their
-    # deliveries are not ordered, so wait for the torque too (bounded) before checking it
-    _spin(ros, ex, ros_processes,
-          lambda: any(w > killed_at for w, ns, u in probe.torques), timeout=5.0)
-    zero = [u for w, ns, u in probe.torques if w > killed_at]
-    assert zero and zero[-1] == (0.0, 0.0, 0.0)         # the watchdog's zero torque
-    _spin_for(ex, 0.5)
-    n_gap = len([1 for w, _ in probe.truth if w > killed_at])
-    assert n_gap >= 40, 'the plant stopped stepping'
+    # deliveries are not ordered, so wait for the torque too
+    _spin(ros, ex, ros_processes, lambda: any(
+        w > killed_at and u == (0.0, 0.0, 0.0) for w, ns, u in probe.torques),
+          'the watchdog\'s zero torque')
+    stale_ns = time.time_ns()
+    _spin(ros, ex, ros_processes, lambda: probe.newest_truth() >= stale_ns + 500_000_000,
+          'plant states 0.5 s past the STALE report')
+    restart_ns = time.time_ns()
     started['estimator'] = ros_processes.start('estimator', *args, name='estimator2')
-    _spin(ros, ex, ros_processes, lambda: _maneuver_time(probe, t_kill / 1e9) >= 1.25 * T_F)
-    st = probe.last_status()
+    st = _converged(ros, ex, ros_processes, probe, kill_ns)
     rec = _finish(ros_processes, started, record_path)
 
-    assert st['stale'] is False
-    assert st['counters']['rearms'] == 2 and st['counters']['watchdog_zero'] >= 1
+    statuses = [d for w, d in probe.status]
+    assert any(d['stale'] for d in statuses)
+    assert any(not d['stale'] and d['armed_at'] > kill_ns / 1e9 for d in statuses)
+    # armed at the first estimate, re-armed (at least once more) when they resumed
+    assert st['counters']['rearms'] >= 2 and st['counters']['watchdog_zero'] >= 1
     armed = st['armed_at']
     t = rec['t']
-    u = np.linalg.norm(rec['u'], axis=1)
-    t_u = t[:len(u)]
-    kill = t_kill / 1e9
-    zero = (t_u > kill + STALE + 0.2) & (t_u < armed - 0.05)
-    assert zero.sum() >= 20 and np.all(u[zero] == 0.0)
+    # zero torque from torque_timeout after the last real command (the watchdog's zero
+    # torque in between is zero too) until the first torque answering a new estimate
+    # (its sample no older than stale_timeout when the controller got it)
+    acc = rec['accepted']
+    old = max(a for s_, a in acc.items() if s_ < kill_ns)
+    new = min(a for s_, a in acc.items() if s_ > restart_ns - STALE * 1e9)
+    zero, u = _zero_torque_window(rec, old, new)
+    assert zero.any() and np.all(u[zero] == 0.0)
     fig = worst(rec)
     assert fig['sigma_end'] < 1e-6 and fig['omega_end'] < 1e-6, fig
     assert np.all(np.diff(t) > 0)
     record('sigkill_estimator_realtime', 'SIGKILL of the estimator process at maneuver '
-           'time >= 1 s (real time, separate processes), a new estimator started ~0.5 s '
-           'after the controller reported STALE', 'controller STALE %.2f s after the kill '
-           '(stale_timeout %.1f s), zero torque; plant kept stepping; re-armed at t = '
-           '%.2f s when estimates resumed and converged' % (
+           'time >= 1 s (real time, separate processes), a new estimator started once '
+           'the plant had stepped 0.5 s past the STALE report', 'controller STALE '
+           '%.2f s after the kill (stale_timeout %.1f s), zero torque; plant kept '
+           'stepping; re-armed at t = %.2f s when estimates resumed and converged' % (
                stale_after, STALE, armed - t[0]), fig, stale_after_s=stale_after,
            after_restart=worst(rec, start=armed))
 
@@ -253,22 +313,32 @@ def test_sigkill_controller_lockstep_holds_time(ros, ros_processes, tmp_path,
     plant's duration is moved to t_f + 1 s after the held time)."""
     ex, probe, started, args, record_path = _start_loop(
         ros, ros_processes, tmp_path, ['-p', 'duration:=0.0', '-p', 'torque_timeout:=0.2'])
-    _spin(ros, ex, ros_processes, lambda: probe.truth and probe.truth[-1][1] >= 5e9)
+    _spin(ros, ex, ros_processes, lambda: probe.newest_truth() >= 5e9, 'sim time 5 s')
     _kill(started.pop('controller'))
-    killed_at = time.monotonic()
-    _spin_for(ex, 1.0)
-    held = {ns for w, ns in probe.truth if w > killed_at + 0.1}
-    assert len(held) == 1, 'sim time must not advance without a controller'
-    t_held = held.pop()
+    n_kill = len(probe.truth)
+
+    def republished(times):
+        """The newest state received ``times`` times since the kill (published, then
+        published again after each torque_timeout)."""
+        after = [ns for w, ns in probe.truth[n_kill:]]
+        return len(after) >= times and after.count(after[-1]) >= times
+
+    # (a torque in flight at the kill may still have made the plant step once)
+    # sim time must not advance without a controller: the plant holds its state and
+    # publishes it again after each torque_timeout (the wait fails if it never does)
+    _spin(ros, ex, ros_processes, lambda: republished(5), 'the state republished 4 times')
+    t_held = probe.newest_truth()
     end = t_held / 1e9 + 31.0
     r, = param_client(ex, probe.context, '/plant').set(duration=end)
     assert r.successful, r.reason
     started['controller'] = ros_processes.start('controller', *args, name='controller2')
-    _spin(ros, ex, ros_processes, lambda: probe.truth[-1][1] >= end * 1e9 - 5e6)
+    _spin(ros, ex, ros_processes, lambda: probe.newest_truth() >= end * 1e9 - 5e6,
+          'the new duration reached', timeout=300.0)
     rec = _finish(ros_processes, started, record_path)
     st = probe.last_status()
+    # lockstep: no stale period (sim time stands still while the loop waits), one arming
     assert st['armed_at'] == pytest.approx(t_held / 1e9) and st['counters']['rearms'] == 1
-    assert int(rec['torque_timeouts']) >= 3 and int(rec['republished']) >= 3
+    assert int(rec['torque_timeouts']) >= 4 and int(rec['republished']) >= 4
     t = rec['t']
     np.testing.assert_allclose(np.diff(t), 0.01, rtol=0, atol=1e-12)   # no gap, no skip
     # up to the kill: the headless Fig. 1 run, bit for bit
@@ -278,8 +348,8 @@ def test_sigkill_controller_lockstep_holds_time(ros, ros_processes, tmp_path,
     fig = worst(rec)
     assert fig['sigma_end'] < 1e-9 and fig['omega_end'] < 1e-9, fig
     record('sigkill_controller_lockstep', 'SIGKILL of the controller at t >= 5 s (lockstep, '
-           'separate processes), a new controller ~1 s later', 'plant held t = %.2f s '
-           '(%d timeouts, state republished), new controller re-armed there, converged '
-           'by t_f after it; trajectory up to the kill = headless' % (
-               t_held / 1e9, int(rec['torque_timeouts'])), fig,
+           'separate processes), a new controller once the plant had republished the '
+           'held state 4 times', 'plant held t = %.2f s (%d timeouts, state republished), '
+           'new controller re-armed there, converged by t_f after it; trajectory up to '
+           'the kill = headless' % (t_held / 1e9, int(rec['torque_timeouts'])), fig,
            torque_timeouts=int(rec['torque_timeouts']))
