@@ -12,28 +12,40 @@ from attitude_ftc.dynamics import RigidBody
 from attitude_ftc.reference import HoldReference
 from attitude_ftc.simulate import simulate
 
+import basilisk_pd
+
 J = np.array(PAPER_INERTIA)
-BASILISK_PD_SIGMA_30 = 0.017      # |sigma(30 s)| of Basilisk's MRP PD (K=30, P=75.5)
-BASILISK_PD_PEAK = 28.7           # N m, peak torque of that run
 
 
 def test_pd_baseline_reproduces_basilisk():
+    """The package's PD mode on Fig. 1 at 100 Hz is Basilisk's MRP_Feedback (no
+    integral, controlLawType 1) to round-off: the same torques at every sample, the
+    same trajectory (|sigma(30 s)| about 0.018, peak |u| about 28.8 N m at t = 0)."""
     scn = scenarios.get('fig1_regulation')
     pd = simulate(scn.replace(controller=scn.controller.replace(mode='pd')))
+    t, sigma, omega, u = basilisk_pd.fig1_pd()
+    np.testing.assert_array_equal(pd.t, t)
+    peak = basilisk_pd.peak_torque()
+    np.testing.assert_allclose(pd.u, u, rtol=0, atol=1e-13 * peak)
+    np.testing.assert_allclose(pd.sigma, sigma, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(pd.omega, omega, rtol=0, atol=1e-15)
     ns, nw, nu = pd.norms()
-    assert ns[-1] == pytest.approx(BASILISK_PD_SIGMA_30, rel=0.1)
-    assert nu.max() == pytest.approx(BASILISK_PD_PEAK, rel=0.01)
+    assert ns[-1] == pytest.approx(basilisk_pd.sigma_30(), rel=1e-9)
+    assert nu.max() == pytest.approx(peak, rel=1e-12) and nu.argmax() == 0
 
 
 def test_saturated_finite_time_beats_pd_by_1e6():
+    """Limited to the peak torque of Basilisk's PD on Fig. 1, the finite-time law ends
+    at least 1e6 times closer to the target at t = 30 s than that PD run."""
+    limit = basilisk_pd.peak_torque()
     scn = scenarios.get('fig1_regulation')
-    ctl = scn.controller.replace(torque_limit=BASILISK_PD_PEAK)
+    ctl = scn.controller.replace(torque_limit=limit)
     r = simulate(scn.replace(controller=ctl))
     ns, nw, nu = r.norms()
-    assert nu.max() <= BASILISK_PD_PEAK * (1 + 1e-12)
-    sat = np.mean(nu >= BASILISK_PD_PEAK * (1 - 1e-9))
+    assert nu.max() <= limit * (1 + 1e-12)
+    sat = np.mean(nu >= limit * (1 - 1e-9))
     assert 0.05 < sat < 0.5               # it does saturate for a while (~27 % of samples)
-    assert ns[-1] * 1e6 <= BASILISK_PD_SIGMA_30
+    assert ns[-1] * 1e6 <= basilisk_pd.sigma_30()
     assert np.all(np.isfinite(nu))
 
 
