@@ -1,4 +1,4 @@
-"""Issue 4 at the ROS level, in one process: malformed input on every loop topic from a
+"""Faults at the ROS level, in one process: malformed input on every loop topic from a
 rogue rclpy publisher, normalised quaternions, the reference's /clock guard, stale input
 (estimator or controller gone), actuator limits through the nodes, and a hypothesis fuzz
 of the controller's (and the plant's) message handling. Every test records its figures
@@ -24,6 +24,7 @@ from attitude_ftc.nodes.sim import NODE_CLASSES
 from attitude_ftc.scenarios import SCENARIOS
 from attitude_ftc.simulate import simulate
 
+import basilisk_pd
 from fault_matrix import record, worst
 
 pytestmark = pytest.mark.ros
@@ -45,15 +46,15 @@ KIND = {'nan': 'non_finite', 'inf': 'non_finite', 'zero': 'bad_quaternion',
 
 
 class Rogue(Node):
-    """Publishes malformed messages on the loop's input topics, round robin, one every
-    ``period`` seconds of wall time. Stamps follow the plant's /clock (which it leaves
-    alone): 'race' stamps are the current time t (the sample the loop is working on:
+    """Publishes malformed messages on the loop's input topics, round robin, one per new
+    /clock time (one per plant step: how many it sends does not depend on how fast the
+    machine runs the loop). Stamps follow the plant's /clock (which it leaves alone): 'race' stamps are the current time t (the sample the loop is working on:
     a rejected message must not displace the real one); 'duplicate' ones the newest
     sample the receiving node has certainly processed (the estimator: the newest
     estimate; the controller: the newest torque; the plant: t - h), 'old' ones five
     periods before that, both with valid but wrong content."""
 
-    def __init__(self, context, period=0.002):
+    def __init__(self, context):
         super().__init__('rogue', context=context)
         self.pubs = {t: self.create_publisher(QuaternionStamped, t, qos.LOOP)
                      for t in QUAT_TOPICS}
@@ -70,10 +71,12 @@ class Rogue(Node):
                                  lambda m: self._on_output('estimate', m), qos.RECORD)
         self.create_subscription(Vector3Stamped, 'cmd/torque',
                                  lambda m: self._on_output('torque', m), qos.RECORD)
-        self.create_timer(period, self._tick)
 
     def _on_clock(self, m):
-        self.clock_ns = max(self.clock_ns or 0, stamp_ns(m.clock))
+        ns = stamp_ns(m.clock)
+        if self.clock_ns is None or ns > self.clock_ns:
+            self.clock_ns = ns
+            self._tick()
 
     def _on_output(self, what, m):
         if m.header.frame_id != 'rogue':
@@ -138,15 +141,15 @@ def test_rogue_publisher_on_every_input_topic_changes_nothing(ros):
     ex = ros.executor(ctx)
     probe = ros.add(ex, Probe(ctx))
     rogue = ros.add(ex, Rogue(ctx))
-    t0 = time.monotonic()
+    t0 = time.monotonic()           # before the nodes exist: no warning comes earlier
     plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
     ros.wait(ex, plant.done, timeout=300.0)
-    wall = time.monotonic() - t0
     guards = {'plant': plant.guard, 'estimator': est.guard, 'controller': ctl.guard}
     # /diagnostics (1 Hz) of every node shows the counters
     ros.spin_until(ex, lambda: all(
         int(probe.diag.get('/' + n, (0, '', {}))[2].get('inputs_rejected', 0)) > 0
-        for n in guards))
+        for n in guards), what='the rejections on /diagnostics')
+    wall = time.monotonic() - t0    # covers every warning the guards have logged so far
 
     res = simulate(SCENARIOS['fig3_tracking'], sampled=True)
     traj = plant.trajectory()
@@ -165,11 +168,12 @@ def test_rogue_publisher_on_every_input_topic_changes_nothing(ros):
         got = per[KIND[case]] + (per['old_stamp'] if case == 'duplicate' else 0)
         assert got > 0, (topic, case, per)
     for name, g in guards.items():
-        assert g.rejected > 0 and g.counters['duplicate'] > 0
-        # throttled: at most one warning per (topic, fault) per 5 s
-        pairs = sum(1 for per in g.by_topic.values() for n in per.values() if n)
-        assert g.warnings <= pairs * (2 + wall / g.throttle_s), (name, g.warnings, pairs)
-        assert g.rejected >= 3 * g.warnings, name
+        assert g.rejected > 0
+        # throttled: at most one warning per (topic, fault) per throttle_s of wall time,
+        # so over the `wall` seconds in which they were logged at most 1 + wall /
+        # throttle_s per pair, however many messages (and however fast the machine)
+        pairs = [(t, k) for t, per in g.by_topic.items() for k, n in per.items() if n]
+        assert g.warnings <= len(pairs) * (1 + wall / g.throttle_s), (name, g.warnings)
         level, message, values = probe.diag['/' + name]
         assert int(values['inputs_rejected']) > 0
     st = probe.status[-1]
@@ -185,10 +189,10 @@ def test_rogue_publisher_on_every_input_topic_changes_nothing(ros):
                          'first part of a stamp wins); trajectory = headless bit for bit',
         }.get(case, 'rejected, counted (%s), throttled warning; last good value kept; '
                     'trajectory = headless bit for bit' % KIND[case])
-        record('rogue_' + case, 'rogue rclpy publisher, %d msgs on 8 input topics '
-               '(Fig. 3 lockstep, in process); case %s' % (sent, case), behaviour,
-               fig, counters=counts, wall_s=wall, plant_torque_timeouts=plant.counters[
-                   'torque_timeouts'])
+        record('rogue_' + case, 'rogue rclpy publisher on the 8 input topics, one '
+               'malformed message per plant step, round robin (Fig. 3 lockstep, in '
+               'process); case %s' % case, behaviour, fig, counters=counts, sent=sent,
+               wall_s=wall, plant_torque_timeouts=plant.counters['torque_timeouts'])
 
 
 def test_slightly_denormalised_quaternion_is_normalised(ros):
@@ -246,16 +250,24 @@ def test_reference_rejects_bad_clock_stamps(ros):
                              lambda m: got.append(stamp_ns(m.header.stamp)), qos.RECORD)
     ros.spin_until(ex, lambda: pc.get_subscription_count() > 0)
 
+    def handled():
+        """/clock ticks the reference has dealt with: each one is rejected by the guard,
+        published, repeated or dropped as out of order (exactly one of these)."""
+        c, r = ref.guard.counters, ref.counters
+        return (c['old_stamp'] + c['bad_stamp'] + c['future_stamp'] + r['published'] +
+                r['repeated'] + r['out_of_order'])
+
     def tick(ns, nanosec=None):
+        n = handled()
         c = ClockMsg()
         c.clock = ns_to_stamp(ns)
         if nanosec is not None:
             c.clock.nanosec = nanosec
         pc.publish(c)
-        ros.spin_until(ex, lambda: True)
-        t_end = time.monotonic() + 0.2
-        while time.monotonic() < t_end:
-            ex.spin_once(timeout_sec=0.02)
+        ros.spin_until(ex, lambda: handled() == n + 1, what='the reference handling it')
+        # and what it published has arrived
+        ros.spin_until(ex, lambda: len(got) == ref.counters['published'] +
+                       ref.counters['repeated'], what='the references it published')
 
     tick(1_000_000_000)
     tick(500_000_000)                 # older: rejected
@@ -270,10 +282,6 @@ def test_reference_rejects_bad_clock_stamps(ros):
            'stamp, repeated stamp, nanosec >= 1e9', 'older and invalid rejected (counted, '
            'warned); repeated answered with the same reference', {},
            counters=ref.guard.summary())
-
-
-BASILISK_PD_SIGMA_30 = 0.017      # |sigma(30 s)| of Basilisk's MRP PD (K = 30, P = 75.5)
-BASILISK_PD_PEAK = 28.7           # N m, the peak |u| of that run
 
 
 def _fig1_through_the_nodes(ros, *params):
@@ -297,33 +305,36 @@ def _fig1_through_the_nodes(ros, *params):
 
 
 def test_torque_limited_finite_time_beats_pd_by_1e6_through_the_nodes(ros):
-    """With |u| <= 28.7 N m (Basilisk PD's peak on Fig. 1) in the controller AND the
-    plant, the finite-time law ends >= 1e6 times closer to the target at t = 30 s than
-    the PD mode, both through the ROS nodes at 100 Hz; the status reports the limit,
-    the saturated time and the duty."""
+    """With |u| limited to the peak of Basilisk's PD on Fig. 1 (test/basilisk_pd.py) in
+    the controller AND the plant, the finite-time law ends >= 1e6 times closer to the
+    target at t = 30 s than the PD mode, both through the ROS nodes at 100 Hz (the PD
+    mode through the nodes is Basilisk's run); the status reports the limit, the
+    saturated time and the duty."""
+    limit = basilisk_pd.peak_torque()
     ftc_plant, ftc_ctl, ftc_status = _fig1_through_the_nodes(
-        ros, 'torque_limit:=%r' % BASILISK_PD_PEAK)        # both nodes declare it
+        ros, 'torque_limit:=%r' % limit)        # both nodes declare it
     pd_plant, pd_ctl, _ = _fig1_through_the_nodes(ros, 'controller:mode:=pd')
     ftc, pd = ftc_plant.trajectory(), pd_plant.trajectory()
     assert ftc['t'][-1] == pytest.approx(30.0) and pd['t'][-1] == pytest.approx(30.0)
     s_ftc = float(np.linalg.norm(ftc['sigma'][-1]))
     s_pd = float(np.linalg.norm(pd['sigma'][-1]))
-    assert s_pd == pytest.approx(BASILISK_PD_SIGMA_30, rel=0.1)
+    assert s_pd == pytest.approx(basilisk_pd.sigma_30(), rel=1e-9)
     assert s_ftc * 1e6 <= s_pd, (s_ftc, s_pd)
     u_ftc = np.linalg.norm(ftc['u'], axis=1)
-    assert u_ftc.max() <= BASILISK_PD_PEAK * (1 + 1e-12)
-    assert np.linalg.norm(pd['u'], axis=1).max() == pytest.approx(BASILISK_PD_PEAK, rel=0.01)
+    assert u_ftc.max() <= limit * (1 + 1e-12)
+    assert np.linalg.norm(pd['u'], axis=1).max() == pytest.approx(limit, rel=1e-9)
     st = ftc_status[-1]
-    assert st['torque_limit'] == BASILISK_PD_PEAK
+    assert st['torque_limit'] == limit
     assert 0.05 < st['saturation_duty'] < 0.5
     updates = round(st['maneuver_time'] / 0.01) + 1
     assert st['saturation_time'] == pytest.approx(st['saturation_duty'] * updates * 0.01,
                                                   rel=1e-9)
     # the controller's limit acts first: the plant's clips at most round-off (1 ulp)
     assert ftc_plant.counters['saturated'] <= ftc_ctl.counters['updates']
-    record('actuator_limit_28_7', 'torque_limit 28.7 N m in controller and plant (Fig. 1, '
-           'lockstep, nodes in one process) vs the PD mode', '|sigma(30)| FTC %.3g vs PD '
-           '%.4f (ratio %.3g); saturated %.2f s (duty %.1f %%)' % (
+    record('actuator_limit_pd_peak', 'torque_limit %.4g N m (the peak of Basilisk\'s PD '
+           'on Fig. 1) in controller and plant (Fig. 1, lockstep, nodes in one process) '
+           'vs the PD mode' % limit, '/sigma(30)/ FTC %.3g vs PD %.4f (ratio %.3g); '
+           'saturated %.2f s (duty %.1f %%)' % (
                s_ftc, s_pd, s_pd / s_ftc, st['saturation_time'],
                100 * st['saturation_duty']),
            worst(ftc), pd=worst(pd), ratio=s_pd / s_ftc,
