@@ -1,26 +1,31 @@
-"""Figures of the fault tests (issue 4) for the fault matrix in docs/FAULTS.md.
+"""Figures of the fault tests for the fault matrix in docs/FAULTS.md.
 
 Each fault test calls :func:`record` with what it injected, what the loop did and the
-worst |sigma|, |omega|, |u| it saw; the rows are merged into ``out/faults.json`` (one
-entry per fault id, the latest run wins) and ``scripts/fault_table`` renders the table.
-Set ``ATTITUDE_FTC_FAULTS_JSON`` to write elsewhere (empty: do not write).
+worst |sigma|, |omega|, |u| it saw. The row is printed (``pytest -s`` shows it) and, only
+when ``ATTITUDE_FTC_FAULTS_JSON`` names a file, merged into that JSON file (one entry per
+fault id, the latest run wins). ``scripts/fault_table`` sets it to a temporary file when
+it runs the fault tests itself and renders the table from it; a plain test run writes
+nothing.
 """
 import json
 import os
 import platform
-import time
 from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
+ENV = 'ATTITUDE_FTC_FAULTS_JSON'
 
 
 def _path():
-    p = os.environ.get('ATTITUDE_FTC_FAULTS_JSON')
-    if p is None:
-        return REPO / 'out' / 'faults.json'
+    p = os.environ.get(ENV)
     return Path(p) if p else None
+
+
+def machine():
+    """The kind of machine the figures come from (no host name, no date)."""
+    return '%s, %d cores, python %s' % (platform.machine(), os.cpu_count() or 0,
+                                        platform.python_version())
 
 
 def _plain(v):
@@ -53,14 +58,15 @@ def worst(traj, start=None, stop=None):
 
 
 def record(fault, injection, behaviour, figures=None, **extra):
-    """Merge one row into out/faults.json."""
+    """One row of the fault matrix: printed, and merged into the file that
+    ``ATTITUDE_FTC_FAULTS_JSON`` names (nothing is written when it is unset or empty).
+    ``injection`` says what the test did and must not carry figures of the run (it is
+    what ``scripts/fault_table --check`` compares); measured figures go to
+    ``behaviour``, ``figures`` and ``extra``."""
     path = _path()
     test = os.environ.get('PYTEST_CURRENT_TEST', '').split(' ')[0]
     row = {'fault': fault, 'injection': injection, 'behaviour': behaviour, 'test': test,
-           'figures': _plain(figures or {}), 'extra': _plain(extra),
-           'when': time.strftime('%Y-%m-%d %H:%M:%S'),
-           'machine': '%s, %d cores, python %s' % (platform.machine(), os.cpu_count() or 0,
-                                                   platform.python_version())}
+           'figures': _plain(figures or {}), 'extra': _plain(extra), 'machine': machine()}
     print('fault %s: %s' % (fault, json.dumps(row['figures'])))
     if path is None:
         return row
