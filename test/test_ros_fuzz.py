@@ -1,17 +1,29 @@
 """Hypothesis fuzz of the nodes' message handling: a live controller (and plant) node is
-fed arbitrary floats, quaternions and stamps through its own subscription callbacks (the
-functions rclpy calls for each message). Whatever it is fed, every torque the controller
-publishes is finite and within the torque limit in force, its status is valid JSON, and
-the plant only ever applies finite torques within its limit and keeps a finite state."""
+fed arbitrary floats, quaternions and stamps through its own subscription and timer
+callbacks (the functions rclpy calls for each message and timer event), on a sim-time
+clock the fuzz sets. Whatever it is fed, every torque the controller publishes is finite
+and within the torque limit in force, its status is valid JSON, and the plant only ever
+applies finite torques within its limit and keeps a finite state.
+
+What the controller publishes is read off the wire: a probe node, spun on its own
+executor, subscribes cmd/torque and the status; after every callback the probe is spun
+until it has received as many torques as the controller's counters say it published
+(one per update, per repeated sample and per watchdog zero), so each torque is checked
+against the limit in force when it was published."""
 import json
 import math
+import time
 
 import pytest
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.time import Time
+from std_msgs.msg import String
 
+from attitude_ftc.nodes import qos
 from attitude_ftc.nodes.controller import Controller
 from attitude_ftc.nodes.plant import Plant
 
@@ -68,11 +80,6 @@ EVENT = st.one_of(
 NOW = [1_000_000_000_000]      # the node clock (ns) the fuzz gives the controller
 
 
-class FakeClock:
-    def now(self):
-        return type('Time', (), {'nanoseconds': NOW[0]})()
-
-
 def _resolve(stamp, base=None):
     """(sec, nanosec) of a drawn stamp: ('step', d) is d periods after ``base``
     (default: the fake clock's now)."""
@@ -100,22 +107,41 @@ def _vec_msg(stamp, v):
     return m
 
 
-class Recorder:
-    """Stands in for a publisher: keeps what the node publishes."""
+class WireProbe:
+    """A node on its own executor that keeps every torque and status message the
+    controller publishes; :meth:`sync` spins it until it has ``torques`` and
+    ``statuses`` of them."""
 
-    def __init__(self, subscribers=1):
-        self.msgs = []
-        self.subscribers = subscribers
+    def __init__(self, ros, ctx):
+        self.torques, self.statuses = [], []
+        self.executor = ros.executor(ctx)
+        node = ros.add(self.executor, Node('fuzz_probe', context=ctx))
+        node.create_subscription(Vector3Stamped, 'cmd/torque', lambda m: self.torques.append(
+            (m.vector.x, m.vector.y, m.vector.z)), qos.RECORD)
+        node.create_subscription(String, 'controller/status',
+                                 lambda m: self.statuses.append(m.data), qos.RECORD)
 
-    def publish(self, msg):
-        self.msgs.append(msg)
+    def sync(self, torques, statuses, timeout=60.0):
+        deadline = time.monotonic() + timeout
+        while len(self.torques) < torques or len(self.statuses) < statuses:
+            assert time.monotonic() < deadline, (
+                'the probe got %d of %d torques, %d of %d statuses' % (
+                    len(self.torques), torques, len(self.statuses), statuses))
+            self.executor.spin_once(timeout_sec=0.01)
+        assert len(self.torques) == torques and len(self.statuses) == statuses
 
-    def get_subscription_count(self):
-        return self.subscribers
+
+def _published(ctl):
+    """(torques, statuses) the controller has published: a torque per update, per
+    repeated sample (the same torque again) and per watchdog zero; a status with each
+    update and each watchdog zero (someone subscribes)."""
+    c = ctl.counters
+    return (c['updates'] + c['repeated'] + c['watchdog_zero'],
+            c['updates'] + c['watchdog_zero'])
 
 
 def _norm(v):
-    return math.sqrt(sum((x / 1e150) ** 2 for x in v)) * 1e150   # no overflow
+    return math.hypot(*v)       # inf only if the norm itself exceeds the largest float
 
 
 STATS = {}
@@ -126,22 +152,40 @@ EXAMPLES = 200
                                            ('track', False), ('pd', False)])
 def test_controller_publishes_only_finite_bounded_torques(ros, mode, lockstep):
     ctx = ros.context()
-    ctl = ros.add(ros.executor(ctx), Controller(context=ctx, parameter_overrides=[
+    ctl = Controller(context=ctx, parameter_overrides=[
         Parameter('mode', value=mode), Parameter('lockstep', value=lockstep),
-        Parameter('torque_limit', value=28.7), Parameter('stale_timeout', value=0.3)]))
+        Parameter('torque_limit', value=28.7), Parameter('stale_timeout', value=0.3),
+        Parameter('use_sim_time', value=True)])
+    ros.nodes.append(ctl)               # never spun: the fuzz calls its callbacks
     callbacks = {s.topic_name.lstrip('/'): s.callback for s in ctl.subscriptions}
-    ctl.get_clock = FakeClock           # the fuzz drives the node clock too
-    ctl._pub_u = torques = Recorder()
-    ctl._pub_status = status = Recorder()
+    watchdog, = [t.callback for t in ctl.timers if t.timer_period_ns == 50_000_000]
+    clock = ctl.get_clock()             # sim time, moved by the fuzz (as /clock would)
+
+    def set_clock():
+        clock.set_ros_time_override(Time(nanoseconds=NOW[0]))
+
+    set_clock()
+    probe = WireProbe(ros, ctx)
+    pubs = {p.topic_name: p for p in ctl.publishers}
+    ros.spin_until(probe.executor, lambda: all(
+        pubs[t].get_subscription_count() > 0 for t in ('/cmd/torque', '/controller/status')),
+        what='the probe matched')
     stats = STATS.setdefault((mode, lockstep), {'events': 0, 'torques': 0, 'max_u': 0.0})
+
+    def deliver(fn, *args):
+        """One callback; the torques it published, read off the wire."""
+        n = len(probe.torques)
+        fn(*args)
+        probe.sync(*_published(ctl))
+        return probe.torques[n:]
 
     @settings(max_examples=EXAMPLES, deadline=None, database=None,
               suppress_health_check=[HealthCheck.function_scoped_fixture,
                                      HealthCheck.too_slow])
     @given(st.lists(EVENT, min_size=1, max_size=40))
     def run(events):
-        del torques.msgs[:], status.msgs[:]
-        limits = []
+        n_status = len(probe.statuses)
+        checked = []                    # (torque, the limit in force when published)
         last = None
         for kind, stamp, q, v in events:
             if kind == 'repeat':             # the same sample again
@@ -153,45 +197,48 @@ def test_controller_publishes_only_finite_bounded_torques(ros, mode, lockstep):
             if kind in ('estimate', 'both'):
                 last = (kind, stamp, q, v)
             lim = ctl.config.torque_limit
-            n_before = len(torques.msgs)
+            out = []
             if kind == 'estimate':
-                callbacks['estimate/attitude'](_quat_msg(stamp, q))
-                callbacks['estimate/angular_velocity'](_vec_msg(stamp, v))
+                out += deliver(callbacks['estimate/attitude'], _quat_msg(stamp, q))
+                out += deliver(callbacks['estimate/angular_velocity'], _vec_msg(stamp, v))
             elif kind == 'reference':
-                callbacks['reference/attitude'](_quat_msg(stamp, q))
-                callbacks['reference/angular_velocity'](_vec_msg(stamp, v[0]))
-                callbacks['reference/angular_acceleration'](_vec_msg(stamp, v[1]))
+                out += deliver(callbacks['reference/attitude'], _quat_msg(stamp, q))
+                out += deliver(callbacks['reference/angular_velocity'], _vec_msg(stamp, v[0]))
+                out += deliver(callbacks['reference/angular_acceleration'],
+                               _vec_msg(stamp, v[1]))
             elif kind == 'both':             # estimate + reference of one stamp
-                callbacks['reference/attitude'](_quat_msg(stamp, q[1]))
-                callbacks['reference/angular_velocity'](_vec_msg(stamp, v[1]))
-                callbacks['reference/angular_acceleration'](_vec_msg(stamp, v[2]))
-                callbacks['estimate/attitude'](_quat_msg(stamp, q[0]))
-                callbacks['estimate/angular_velocity'](_vec_msg(stamp, v[0]))
+                out += deliver(callbacks['reference/attitude'], _quat_msg(stamp, q[1]))
+                out += deliver(callbacks['reference/angular_velocity'], _vec_msg(stamp, v[1]))
+                out += deliver(callbacks['reference/angular_acceleration'],
+                               _vec_msg(stamp, v[2]))
+                out += deliver(callbacks['estimate/attitude'], _quat_msg(stamp, q[0]))
+                out += deliver(callbacks['estimate/angular_velocity'], _vec_msg(stamp, v[0]))
             elif kind == 'watchdog':
-                ctl._watchdog()
+                out += deliver(watchdog)
             elif kind == 'clock':
                 NOW[0] += v
+                set_clock()
             elif kind == 'limit':
                 result, = ctl.set_parameters([Parameter('torque_limit', value=v)])
                 assert result.successful, result.reason
             elif q is not None:
-                callbacks[kind](_quat_msg(stamp, q))
+                out += deliver(callbacks[kind], _quat_msg(stamp, q))
             else:
-                callbacks[kind](_vec_msg(stamp, v))
-            limits += [lim] * (len(torques.msgs) - n_before)
+                out += deliver(callbacks[kind], _vec_msg(stamp, v))
+            checked += [(u, lim) for u in out]
             if kind in ('estimate', 'both'):
                 NOW[0] += H_NS              # time moves on with the samples
+                set_clock()
         stats['events'] += len(events)
-        stats['torques'] += len(torques.msgs)
-        for msg, lim in zip(torques.msgs, limits):
-            u = (msg.vector.x, msg.vector.y, msg.vector.z)
+        stats['torques'] += len(checked)
+        for u, lim in checked:
             assert all(map(math.isfinite, u)), u
             n = _norm(u)
             stats['max_u'] = max(stats['max_u'], n)
             if lim > 0.0:
                 assert n <= lim * (1.0 + 1e-12), (u, lim)
-        for msg in status.msgs:
-            d = json.loads(msg.data)         # valid JSON (no NaN/Infinity tokens)
+        for data in probe.statuses[n_status:]:
+            d = json.loads(data)             # valid JSON (no NaN/Infinity tokens)
             assert d['u_norm'] is None or d['u_norm'] >= 0.0
 
     run()
@@ -200,7 +247,8 @@ def test_controller_publishes_only_finite_bounded_torques(ros, mode, lockstep):
            'lockstep): arbitrary floats (NaN, Inf, 1e308, subnormal), quaternions, '
            'stamps (negative, nanosec >= 1e9), node clock jumps, the watchdog, repeated '
            'samples, torque_limit changes, fed through the live controller\'s '
-           'subscription callbacks' % EXAMPLES,
+           'subscription and timer callbacks; torques and status read off the wire'
+           % EXAMPLES,
            'every published torque finite and within the limit in force; status valid '
            'JSON', {'u_max': max(s['max_u'] for s in STATS.values())},
            runs={'%s/%s' % k: v for k, v in STATS.items()})
@@ -208,14 +256,19 @@ def test_controller_publishes_only_finite_bounded_torques(ros, mode, lockstep):
 
 @pytest.mark.parametrize('lockstep', [True, False])
 def test_plant_applies_only_finite_bounded_torques(ros, lockstep):
+    """The plant's cmd/torque callback (and, in real time, its step timer) fed arbitrary
+    torques and stamps: what it applies (its trajectory) is finite and within its
+    limit, its state stays finite. duration 1e9 s: the plant keeps its history in real
+    time too."""
     ctx = ros.context()
-    plant = ros.add(ros.executor(ctx), Plant(context=ctx, parameter_overrides=[
+    plant = Plant(context=ctx, parameter_overrides=[
         Parameter('lockstep', value=lockstep), Parameter('torque_limit', value=50.0),
-        Parameter('duration', value=0.0)]))
+        Parameter('duration', value=1e9)])
+    ros.nodes.append(plant)             # never spun: the fuzz calls its callbacks
     callback, = [s.callback for s in plant.subscriptions if 'cmd/torque' in s.topic_name]
-    plant._pub_att = plant._pub_rate = Recorder(0)
-    if plant._pub_clock is not None:
-        plant._pub_clock = Recorder(0)
+    tick = [t.callback for t in plant.timers if t.timer_period_ns == 10_000_000]
+    assert len(tick) == (0 if lockstep else 1)
+    applied = [0]
 
     @settings(max_examples=150, deadline=None, database=None,
               suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -223,19 +276,22 @@ def test_plant_applies_only_finite_bounded_torques(ros, lockstep):
                               st.booleans()),
                     min_size=1, max_size=30))
     def run(events):
-        for stamp, v, tick in events:
+        for stamp, v, ticks in events:
             stamp = _resolve(('step', 0) if stamp is None else stamp, plant.now_ns)
             callback(_vec_msg(stamp, v))
-            if tick and not lockstep:
-                plant._on_tick()
-        for u in plant._u_history:
-            assert all(map(math.isfinite, u)) and _norm(u) <= 50.0 * (1 + 1e-12), u
+            if ticks and tick:
+                tick[0]()
+        u = plant.trajectory()['u']
+        for x in u[applied[0]:].tolist():
+            assert all(map(math.isfinite, x)) and _norm(x) <= 50.0 * (1 + 1e-12), x
+        applied[0] = len(u)
         assert all(map(math.isfinite, plant.sigma + plant.omega))
 
     run()
-    assert plant.k > 0
+    assert plant.k > 0 and applied[0] == plant.k
+    u = plant.trajectory()['u']
     record('fuzz_plant', 'hypothesis: 150 examples x <= 30 cmd/torque messages with '
            'arbitrary floats and stamps into the live plant (lockstep and real time), '
-           'torque_limit 50 N m', 'only finite torques applied, |u| <= 50 N m, state '
-           'finite', {'u_max': max((_norm(u) for u in plant._u_history), default=0.0)},
+           'torque_limit 50 N m', 'only finite torques applied, /u/ <= 50 N m, state '
+           'finite', {'u_max': max((_norm(x) for x in u.tolist()), default=0.0)},
            steps=plant.k, counters=plant.guard.summary())
