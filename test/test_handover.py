@@ -1,6 +1,6 @@
 """The optional hand-over to the PD law once in the residual set (the paper's Practical
 Considerations): ControllerConfig.pd_handover, off by default."""
-import math
+import dataclasses
 
 import numpy as np
 import pytest
@@ -11,12 +11,26 @@ from attitude_ftc.laws import pd_torque_t
 from attitude_ftc.simulate import simulate
 
 
-def test_off_by_default_changes_nothing():
+def test_off_by_default():
+    """Fig. 4 FKM (kappa t_f = 25.5 s) with a controller configured without mentioning
+    pd_handover against one with pd_handover on: bit for bit the same run until the
+    hand-over time, different from it on (were the default on, the two would be one
+    run)."""
     scn = scenarios.get('fig4_noise_fkm')
-    a = simulate(scn, sampled=True)
-    b = simulate(scn.replace(controller=scn.controller.replace(pd_handover=False)),
-                 sampled=True)
-    assert np.array_equal(a.u, b.u)
+    given = {f.name: getattr(scn.controller, f.name) for f in dataclasses.fields(
+        ControllerConfig) if f.name != 'pd_handover'}
+    default = simulate(scn.replace(controller=ControllerConfig(**given)), sampled=True)
+    on = simulate(scn.replace(controller=ControllerConfig(**given, pd_handover=True)),
+                  sampled=True)
+    t_h = scn.controller.kappa * scn.controller.t_f
+    before = default.t < t_h - 1e-9
+    assert before.sum() == round(t_h / scn.h)
+    assert np.array_equal(default.u[before], on.u[before])
+    assert np.array_equal(default.sigma[default.t <= t_h + 1e-9],
+                          on.sigma[on.t <= t_h + 1e-9])
+    differs = np.any(default.u != on.u, axis=1)
+    assert default.t[np.argmax(differs)] == pytest.approx(t_h)      # from the switch on
+    assert np.all(differs[~before])
 
 
 def test_switches_to_pd_at_kappa_t_f_and_stays_there():
@@ -58,4 +72,5 @@ def test_fft_cap_triggers_the_handover_and_noise_stays_bounded():
 def test_validate_rejects_a_non_bool():
     with pytest.raises(ValueError, match='pd_handover'):
         ControllerConfig(pd_handover=1).validate()
-    assert math.isfinite(ControllerConfig(pd_handover=True).validate().t_f)
+    for flag in (True, False):
+        assert ControllerConfig(pd_handover=flag).validate().pd_handover is flag
