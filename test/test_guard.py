@@ -65,12 +65,20 @@ def test_guard_scales_with_sample_period():
 
 
 def test_paper_kappa_diverges_at_100hz_without_guard_and_converges_with_it():
+    """Without the guard the 100 Hz Fig. 1 loop (kappa = 0.995: mu grows to 200) is
+    finite while mu is below the guard's mu_critical and goes non-finite
+    (Result.diverged) after mu has passed it, before t_f; with the guard it converges."""
     scn = scenarios.get('fig1_regulation')
     bad = simulate(scn, guard=False)
-    ns, nw, nu = bad.norms()
-    assert not np.all(np.isfinite(nu)) or nu[-1] > 1e3 or ns.max() > 1.0 + 1e-12 \
-        or nw[-1] > 1.0
     good = simulate(scn, guard=True)
+    mu_critical = good.guard.mu_critical
+    above = bad.mu > mu_critical                        # (NaN once diverged: False)
+    assert bad.mu[0] < mu_critical and above.any()
+    t_crit = bad.t[np.argmax(above)]                    # mu grows monotonically
+    assert bad.diverged is not None and t_crit < bad.diverged < scn.controller.t_f
+    ns, nw, nu = bad.norms()
+    assert np.all(np.isfinite(nu[bad.t <= t_crit])) and np.all(ns[bad.t <= t_crit] <= 1.0)
+    assert not np.isfinite(nu[-1])
     ns, nw, nu = good.norms()
     assert np.all(np.isfinite(nu)) and ns[-1] < 1e-14 and nw[-1] < 1e-14
     assert good.cap_reason == 'guard'
