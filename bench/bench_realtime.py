@@ -4,6 +4,7 @@ Run from the repository root after ``. scripts/bootstrap``::
 
     python bench/bench_realtime.py [--window 60] [--executor events|single] [--bare 20]
                                    [--listener] [--fifo PRIO | --nice N]
+                                   [--plant-period 0.02]
 
 The plant, estimator and controller run as separate processes with the Fig. 1 params
 file and ``lockstep:=false use_sim_time:=false`` (wall-clock timers at 100 Hz), each with
@@ -11,8 +12,8 @@ a ``timing_record_path``: every node records (stamp, CLOCK_MONOTONIC) of each es
 published / torque published / torque accepted, and writes it at shutdown. CLOCK_MONOTONIC
 is one clock for all processes, so joining the records by stamp gives per-sample figures
 across processes with nothing else in the loop (this process only reads /diagnostics, 1
-Hz). After a warm-up (until every node has reported on /diagnostics) the window lasts
-``--window`` seconds. Reported:
+Hz). After a warm-up (until every node has reported on /diagnostics with the loop
+running) the window lasts ``--window`` seconds. Reported:
 
 * estimator period jitter |period - 10 ms| p50 / p99 / max at the source: its timer
   callback's steady clock (``timer_jitter_*`` in /diagnostics; target p99 <= 0.5 ms), and
@@ -28,7 +29,12 @@ Hz). After a warm-up (until every node has reported on /diagnostics) the window 
   bad_input, out_of_order; plant torque_timeouts). The same stalls seen at the source
   are printed beside them (estimator missed_ticks, plant late_ticks). Not a missed
   period, reported too: the estimator's truth_repeats (ticks that sampled the same plant
-  state as the tick before) and the age of the sampled truth.
+  state as the tick before; with the plant at 100 Hz and the sample clock locked half a
+  period after the truth, about none; with ``--plant-period 0.02``, a plant at 50 Hz,
+  about half of the estimates), how often the sample clock realigned to the truth
+  arrivals, and the age of the sampled truth (about h/2 = 5 ms once locked).
+* the age of each torque when the plant accepted it (``torque_age_*``: sample time ->
+  actuator).
 * with ``--listener``, this process also subscribes to the estimates and torques and
   reports arrival jitter and arrival-to-arrival latency there (the earlier method; a
   fourth process waking every period on two cores perturbs what it measures).
@@ -48,7 +54,7 @@ from pathlib import Path
 
 from benchlib import REPO, header, loadavg
 
-# 201..231: outside the 1..200 that test/conftest.py gives test runs (no cross-talk)
+# 201..231: outside the 1..101 that test/conftest.py gives test runs (no cross-talk)
 os.environ.setdefault('ROS_DOMAIN_ID', str(201 + os.getpid() % 31))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
@@ -148,6 +154,9 @@ def main(argv=None):
                     help='keep the node logs and timing records in this directory')
     ap.add_argument('--bare', type=float, default=20.0,
                     help='seconds of the bare 100 Hz timer anchor per executor (0: skip)')
+    ap.add_argument('--plant-period', type=float, default=None, metavar='S',
+                    help='step the plant every S seconds instead of the 10 ms of the params '
+                         'file (e.g. 0.02: a plant at half the estimator\'s rate)')
     a = ap.parse_args(argv)
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -166,8 +175,9 @@ def main(argv=None):
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(a.fifo))
     if a.nice:
         os.nice(a.nice)
-    print('real time, 100 Hz, one process per node, node executor %s; window %g s; %s; %s'
-          % (a.executor, a.window, 'SCHED_FIFO priority %d' % a.fifo if a.fifo
+    print('real time, 100 Hz%s, one process per node, node executor %s; window %g s; %s; %s'
+          % (' (plant every %g s)' % a.plant_period if a.plant_period else '', a.executor,
+             a.window, 'SCHED_FIFO priority %d' % a.fifo if a.fifo
              else 'normal scheduling (SCHED_OTHER%s)' % (', nice %d' % a.nice if a.nice
                                                         else ''),
              'with a listener on the loop topics' if a.listener
@@ -215,6 +225,8 @@ def main(argv=None):
                         'timing_record_path:=' + timing[name]]
                 if name == 'plant':
                     args += ['-p', 'duration:=0.0']
+                    if a.plant_period:
+                        args += ['-p', 'control_period:=%r' % a.plant_period]
                 rt = ['chrt', '-f', str(a.fifo)] if a.fifo else []
                 if a.nice:
                     rt = ['nice', '-n', str(a.nice)] + rt
@@ -222,11 +234,14 @@ def main(argv=None):
                     rt + [sys.executable, '-m', 'attitude_ftc.nodes.' + name] + args, env=env,
                     stdin=subprocess.DEVNULL, stdout=open(os.path.join(wd, name + '.log'),
                                                           'w'), stderr=subprocess.STDOUT)
-            # warm-up: 3 s, and until every node has reported once on /diagnostics (so
-            # the counters' window deltas start from a report, not from zero)
+            # warm-up: 3 s, and until every node has reported on /diagnostics with the
+            # loop running (the controller has answered 100 estimates), so the
+            # counters' window deltas start from a report of the running loop, not from
+            # zero or the start-up
             deadline = time.monotonic() + 30.0
             spin_for(3.0)
-            while not all('/' + n in diag for n in NODES):
+            while not (all('/' + n in diag for n in NODES) and
+                       int(diag['/controller'].get('updates', 0)) >= 100):
                 if time.monotonic() > deadline or any(p.poll() is not None
                                                       for p in procs.values()):
                     break
@@ -324,11 +339,18 @@ def main(argv=None):
     print('  the same stalls seen at the source: estimator missed_ticks %s (timer periods '
           'skipped), plant late_ticks %s (plant ticks > 1.5 periods apart)'
           % (counter('estimator', 'missed_ticks'), counter('plant', 'late_ticks')))
-    print('sampling (not a missed period): estimator truth_repeats %s (ticks that sampled '
-          'the same plant state again), sample clock realigned %s times in the window; '
-          'age of the sampled truth %s'
-          % (counter('estimator', 'truth_repeats'), counter('estimator', 'realigned'),
+    repeats, estimates = counter('estimator', 'truth_repeats'), counter('estimator',
+                                                                         'estimates')
+    print('sampling (not a missed period): estimator truth_repeats %s of %s estimates%s '
+          '(ticks that sampled the same plant state again), sample clock realigned %s '
+          'times in the window (%s since the start); age of the sampled truth %s'
+          % (repeats, estimates, ' (%.0f %%)' % (100.0 * repeats / estimates)
+             if repeats is not None and estimates else '',
+             counter('estimator', 'realigned'),
+             diag.get('/estimator', {}).get('realigned'),
              src_text(src('estimator', 'truth_age'))))
+    print('torque age at the plant (sample time -> torque accepted, plant /diagnostics): %s'
+          % src_text(src('plant', 'torque_age')))
 
     if a.listener:
         est = np.array(rec['est'], dtype=np.int64).reshape(-1, 2)

@@ -108,6 +108,9 @@ def test_runtime_refuses_every_bad_value_and_changes_nothing(ros, param_client, 
     pc = param_client(ex, ctx, '/' + node)
     names = [s.name for s in SPECS[node]]
     before = pc.get(names)
+    # The values the node runs on (its parameter glue's, read by its callbacks): a
+    # refused set that reached them would change what the node does while
+    # get_parameters still showed the old value; no public interface shows them.
     internal = dict(target._params.values)
     cases = [(s, k, v) for nd, s, k, v in CASES if nd == node]
     reasons = {}
@@ -153,6 +156,8 @@ def test_rejected_atomic_set_changes_nothing(ros, param_client, node):
     pc = param_client(ex, ctx, '/' + node)
     values = ATOMIC[node]
     before = pc.get(list(values))
+    # what the node runs on (see above) and the core objects it builds from it: no
+    # public interface shows that a refused set changed or rebuilt none of them
     internal = dict(target._params.values)
     objects = {k: v for k, v in vars(target).items() if k in (
         'config', '_ctrl', '_backend', '_ref', '_body')}
