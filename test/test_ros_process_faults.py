@@ -198,11 +198,17 @@ def _kill_mid_maneuver(ros, ex, procs, probe, started, name):
     return time.time_ns()
 
 
-def _converged(ros, ex, procs, probe, kill_ns):
-    """Wait until a controller armed after the kill has run the maneuver for 1.25 t_f
-    (re-armed again, e.g. after a stale period of a loaded machine, it starts over)."""
-    _spin(ros, ex, procs, lambda: _maneuver_time(probe, kill_ns / 1e9) >= 1.25 * T_F,
-          'a maneuver of 1.25 t_f armed after the kill', timeout=240.0)
+def _converged(ros, ex, procs, probe, kill_ns, tol=1e-7):
+    """Wait until the loop has converged again under a controller armed after the kill:
+    its status shows |sigma| and |omega| (of the estimate it acted on) below ``tol``.
+    How long that takes is not checked: it depends on the machine (on a loaded one the
+    real-time loop has more delay)."""
+    def done():
+        st = probe.last_status()
+        return (_maneuver_time(probe, kill_ns / 1e9) >= 0.0 and not st['stale'] and
+                st['delta_sigma_norm'] < tol and st['delta_omega_norm'] < tol)
+    _spin(ros, ex, procs, done, 'convergence under a controller armed after the kill',
+          timeout=240.0)
     return probe.last_status()
 
 
