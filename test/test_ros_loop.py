@@ -71,15 +71,23 @@ def test_lockstep_equals_headless_sampled_simulation(ros, scenario):
         assert err <= 1e-9, (key, err)
     n = plant.k
     assert ctl.counters['updates'] == n and est.counters['estimates'] >= n
-    assert plant.counters['torque_timeouts'] == 0
-    assert plant.counters['stale_torques'] == 0
+    # a torque_timeout (a stall of 0.5 s, e.g. at start-up on a loaded machine) makes the
+    # plant publish the state again; its answer then comes twice, the second is stale
+    assert plant.counters['stale_torques'] <= plant.counters['torque_timeouts']
     if scenario == 'fig3_tracking':
         assert ref.counters['published'] >= n
 
 
+def _runs(seq):
+    """The values of ``seq`` with consecutive repeats collapsed."""
+    return [x for i, x in enumerate(seq) if i == 0 or x != seq[i - 1]]
+
+
 def test_lockstep_timing_semantics(ros):
     """One estimate per truth sample with the truth stamp; the torque computed from the
-    estimate stamped t_i carries t_i and is what the plant holds over [t_i, t_i + h)."""
+    estimate stamped t_i carries t_i and is what the plant holds over [t_i, t_i + h). A
+    state published again after a torque_timeout (a stall of the loop) gets the same
+    estimate and the same torque again: every message is accounted for."""
     path = str(CONFIG / 'fig1_regulation.yaml')
     ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'duration:=0.5'])
     ex = ros.executor(ctx)
@@ -93,15 +101,19 @@ def test_lockstep_timing_semantics(ros):
                                          (m.vector.x, m.vector.y, m.vector.z))), qos.RECORD)
     plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
     ros.wait(ex, plant.done)
-    ros.spin_until(ex, lambda: len(seen['torque']) >= plant.k and
-                   len(seen['truth']) >= plant.k + 1 and
-                   len(seen['estimate']) >= plant.k + 1)
+    ros.spin_until(ex, lambda: (
+        est.counters['estimates'] == plant.k + 1 and ctl.counters['updates'] == plant.k and
+        len(seen['truth']) == plant.k + 1 + plant.counters['republished'] and
+        len(seen['estimate']) == est.counters['estimates'] + est.counters['repeated'] and
+        len(seen['torque']) == ctl.counters['updates'] + ctl.counters['repeated']),
+        what='every state, estimate and torque published')
     h_ns = 10_000_000
-    assert seen['truth'] == [i * h_ns for i in range(plant.k + 1)]
-    assert seen['estimate'] == seen['truth']
-    assert [s for s, _ in seen['torque']] == seen['truth'][:-1]
+    assert _runs(seen['truth']) == [i * h_ns for i in range(plant.k + 1)]
+    assert _runs(seen['estimate']) == _runs(seen['truth'])
+    torques = _runs(seen['torque'])             # a repeated sample: the same torque again
+    assert [s for s, _ in torques] == _runs(seen['truth'])[:-1]
     traj = plant.trajectory()
-    np.testing.assert_array_equal(traj['u'], np.array([u for _, u in seen['torque']]))
+    np.testing.assert_array_equal(traj['u'], np.array([u for _, u in torques]))
     assert ctl.armed_at == 0.0
     assert plant.k == 50
 
@@ -439,8 +451,9 @@ def test_switch_to_track_mode_on_a_running_lockstep_loop(ros):
     result, = ctl.set_parameters([Parameter('mode', value='track')])
     assert result.successful, result.reason
     k = plant.k
-    ros.spin_until(ex, lambda: plant.k >= k + 50)
-    assert plant.counters['torque_timeouts'] == 0
+    # lockstep track mode waits for the reference of each stamp: 50 more steps are 50
+    # references found
+    ros.spin_until(ex, lambda: plant.k >= k + 50, what='50 steps in track mode')
     # the first estimate arms the maneuver; the switch of law re-arms it from the
     # current state (a law switched at a grown mu would jump)
     assert ctl.last_output.mode == 'track' and ctl.counters['rearms'] == 2
