@@ -78,6 +78,7 @@ EVENT = st.one_of(
 
 
 NOW = [1_000_000_000_000]      # the node clock (ns) the fuzz gives the controller
+FUZZ_NS = '/attitude_ftc_fuzz'
 
 
 def _resolve(stamp, base=None):
@@ -116,9 +117,10 @@ class WireProbe:
         self.torques, self.statuses = [], []
         self.executor = ros.executor(ctx)
         node = ros.add(self.executor, Node('fuzz_probe', context=ctx))
-        node.create_subscription(Vector3Stamped, 'cmd/torque', lambda m: self.torques.append(
-            (m.vector.x, m.vector.y, m.vector.z)), qos.RECORD)
-        node.create_subscription(String, 'controller/status',
+        node.create_subscription(Vector3Stamped, FUZZ_NS + '/cmd/torque',
+                                 lambda m: self.torques.append(
+                                     (m.vector.x, m.vector.y, m.vector.z)), qos.RECORD)
+        node.create_subscription(String, FUZZ_NS + '/controller/status',
                                  lambda m: self.statuses.append(m.data), qos.RECORD)
 
     def sync(self, torques, statuses, timeout=60.0):
@@ -152,12 +154,15 @@ EXAMPLES = 200
                                            ('track', False), ('pd', False)])
 def test_controller_publishes_only_finite_bounded_torques(ros, mode, lockstep):
     ctx = ros.context()
-    ctl = Controller(context=ctx, parameter_overrides=[
+    # a namespace of its own: the probe counts exactly this controller's messages, even
+    # if some other ROS graph shares the domain
+    ctl = Controller(context=ctx, namespace=FUZZ_NS, parameter_overrides=[
         Parameter('mode', value=mode), Parameter('lockstep', value=lockstep),
         Parameter('torque_limit', value=28.7), Parameter('stale_timeout', value=0.3),
         Parameter('use_sim_time', value=True)])
     ros.nodes.append(ctl)               # never spun: the fuzz calls its callbacks
-    callbacks = {s.topic_name.lstrip('/'): s.callback for s in ctl.subscriptions}
+    callbacks = {s.topic_name[len(FUZZ_NS) + 1:]: s.callback for s in ctl.subscriptions
+                 if s.topic_name.startswith(FUZZ_NS + '/')}
     watchdog, = [t.callback for t in ctl.timers if t.timer_period_ns == 50_000_000]
     clock = ctl.get_clock()             # sim time, moved by the fuzz (as /clock would)
 
@@ -168,7 +173,8 @@ def test_controller_publishes_only_finite_bounded_torques(ros, mode, lockstep):
     probe = WireProbe(ros, ctx)
     pubs = {p.topic_name: p for p in ctl.publishers}
     ros.spin_until(probe.executor, lambda: all(
-        pubs[t].get_subscription_count() > 0 for t in ('/cmd/torque', '/controller/status')),
+        pubs[FUZZ_NS + t].get_subscription_count() > 0
+        for t in ('/cmd/torque', '/controller/status')),
         what='the probe matched')
     stats = STATS.setdefault((mode, lockstep), {'events': 0, 'torques': 0, 'max_u': 0.0})
 
