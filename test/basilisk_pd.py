@@ -38,7 +38,7 @@ def fig1_pd():
 
     scn = scenarios.get('fig1_regulation')
     cfg = ControllerConfig()
-    J = np.asarray(scn.inertia, dtype=float).reshape(3, 3)
+    J = np.asarray(scn.plant_inertia, dtype=float).reshape(3, 3)
     ctl = mrpFeedback.mrpFeedback()
     ctl.K, ctl.P, ctl.Ki = cfg.pd_K, cfg.pd_P, -1.0
     ctl.controlLawType = 1
@@ -51,7 +51,7 @@ def fig1_pd():
     ctl.vehConfigInMsg.subscribeTo(veh_msg)
     ctl.SelfInit()
     ctl.Reset(0)
-    body = RigidBody(scn.inertia)
+    body = RigidBody(scn.plant_inertia)
     h = scn.h
     n = int(round(scn.duration / h))
     s, w = tuple(scn.sigma0), tuple(scn.omega0)

@@ -17,11 +17,13 @@ NAMES = sorted(SCENARIOS)
 @pytest.fixture
 def ready_venv(tmp_path):
     """A virtual environment that bootstrap takes as up to date (its python and the
-    stamp of requirements.txt), so sourcing it installs nothing."""
+    stamp of requirements.txt + requirements-nodeps.txt), so sourcing it installs
+    nothing."""
     venv = tmp_path / 'venv'
     (venv / 'bin').mkdir(parents=True)
     (venv / 'bin' / 'python').symlink_to(sys.executable)
-    digest = hashlib.sha256((ROOT / 'requirements.txt').read_bytes()).hexdigest()
+    digest = hashlib.sha256((ROOT / 'requirements.txt').read_bytes()
+                            + (ROOT / 'requirements-nodeps.txt').read_bytes()).hexdigest()
     (venv / '.requirements.sha256').write_text(digest + '\n')
     return venv
 
