@@ -1,4 +1,5 @@
-"""attitude_ftc: finite-time spacecraft attitude control (MRP backstepping).
+"""
+attitude_ftc: finite-time spacecraft attitude control (MRP backstepping).
 
 The modules directly under this package are the ROS-free core (numpy/scipy only);
 ``attitude_ftc.nodes`` holds the thin rclpy glue. One module per idea:

@@ -1,4 +1,5 @@
-"""What the package's command lines share (simulate, montecarlo, sweep, the benches).
+"""
+What the package's command lines share (simulate, montecarlo, sweep, the benches).
 
 * :class:`Parser`: an :class:`argparse.ArgumentParser` whose errors are one line on
   stderr, ``<prog>: error: <what> (see --help)``, with exit status 2.
@@ -46,7 +47,7 @@ def _inside(v, lo, hi, lo_open, hi_open):
 
 
 def number(lo=None, hi=None, lo_open=False, hi_open=False, unit=''):
-    """An argparse type: a finite float in the given range (``lo_open``: lo excluded)."""
+    """Return an argparse type: a finite float in the given range (``lo_open``: lo excluded)."""
     want = ' '.join(x for x in ('a finite number', _range_text(lo, hi, lo_open, hi_open),
                                 '[%s]' % unit if unit else '') if x)
 
@@ -63,7 +64,7 @@ def number(lo=None, hi=None, lo_open=False, hi_open=False, unit=''):
 
 
 def integer(lo=None, hi=None):
-    """An argparse type: an integer in [lo, hi]."""
+    """Return an argparse type: an integer in [lo, hi]."""
     want = ' '.join(x for x in ('an integer', _range_text(lo, hi, False, False)) if x)
 
     def parse(text):
@@ -79,8 +80,11 @@ def integer(lo=None, hi=None):
 
 
 def number_list(lo=None, hi=None, lo_open=False, hi_open=False, unit='', distinct=True):
-    """An argparse type: comma-separated finite numbers in the given range (at least one;
-    with ``distinct`` no value twice)."""
+    """
+    Return an argparse type: comma-separated finite numbers in the given range.
+
+    At least one number; with ``distinct`` no value twice.
+    """
     one = number(lo, hi, lo_open, hi_open, unit)
     want = 'comma-separated numbers, each %s' % _range_text(lo, hi, lo_open, hi_open)
 
@@ -104,7 +108,7 @@ def scenario_names():
 
 
 def scenarios_epilog():
-    """The scenario names with their descriptions, for a parser's epilog."""
+    """Return the scenario names with their descriptions, for a parser's epilog."""
     names = scenario_names()
     width = max(len(n) for n in names)
     return 'scenarios:\n' + '\n'.join('  %-*s  %s' % (width, n, scen_mod.SCENARIOS[n].description)
@@ -112,16 +116,17 @@ def scenarios_epilog():
 
 
 def scenario(text):
-    """An argparse type: a scenario name, exactly as in scenarios.SCENARIOS."""
+    """Return an argparse type: a scenario name, exactly as in scenarios.SCENARIOS."""
     if text not in scen_mod.SCENARIOS:
         raise argparse.ArgumentTypeError('unknown scenario %r; choose from %s'
                                          % (text, ', '.join(scenario_names())))
     return text
 
 
-def add_scenario_argument(p, default, dest='scenario', flag='--scenario', help=None):
+def add_scenario_argument(p, default, dest='scenario', flag='--scenario',
+                          help_text=None):
     p.add_argument(flag, dest=dest, type=scenario, default=default, metavar='NAME',
-                   help=(help or 'scenario (default %(default)s)') + ': one of '
+                   help=(help_text or 'scenario (default %(default)s)') + ': one of '
                    + ', '.join(scenario_names()))
 
 
@@ -136,8 +141,11 @@ def _try_write(directory):
 
 
 def output_dir(path):
-    """Make the directory ``path`` (and its parents) and check that it takes files;
-    returns the path. Raises ValueError with a one-line reason."""
+    """
+    Make the directory ``path`` (and its parents) and check that it takes files.
+
+    Returns the path. Raises ValueError with a one-line reason.
+    """
     try:
         os.makedirs(path, exist_ok=True)
         _try_write(path)
@@ -147,9 +155,12 @@ def output_dir(path):
 
 
 def output_file(path):
-    """Check that the file ``path`` can be written (its directory is made if missing; an
-    existing file is not changed); returns the path. Raises ValueError with a one-line
-    reason."""
+    """
+    Check that the file ``path`` can be written; return the path.
+
+    Its directory is made if missing; an existing file is not changed. Raises ValueError
+    with a one-line reason.
+    """
     if os.path.isdir(path):
         raise ValueError('%r is a directory, not a file' % path)
     output_dir(os.path.dirname(os.path.abspath(path)))
@@ -163,8 +174,12 @@ def output_file(path):
 
 
 def progress(total, desc, unit, quiet=False):
-    """A tqdm progress bar on stderr (call ``update(n)``, n may be fractional, then
-    ``close()``); disabled with ``quiet`` or when stderr is not a terminal."""
+    """
+    Return a tqdm progress bar on stderr.
+
+    Call ``update(n)``, n may be fractional, then ``close()``; the bar is disabled with
+    ``quiet`` or when stderr is not a terminal.
+    """
     from tqdm import tqdm
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr,
                 disable=True if quiet else None, leave=False, dynamic_ncols=True,

@@ -1,4 +1,5 @@
-"""Numbers the package takes from elsewhere, each with its source, defined once.
+"""
+Numbers the package takes from elsewhere, each with its source, defined once.
 
 Paper: "New Class of Attitude Controllers Guaranteed to Converge within Specified
 Finite-Time" (section "Simulation Results").

@@ -1,4 +1,5 @@
-"""The finite-time attitude controller as one stateful object, for one run or a batch.
+"""
+The finite-time attitude controller as one stateful object, for one run or a batch.
 
 :class:`FiniteTimeController` owns everything the control law needs between samples:
 the maneuver clock (armed at t0, so the maneuver time is tau = t - t0), the gain schedule
@@ -30,8 +31,8 @@ sum is not) is not acted on: zero torque, ``valid`` False, counted in ``n_invali
 torque that comes out non-finite is replaced by zero the same way. The torque on the
 wire is always finite.
 """
-import math
 from dataclasses import dataclass, replace
+import math
 
 import numpy as np
 
@@ -39,7 +40,7 @@ from . import guard as guard_mod
 from .constants import PAPER_INERTIA
 from .dynamics import _check_inertia
 from .fft_cap import FFTCapDetector
-from .laws import LawGains, law_t, lyapunov_t
+from .laws import law_t, LawGains, lyapunov_t
 from .schedule import CAP_REASONS, GainSchedule
 from .vec3 import as_tuple, dot, mat_as_tuple, sqrt
 
@@ -54,6 +55,7 @@ def _finite(x):
 @dataclass
 class ControllerConfig:
     """Controller settings; units in brackets. ``validate`` says what is allowed."""
+
     t_f: float = 30.0                 # [s] prescribed convergence time, > 0
     lam: float = 8.0                  # [-] lambda of V_0 (Eq. 13), > 0 (8 rejects disturbances)
     k: float = 1.0                    # [1/s] decay gain of Eq. 22, > 0
@@ -116,10 +118,13 @@ class ControllerConfig:
 
 
 def saturate_t(u, limit):
-    """The torque limit on the vector norm (direction kept): ``(u, saturated)`` with u
-    scaled to |u| = limit where |u| > limit > 0. One run: floats and a bool; a batch:
-    arrays and a bool array (False when no run saturates). The controller, the
-    controller node's cached torque and the plant node's actuator all use it."""
+    """
+    Apply the torque limit to the vector norm, keeping the direction.
+
+    Returns ``(u, saturated)`` with u scaled to |u| = limit where |u| > limit > 0. One run:
+    floats and a bool; a batch: arrays and a bool array (False when no run saturates). The
+    controller, the controller node's cached torque and the plant node's actuator all use it.
+    """
     if not limit > 0.0:
         return u, False
     n = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
@@ -136,8 +141,11 @@ def saturate_t(u, limit):
 
 
 class ControlOutput:
-    """One sample's torque and the controller's internal state (floats for one run,
-    arrays over the runs for a batch)."""
+    """
+    One sample's torque and the controller's internal state.
+
+    Floats for one run, arrays over the runs for a batch.
+    """
 
     __slots__ = ('u', 'mu', 'mu_dot', 'tau', 't_go', 'cap_code', 'mu_limit', 'delta_sigma',
                  'delta_omega', 'mode', 'saturated', 'valid', 'evaluated', 'gains')
@@ -166,8 +174,12 @@ _ZERO = (0.0, 0.0, 0.0)
 
 
 class FiniteTimeController:
-    """Stateful finite-time controller for one run (``runs=None``) or a batch of
-    ``runs`` runs sharing its configuration; see the module docstring."""
+    """
+    Stateful finite-time controller for one run or a batch.
+
+    One run: ``runs=None``; a batch: ``runs`` runs sharing its configuration. See the module
+    docstring.
+    """
 
     def __init__(self, config=None, runs=None):
         self.config = (config or ControllerConfig()).validate()
@@ -261,9 +273,12 @@ class FiniteTimeController:
         return out
 
     def update_t(self, t, sigma, omega, ref=None):
-        """The torque for the measured state at time t (the same t for every run):
-        ``sigma``, ``omega`` and ``ref`` = (sigma_d, omega_d, omega_d_dot) or None as
-        tuples of floats (one run) or of arrays over the runs (a batch)."""
+        """
+        Compute the torque for the measured state at time t (the same t for every run).
+
+        ``sigma``, ``omega`` and ``ref`` = (sigma_d, omega_d, omega_d_dot) or None are tuples of
+        floats (one run) or of arrays over the runs (a batch).
+        """
         if self.t0 is None:
             self.arm(t)
         c = self.config
@@ -344,8 +359,12 @@ class FiniteTimeController:
         return out
 
     def _handed_over(self, tau):
-        """Latch the hand-over to PD (at kappa t_f or once the FFT fired); True where
-        handed over (a bool, or for a batch a bool array while only some runs are)."""
+        """
+        Latch the hand-over to PD (at kappa t_f or once the FFT fired).
+
+        Returns True where handed over (a bool, or for a batch a bool array while only some runs
+        are).
+        """
         c = self.config
         h = self._handover
         if self.runs is None:

@@ -1,4 +1,5 @@
-"""Rigid-body attitude plant: Euler's equation (8) and MRP kinematics (2).
+"""
+Rigid-body attitude plant: Euler's equation (8) and MRP kinematics (2).
 
     J omega_dot = -omega^* J omega + u + d          (8)
     sigma_dot   = 1/4 B(sigma) omega                 (2)
@@ -30,12 +31,14 @@ def _check_inertia(inertia):
 
 
 class RigidBody:
-    """Rigid body with inertia J (kg m^2, body frame, symmetric positive definite).
+    """
+    Rigid body with inertia J (kg m^2, body frame, symmetric positive definite).
 
     ``inertia`` is one 3x3 matrix (9 values), or an (N, 3, 3) stack for N bodies stepped
     together: the components of J and J^-1 are then arrays over the bodies (a float where
     all bodies agree), each body's J^-1 the one its own RigidBody would have, so body j
-    of the stack moves bit for bit as RigidBody(inertia[j]) does."""
+    of the stack moves bit for bit as RigidBody(inertia[j]) does.
+    """
 
     def __init__(self, inertia):
         J = np.asarray(inertia, dtype=float)
@@ -74,7 +77,7 @@ class RigidBody:
                 a * w2 + 0.5 * ((s0 * w1 - s1 * w0) + s2 * sw)), wd
 
     def derivative(self, sigma, omega, u, d=(0.0, 0.0, 0.0)):
-        """numpy form of Eqs. 2 and 8: returns (sigma_dot, omega_dot)."""
+        """Compute Eqs. 2 and 8 on numpy arrays: return (sigma_dot, omega_dot)."""
         tq = tuple(float(a) + float(b) for a, b in zip(u, d))
         sd, wd = self.derivative_t(as_tuple(sigma), as_tuple(omega), tq)
         return np.array(sd), np.array(wd)
@@ -106,7 +109,11 @@ class RigidBody:
         return sigma, omega
 
     def step(self, sigma, omega, u, d=(0.0, 0.0, 0.0), h=0.01, substeps=1):
-        """numpy form of :meth:`step_t`: torque u + d held over h, ``substeps`` RK4 steps."""
+        """
+        Step as :meth:`step_t` does, on numpy arrays.
+
+        The torque u + d is held over h, with ``substeps`` RK4 steps.
+        """
         if substeps < 1:
             raise ValueError('substeps must be >= 1')
         tq = tuple(float(a) + float(b) for a, b in zip(u, d))

@@ -1,4 +1,5 @@
-"""Estimators the closed loop can run, as online (sample-by-sample) objects.
+"""
+Estimators the closed loop can run, as online (sample-by-sample) objects.
 
 Both take the truth at each 100 Hz control sample and return the estimate the controller
 sees (sigma, omega); the ROS estimator node and the headless simulator call the same
@@ -24,13 +25,16 @@ import numpy as np
 from . import quaternion as quat
 from .constants import PAPER_ATTITUDE_STD, PAPER_RATE_STD
 from .mekf import Mekf, MekfConfig
-from .sensors import (Gyro, GyroConfig, NoiseModel, StarTracker, StarTrackerConfig,
-                      sensor_generators, star_every)
+from .sensors import (Gyro, GyroConfig, NoiseModel, sensor_generators, star_every, StarTracker,
+                      StarTrackerConfig)
 
 
 class PaperNoiseEstimator:
-    """The paper's post-estimator noise model (mode ``noise``); ``seed`` an int, or one
-    per run for a batch."""
+    """
+    The paper's post-estimator noise model (mode ``noise``).
+
+    ``seed`` is an int, or one per run for a batch.
+    """
 
     mode = 'noise'
 
@@ -84,8 +88,11 @@ class MekfEstimator:
         return quat.to_mrp_t(tuple(float(x) for x in f.attitude)), self._rate
 
     def status(self):
-        """The filter's status, plus ``warning``: what is wrong now, in one line ('' when
-        nothing is)."""
+        """
+        Return the filter's status, plus ``warning``: what is wrong now, in one line.
+
+        ``warning`` is '' when nothing is wrong.
+        """
         st = dict(self.filter.status())
         st['mode'] = self.mode
         st['warning'] = self.warning(st)
@@ -110,8 +117,11 @@ class MekfEstimator:
 
 
 class PerRunEstimators:
-    """One single-run estimator per run of a batch, as the estimator of the batch: each
-    gets its run's components as Python floats, as in its single run."""
+    """
+    One single-run estimator per run of a batch, as the estimator of the batch.
+
+    Each gets its run's components as Python floats, as in its single run.
+    """
 
     def __init__(self, estimators):
         self.estimators = list(estimators)

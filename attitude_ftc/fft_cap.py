@@ -1,4 +1,5 @@
-"""FFT noise heuristic of the paper's "Practical Considerations".
+"""
+FFT noise heuristic of the paper's "Practical Considerations".
 
 Once the state has reached the residual set that measurement noise allows, the measured
 angular velocity (delta-omega when tracking) is dominated by noise, i.e. by high
@@ -48,9 +49,13 @@ class FFTCapDetector:
         self.n = None            # samples per run, once some run skipped one
 
     def update(self, value, valid=True):
-        """Add one |omega| sample per run (a float for one run, an array for a batch) to
-        the runs where ``valid`` (True, or a bool array). Returns None when no run fires
-        now, else True (one run) or the bool array of the runs that fired."""
+        """
+        Add one |omega| sample per run to the runs where ``valid``.
+
+        The sample is a float for one run, an array for a batch; ``valid`` is True or a bool
+        array. Returns None when no run fires now, else True (one run) or the bool array of the
+        runs that fired.
+        """
         W = self.window
         if valid is True and self.n is None:
             self.buf[:, self._count % W] = value

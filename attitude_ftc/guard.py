@@ -1,4 +1,5 @@
-"""Sampled-data stability guard for the finite-time laws.
+"""
+Sampled-data stability guard for the finite-time laws.
 
 The paper evaluates Eqs. 35/51 in continuous time. On a digital controller the torque is
 computed every h seconds and held (zero-order hold). Near the target the closed loop is
@@ -35,8 +36,11 @@ import numpy as np
 
 
 def closed_loop_matrix(J, lam, k, t_f, h, mu, delay=0):
-    """The discrete closed-loop matrix of the linearised ZOH loop at fixed mu: 6x6, or
-    6 (delay + 1) square with a transport delay of ``delay`` control periods."""
+    """
+    Return the discrete closed-loop matrix of the linearised ZOH loop at fixed mu.
+
+    It is 6x6, or 6 (delay + 1) square with a transport delay of ``delay`` control periods.
+    """
     J = np.asarray(J, dtype=float).reshape(3, 3)
     I3 = np.eye(3)
     phi = 2.0 * (lam / t_f + k)
@@ -59,7 +63,7 @@ def closed_loop_matrix(J, lam, k, t_f, h, mu, delay=0):
 
 
 def spectral_radius(J, lam, k, t_f, h, mu, delay=0):
-    """rho of :func:`closed_loop_matrix`."""
+    """Return rho, the spectral radius of :func:`closed_loop_matrix`."""
     return float(np.max(np.abs(np.linalg.eigvals(
         closed_loop_matrix(J, lam, k, t_f, h, mu, delay)))))
 
@@ -94,7 +98,8 @@ class GuardResult:
 
 
 def mu_limit(J, lam, k, t_f, h, margin=0.25, mu_max=1e6, delay=0):
-    """Sampled-data limit on mu for control period h (s); see the module docstring.
+    """
+    Sampled-data limit on mu for control period h (s); see the module docstring.
 
     Returns a :class:`GuardResult`. ``h <= 0`` means continuous time: no limit (inf).
     Results are memoised on the arguments (the search solves ~150 6x6 eigenproblems,

@@ -1,4 +1,5 @@
-"""Finite-time control laws of the paper, and a PD baseline.
+"""
+Finite-time control laws of the paper, and a PD baseline.
 
 Notation (paper): sigma MRP attitude, omega body rate, J inertia, t_f final time,
 lambda > 0 and k > 0 gains, phi = 2 (lambda / t_f + k) (Eq. 20), mu(t) the gain schedule
@@ -52,9 +53,13 @@ class LawGains:
 
 
 def _backstepping_t(g, ds, dw, omega, mu, mu_dot, trans=None, cwdd=None):
-    """Eq. 35 on the errors (ds, dw) = (sigma, omega) with Eqs. 20 and 36; given the
+    """
+    Compute the backstepping torque of Eq. 35, or of Eq. 51 (corrected) when tracking.
+
+    Eq. 35 on the errors (ds, dw) = (sigma, omega) with Eqs. 20 and 36; given the
     tracking terms trans = dw x C(ds) omega_d and cwdd = C(ds) omega_d_dot, Eq. 51
-    (corrected) with Eqs. 47-50: they join omega_r_dot inside the one product with J."""
+    (corrected) with Eqs. 47-50: they join omega_r_dot inside the one product with J.
+    """
     phi = g.phi
     J = g.J
     m2 = mu * mu
@@ -109,8 +114,11 @@ def lyapunov_t(g, ds, dw, mu):
 
 
 def pd_torque_t(J, K, P, ds, dw, omega, wdb=None, omega_d_dot=None):
-    """MRP PD law (Basilisk MRP_Feedback with Ki = 0, no known torque):
-    u = -K ds - P dw + omega^* J omega (+ J (C w_d_dot - dw^* C w_d) when tracking)."""
+    """
+    Compute the MRP PD law (Basilisk MRP_Feedback with Ki = 0, no known torque).
+
+    u = -K ds - P dw + omega^* J omega (+ J (C w_d_dot - dw^* C w_d) when tracking).
+    """
     gyro = cross(omega, matvec(J, omega))
     u = (-K * ds[0] - P * dw[0] + gyro[0],
          -K * ds[1] - P * dw[1] + gyro[1],
@@ -124,11 +132,13 @@ def pd_torque_t(J, K, P, ds, dw, omega, wdb=None, omega_d_dot=None):
 
 
 def law_t(g, mode, pd_K, pd_P, sigma, omega, ref, mu, mu_dot):
-    """The torque of the selected law and the errors it acted on: (u, ds, dw).
+    """
+    Return the torque of the selected law and the errors it acted on: (u, ds, dw).
 
     ``mode`` 'track' with a reference ``ref = (sigma_d, omega_d, omega_d_dot)``: Eq. 51;
     'pd': the PD baseline (tracking the reference if one is given); otherwise (also
-    'track' before a reference exists) Eq. 35, which holds the origin."""
+    'track' before a reference exists) Eq. 35, which holds the origin.
+    """
     if mode == 'track' and ref is not None:
         return tracking_torque_t(g, sigma, omega, ref[0], ref[1], ref[2], mu, mu_dot)
     if mode == 'pd':

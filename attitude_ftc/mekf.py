@@ -1,4 +1,5 @@
-"""Star-tracker / gyro multiplicative extended Kalman filter (MEKF).
+"""
+Star-tracker / gyro multiplicative extended Kalman filter (MEKF).
 
 ROS-free (numpy/scipy only). The standard 6-state MEKF of Lefferts, Markley & Shuster
 (1982) in the form of Markley & Crassidis, *Fundamentals of Spacecraft Attitude
@@ -33,8 +34,8 @@ consecutive fixes agree with each other through the gyro (acquisition, lost lock
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -61,7 +62,8 @@ def _phi_coefficients(w, dt):
 
 
 def _phi_blocks(wx, wy, wz, dt):
-    """Rows of [Phi11 Phi12] (3x6) as nested tuples, for a constant rate w_hat.
+    """
+    Rows of [Phi11 Phi12] (3x6) as nested tuples, for a constant rate w_hat.
 
     Written out entry by entry: ``Phi11 = I - a1 [w x] + a2 [w x]^2``,
     ``Phi12 = a2 [w x] - dt I - a3 [w x]^2`` with ``[w x]^2 = w w^T - |w|^2 I``.
@@ -80,7 +82,8 @@ def _phi_blocks(wx, wy, wz, dt):
 
 
 def discrete_phi(w_hat, dt):
-    """6x6 error-state transition for a constant bias-corrected rate ``w_hat`` over ``dt``.
+    """
+    6x6 error-state transition for a constant bias-corrected rate ``w_hat`` over ``dt``.
 
     ``Phi11 = I - [w x] sin(|w|dt)/|w| + [w x]^2 (1 - cos(|w|dt))/|w|^2``,
     ``Phi12 = [w x](1 - cos(|w|dt))/|w|^2 - I dt - [w x]^2 (|w|dt - sin(|w|dt))/|w|^3``,
@@ -93,7 +96,8 @@ def discrete_phi(w_hat, dt):
 
 
 def discrete_q(sigma_v, sigma_u, dt):
-    """6x6 discrete process noise (Crassidis & Junkins eq. 7.64, Farrenkopf model).
+    """
+    6x6 discrete process noise (Crassidis & Junkins eq. 7.64, Farrenkopf model).
 
     ``Q = [[(sv^2 dt + su^2 dt^3/3) I, -(su^2 dt^2/2) I], [-(su^2 dt^2/2) I, su^2 dt I]]``
     with ``sv`` the angle-random-walk density (rad/sqrt(s)) and ``su`` the rate-random-
@@ -122,8 +126,11 @@ def chi2_quantile(p_false_alarm, dof=3):
 
 @dataclass(frozen=True)
 class MekfConfig:
-    """MEKF tuning, SI units. The sensor figures default to those of the default sensors
-    of :mod:`attitude_ftc.sensors` (see :meth:`from_sensors`).
+    """
+    MEKF tuning, SI units.
+
+    The sensor figures default to those of the default sensors of :mod:`attitude_ftc.sensors` (see
+    :meth:`from_sensors`).
 
     sigma_v, sigma_u
         gyro angle random walk (rad/sqrt(s)) and rate random walk (rad/s^1.5) densities.
@@ -169,13 +176,14 @@ class MekfConfig:
         ``Mekf.star_tracker_stale`` turns true when no update has been accepted for
         this long (s).
     """
+
     sigma_v: float = _GYRO.sigma_v
     sigma_u: float = _GYRO.sigma_u
     star_sigma: float | tuple[float, float, float] = tuple(float(s) for s in _STAR.sigma)
     p0_att_sigma: float = math.radians(1.0)
     p0_bias_sigma: float = 5.0 * DEG_PER_H
     gate_false_alarm: float = 1e-6
-    gyro_range: float = _GYRO.range
+    gyro_range: float = _GYRO.range_rad_s
     gyro_gate_false_alarm: float = 1e-6
     rate_accel_sigma: float = 1.0
     rate_prior_sigma: float = 0.1
@@ -188,16 +196,20 @@ class MekfConfig:
 
     @classmethod
     def from_sensors(cls, star, gyro, **overrides) -> 'MekfConfig':
-        """Filter matched to :class:`~attitude_ftc.sensors.StarTrackerConfig` and
-        :class:`~attitude_ftc.sensors.GyroConfig` (any object with ``sigma``,
-        ``sigma_v``, ``sigma_u`` and ``range``)."""
-        kw = dict(sigma_v=gyro.sigma_v, sigma_u=gyro.sigma_u, gyro_range=gyro.range,
-                  star_sigma=tuple(float(s) for s in star.sigma))
+        """
+        Return the filter matched to the star tracker and gyro configurations.
+
+        :class:`~attitude_ftc.sensors.StarTrackerConfig` and
+        :class:`~attitude_ftc.sensors.GyroConfig`, or any objects with ``sigma``, ``sigma_v``,
+        ``sigma_u`` and ``range_rad_s``.
+        """
+        kw = {'sigma_v': gyro.sigma_v, 'sigma_u': gyro.sigma_u, 'gyro_range': gyro.range_rad_s,
+              'star_sigma': tuple(float(s) for s in star.sigma)}
         kw.update(overrides)
         return cls(**kw)
 
     def validate(self) -> None:
-        """ValueError naming the first setting out of its domain."""
+        """Raise ValueError naming the first setting out of its domain."""
         for name in ('sigma_v', 'sigma_u', 'rate_accel_sigma', 'lost_lock_after'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
@@ -219,7 +231,8 @@ class MekfConfig:
 
 @dataclass
 class InnovationRecord:
-    """Outcome of one :meth:`Mekf.update`.
+    """
+    Outcome of one :meth:`Mekf.update`.
 
     accepted: the measurement changed the state. reason: ``'ok'``, ``'acquired'``
     (the attitude reset to a confirmed fix), ``'reacquired'`` (lost-lock reset:
@@ -230,6 +243,7 @@ class InnovationRecord:
     normalised: the quaternion was rescaled to unit norm. gap: time (s) since the
     previous accepted measurement (inf before the first).
     """
+
     accepted: bool
     reason: str
     nis: float = math.nan
@@ -274,6 +288,7 @@ def _dcm_t(q):
 
 class _Chain:
     """Consecutive star fixes that agree with each other through the gyro."""
+
     __slots__ = ('q_fix', 'q_hat', 't0', 'n', 'P')
 
     def __init__(self, q_fix, q_hat, t0, P_bias):
@@ -283,7 +298,8 @@ class _Chain:
 
 
 class Mekf:
-    """6-state multiplicative EKF: attitude error + gyro bias.
+    """
+    6-state multiplicative EKF: attitude error + gyro bias.
 
     Typical loop (what the estimator node does)::
 
@@ -304,7 +320,8 @@ class Mekf:
     rate; no torque is known to the filter), and the attitude variance of the axis is
     raised by the prediction's 1-sigma error integrated over the replaced steps since
     the later of the last good reading and the last accepted star update, taken fully
-    correlated (an unknown constant acceleration: ``sigma_a tau^2 / 2`` after ``tau``). Every step with a valid ``dt`` advances the clock, used sample or not,
+    correlated (an unknown constant acceleration: ``sigma_a tau^2 / 2`` after ``tau``).
+    Every step with a valid ``dt`` advances the clock, used sample or not,
     also before the first good reading (the rate is then unknown: 0, or the rail value
     of a saturated axis, with ``rate_prior_sigma``).
 
@@ -367,10 +384,13 @@ class Mekf:
         return np.diag([c.p0_att_sigma ** 2] * 3 + [c.p0_bias_sigma ** 2] * 3)
 
     def initialize(self, q0, bias0=None, P0=None) -> None:
-        """Start from attitude ``q0`` (xyzw, normalised here), bias ``bias0`` (rad/s,
-        default 0) and covariance ``P0`` (6x6, default :meth:`default_P0`). Raises
-        ValueError on non-finite or degenerate input. The bias prior (``bias0`` and the
-        bias block of ``P0``) is what a lost-lock reset returns to."""
+        """
+        Start from attitude ``q0``, bias ``bias0`` and covariance ``P0``.
+
+        ``q0`` is xyzw, normalised here; ``bias0`` in rad/s, default 0; ``P0`` 6x6, default
+        :meth:`default_P0`. Raises ValueError on non-finite or degenerate input. The bias prior
+        (``bias0`` and the bias block of ``P0``) is what a lost-lock reset returns to.
+        """
         q = np.asarray(q0, float).reshape(4)
         b = np.zeros(3) if bias0 is None else np.asarray(bias0, float).reshape(3)
         P = self.default_P0() if P0 is None else np.array(P0, float).reshape(6, 6)
@@ -396,17 +416,23 @@ class Mekf:
 
     # ---------------------------------------------------------------- gyro
     def _predict(self, i, t):
-        """Rate model of axis i at sample-clock time t: (prediction, error variance),
-        or (nan, prior variance) before any good reading."""
+        """
+        Predict axis i's rate from its rate model at sample-clock time t.
+
+        Returns (prediction, error variance), or (nan, prior variance) before any good reading.
+        """
         c = self.config
         if not self._good[i]:
             return math.nan, c.rate_prior_sigma ** 2
         return self._wa[i], self._sn2 + (c.rate_accel_sigma * (t - self._ta[i])) ** 2
 
     def _check_gyro(self, w, dt):
-        """Validate the sample ``w`` (list, changed in place: rejected axes replaced by
-        the rate model) ending at sample-clock time ``self._ts``. Returns (all axes
-        used, attitude-variance increments per axis or None)."""
+        """
+        Validate the gyro sample ``w`` ending at sample-clock time ``self._ts``.
+
+        ``w`` is a list, changed in place: rejected axes are replaced by the rate model.
+        Returns (all axes used, attitude-variance increments per axis or None).
+        """
         st, rng, t = self.stats, self.config.gyro_range, self._ts
         causes = 0                   # bit 1 non-finite, 2 saturated, 4 implausible
         infl = None
@@ -449,7 +475,8 @@ class Mekf:
 
     # ---------------------------------------------------------------- propagate
     def propagate(self, gyro_meas, dt: float) -> bool:
-        """Advance by ``dt`` (s) with the gyro sample ``gyro_meas`` (rad/s, 3).
+        """
+        Advance by ``dt`` (s) with the gyro sample ``gyro_meas`` (rad/s, 3).
 
         Returns True if every axis of the sample was used (see the class docstring for
         the checks and the replacement of rejected axes, counted in ``stats`` by cause).
@@ -512,7 +539,8 @@ class Mekf:
 
     # ---------------------------------------------------------------- update
     def update(self, q_meas) -> InnovationRecord:
-        """Fuse a star-tracker attitude quaternion (xyzw, body w.r.t. inertial).
+        """
+        Fuse a star-tracker attitude quaternion (xyzw, body w.r.t. inertial).
 
         ``q`` and ``-q`` are the same attitude (the short rotation is used). Non-finite
         or far-from-unit quaternions are rejected without touching the state. Before
@@ -576,9 +604,12 @@ class Mekf:
         return InnovationRecord(True, 'ok', nis, self._gate, res, normalised, gap)
 
     def _chain_step(self, qm) -> float:
-        """Extend the chain with the fix ``qm`` if it agrees with the chain's last fix
-        through the gyro, else restart the chain there; returns the test's NIS (nan when
-        the chain starts)."""
+        """
+        Extend the chain with the fix ``qm``, or restart the chain there.
+
+        The chain is extended if ``qm`` agrees with the chain's last fix through the gyro, else
+        restarted at ``qm``; returns the test's NIS (nan when the chain starts).
+        """
         ch = self._chain
         nis = math.nan
         if ch is not None:
@@ -609,8 +640,12 @@ class Mekf:
 
     def _reset_to(self, qm, reason, normalised, gap, nis=math.nan,
                   reset_bias=False) -> InnovationRecord:
-        """Attitude := measurement, attitude covariance := R, no attitude/bias
-        correlation; with ``reset_bias`` also bias := prior, bias covariance := prior."""
+        """
+        Reset the attitude to the measurement.
+
+        Attitude := measurement, attitude covariance := R, no attitude/bias
+        correlation; with ``reset_bias`` also bias := prior, bias covariance := prior.
+        """
         r = quat.log_t(quat.mul_t(quat.conj_t(self._q), qm))
         self._q = qm
         P = self._P.copy()
@@ -645,7 +680,7 @@ class Mekf:
 
     @property
     def acquiring(self) -> bool:
-        """True until a star fix has been confirmed (the attitude is the prior's)."""
+        """Return True until a star fix has been confirmed (the attitude is the prior's)."""
         return self._acquiring
 
     @property
@@ -660,15 +695,19 @@ class Mekf:
 
     @property
     def rate(self) -> np.ndarray:
-        """Body rate estimate = the gyro sample last propagated with (a rejected axis:
-        the rate model's value) - bias estimate, rad/s (nan before the first sample)."""
+        """
+        Return the body rate estimate, rad/s (nan before the first sample).
+
+        Body rate estimate = the gyro sample last propagated with (a rejected axis: the rate
+        model's value) - bias estimate.
+        """
         if self._gyro is None:
             return np.full(3, math.nan)
         return np.array(self._gyro) - self._b
 
     @property
     def rate_valid(self) -> bool:
-        """True when every axis of the last gyro sample was a good reading."""
+        """Return True when every axis of the last gyro sample was a good reading."""
         return self._rate_valid
 
     @property
@@ -707,5 +746,5 @@ class Mekf:
 
     @property
     def star_tracker_stale(self) -> bool:
-        """True while no update has been accepted for ``config.stale_after`` seconds."""
+        """Return True while no update has been accepted for ``config.stale_after`` seconds."""
         return self.time_since_update > self.config.stale_after

@@ -1,4 +1,5 @@
-"""Monte Carlo campaigns of the sampled 100 Hz loop, vectorised across runs.
+"""
+Monte Carlo campaigns of the sampled 100 Hz loop, vectorised across runs.
 
 A campaign runs ``runs`` dispersed copies of a scenario. Run ``i`` draws its dispersion
 and its measurement-noise seed from its own :class:`numpy.random.SeedSequence`
@@ -31,11 +32,11 @@ each run of a batch is bit-identical to its single run through ``simulate_sample
     python -m attitude_ftc.montecarlo --scenario fig4_noise_fft --runs 1000 --seed 1 --workers 2
 """
 import argparse
+from dataclasses import dataclass, fields, replace
 import math
 import os
 import sys
 import time
-from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -61,6 +62,7 @@ METRICS = ('terminal_sigma', 'terminal_omega', 'peak_torque', 'mean_torque', 'ca
 @dataclass(frozen=True)
 class Dispersion:
     """1-sigma dispersions of a campaign (0 switches one off); see the module docstring."""
+
     attitude_std: float = 0.1        # [rad] per axis, rotation vector
     rate_std: float = 0.01           # [rad/s] per axis
     inertia_std: float = 0.05        # [-] relative, per principal moment
@@ -80,7 +82,7 @@ class Dispersion:
         return self
 
     def describe(self):
-        """The dispersions in words, e.g. for a campaign's header."""
+        """Describe the dispersions in words, e.g. for a campaign's header."""
         parts = [('initial attitude %g rad' % self.attitude_std) if self.attitude_std else '',
                  ('initial rate %g rad/s' % self.rate_std) if self.rate_std else '',
                  ('inertia %g %%' % (100.0 * self.inertia_std)) if self.inertia_std else '',
@@ -126,10 +128,13 @@ def disperse(scn, dispersion, seed, i):
 
 @dataclass(frozen=True)
 class Campaign:
-    """``runs`` dispersed copies of ``scenario`` for campaign seed ``seed``.
+    """
+    ``runs`` dispersed copies of ``scenario`` for campaign seed ``seed``.
 
     ``tolerance`` = (|delta sigma| [-], |delta omega| [rad/s]): a run meets it when both
-    errors stay within it at every sample from t_f (the controller's) to the end."""
+    errors stay within it at every sample from t_f (the controller's) to the end.
+    """
+
     scenario: scen_mod.Scenario
     runs: int
     seed: int = 0
@@ -148,7 +153,7 @@ class Campaign:
         return self
 
     def run_scenario(self, i):
-        """The dispersed scenario of run i (0 <= i < runs)."""
+        """Return the dispersed scenario of run i (0 <= i < runs)."""
         return disperse(self.scenario, self.dispersion, self.seed, i)
 
     def replace(self, **changes):
@@ -173,8 +178,12 @@ HISTORIES = ('sigma', 'omega', 'u', 'dsigma', 'domega')
 
 
 class _BatchRecord:
-    """The per-sample norms of a batch (the statistics need no more) and, with
-    ``histories``, everything simulate_sampled records, per run."""
+    """
+    The per-sample norms of a batch, and with ``histories`` its full record.
+
+    The norms are all the statistics need; with ``histories`` it also keeps everything
+    simulate_sampled records, per run.
+    """
 
     def __init__(self, n, runs, histories, tracking):
         self.NS, self.NW, self.NU = (np.empty((n + 1, runs)) for _ in range(3))
@@ -187,8 +196,11 @@ class _BatchRecord:
             self.H_V = np.empty((n + 1, runs))
 
     def finish(self):
-        """NaN for the samples after the loop stopped (it stops once every run of the
-        batch has diverged)."""
+        """
+        Set NaN for the samples after the loop stopped.
+
+        The loop stops once every run of the batch has diverged.
+        """
         rows = [self.NS, self.NW, self.NU]
         if self.H is not None:
             rows += list(self.H.values()) + [self.H_mu, self.H_V]
@@ -214,8 +226,12 @@ class _BatchRecord:
 
 
 class BatchResult:
-    """Per-run outcome of :func:`simulate_batch` (arrays over the runs; NaN where a
-    quantity does not exist: no cap, FFT never fired, never settled, diverged)."""
+    """
+    Per-run outcome of :func:`simulate_batch`.
+
+    Arrays over the runs; NaN where a quantity does not exist: no cap, FFT never fired,
+    never settled, diverged.
+    """
 
     def __init__(self, **kw):
         self.__dict__.update(kw)
@@ -225,8 +241,11 @@ class BatchResult:
 
 
 def _finish(t, k_f, tol, ns, nw, nu, cap_time, cap_code, fft_time, handover_time):
-    """Per-run statistics from the (N, n+1) error and torque norms; shared with
-    :func:`result_stats` so single runs are summarised by the same arithmetic."""
+    """
+    Compute the per-run statistics from the (N, n+1) error and torque norms.
+
+    Shared with :func:`result_stats` so single runs are summarised by the same arithmetic.
+    """
     ok = (ns <= tol[0]) & (nw <= tol[1])
     diverged = ~(np.isfinite(ns).all(axis=1) & np.isfinite(nw).all(axis=1)
                  & np.isfinite(nu).all(axis=1))
@@ -236,12 +255,12 @@ def _finish(t, k_f, tol, ns, nw, nu, cap_time, cap_code, fft_time, handover_time
     last_bad = np.where(bad_rev.any(axis=1), m - 1 - bad_rev.argmax(axis=1), -1)
     settle = np.where(last_bad < m - 1, t[np.minimum(last_bad + 1, m - 1)], np.nan)
     nan = np.where(diverged, np.nan, 0.0)
-    return dict(terminal_sigma=ns[:, -1] + nan, terminal_omega=nw[:, -1] + nan,
-                peak_torque=nu.max(axis=1) + nan, mean_torque=nu.mean(axis=1) + nan,
-                cap_time=cap_time + nan, cap_code=np.where(diverged, 0, cap_code),
-                fft_time=fft_time + nan, handover_time=handover_time + nan,
-                settle_time=settle + nan, met=met,
-                diverged=diverged)
+    return {'terminal_sigma': ns[:, -1] + nan, 'terminal_omega': nw[:, -1] + nan,
+            'peak_torque': nu.max(axis=1) + nan, 'mean_torque': nu.mean(axis=1) + nan,
+            'cap_time': cap_time + nan, 'cap_code': np.where(diverged, 0, cap_code),
+            'fft_time': fft_time + nan, 'handover_time': handover_time + nan,
+            'settle_time': settle + nan, 'met': met,
+            'diverged': diverged}
 
 
 def _tf_index(scn, n):
@@ -250,7 +269,8 @@ def _tf_index(scn, n):
 
 def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estimators=None,
                    progress=None):
-    """Run every scenario of ``scns`` through the sampled loop at once.
+    """
+    Run every scenario of ``scns`` through the sampled loop at once.
 
     The scenarios may differ in sigma0, omega0, the plant's inertia, disturbance and seed;
     the rest (controller, h, duration, substeps, noise levels, reference) must be equal.
@@ -262,7 +282,8 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
     sigma, omega, u, dsigma, domega (N, n+1, 3), mu and V (N, n+1) and sigma_d (tracking),
     NaN from the sample at which a run's state went non-finite on, as simulate_sampled
     reports them. ``progress``: None, or a callable given the runs simulated since its
-    last call (in fractions of a run, about 50 calls adding up to the batch's runs)."""
+    last call (in fractions of a run, about 50 calls adding up to the batch's runs).
+    """
     scns = list(scns)
     if not scns:
         raise ValueError('simulate_batch needs at least one scenario')
@@ -288,8 +309,9 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
     else:
         est = None
     rec = _BatchRecord(n, N, record, s0.reference is not None)
-    sink = rec
-    if progress is not None:
+    if progress is None:
+        sink = rec
+    else:
         every = max(1, (n + 1) // 50)
         share = N * every / (n + 1)
 
@@ -318,8 +340,11 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
 
 
 def _after_divergence_nan(res, keys):
-    """NaN in every history of a run from the first sample whose state is non-finite
-    (where simulate_sampled stops and fills NaN)."""
+    """
+    Set NaN in every history of a run from its first sample with a non-finite state.
+
+    That is where simulate_sampled stops and fills NaN.
+    """
     bad = ~(np.isfinite(res.sigma).all(axis=2) & np.isfinite(res.omega).all(axis=2))
     for j in np.nonzero(bad.any(axis=1))[0]:
         k = int(np.argmax(bad[j]))
@@ -328,9 +353,12 @@ def _after_divergence_nan(res, keys):
 
 
 def result_stats(res, tolerance=(1e-4, 1e-3)):
-    """The statistics of :func:`simulate_batch` for one :class:`simulate.Result`
-    (length-1 arrays), by the same arithmetic. A diverged run (non-finite state, which
-    simulate_sampled reports as NaN samples) has NaN statistics."""
+    """
+    Return the statistics of :func:`simulate_batch` for one :class:`simulate.Result`.
+
+    Length-1 arrays, by the same arithmetic. A diverged run (non-finite state, which
+    simulate_sampled reports as NaN samples) has NaN statistics.
+    """
     with np.errstate(all='ignore'):
         ns, nw, nu = res.norms()
     n = res.t.size - 1
@@ -342,8 +370,12 @@ def result_stats(res, tolerance=(1e-4, 1e-3)):
 
 
 def single_run_stats(scn, guard=True, tolerance=(1e-4, 1e-3)):
-    """Statistics of one run through :func:`simulate.simulate_sampled` (the reference
-    the batch is tested against); a run whose state goes non-finite is 'diverged'."""
+    """
+    Compute the statistics of one run through :func:`simulate.simulate_sampled`.
+
+    This is the reference the batch is tested against; a run whose state goes non-finite is
+    'diverged'.
+    """
     from .simulate import simulate_sampled
     return result_stats(simulate_sampled(scn, guard=guard), tolerance)
 
@@ -368,9 +400,12 @@ def _count_runs(runs):
 
 
 def run_chunk(campaign, start, stop, progress=None):
-    """Runs [start, stop) of a campaign as one batch -> (start, stats dict); ``progress``
-    as for :func:`simulate_batch` (in a worker process of :func:`run_campaigns`: the
-    shared counter)."""
+    """
+    Run the runs [start, stop) of a campaign as one batch -> (start, stats dict).
+
+    ``progress`` as for :func:`simulate_batch` (in a worker process of :func:`run_campaigns`:
+    the shared counter).
+    """
     if progress is None and _RUNS_DONE is not None:
         progress = _count_runs
     scns = [campaign.run_scenario(i) for i in range(start, stop)]
@@ -389,7 +424,8 @@ def _default_batch(runs, workers):
 
 def run_campaign(campaign, workers=1, batch_size=None, engine='local', scheduler=None,
                  client=None, progress=None):
-    """Run a :class:`Campaign`; returns a :class:`CampaignResult`.
+    """
+    Run a :class:`Campaign`; returns a :class:`CampaignResult`.
 
     engine 'local': ``workers`` processes (1 = in this process). engine 'dask': the
     batches are tasks on a Dask cluster: ``client`` (a distributed.Client), else
@@ -398,16 +434,20 @@ def run_campaign(campaign, workers=1, batch_size=None, engine='local', scheduler
     not depend on engine, workers or batch_size. ``progress``: None, or a callable
     given the runs simulated since its last call (e.g. a progress bar's ``update``): in
     fractions of a run as the batches advance (engine local), or a batch's runs as it
-    finishes (engine dask)."""
+    finishes (engine dask).
+    """
     return run_campaigns([campaign], workers, batch_size, engine, scheduler, client,
                          progress)[0]
 
 
 def run_campaigns(campaigns, workers=1, batch_size=None, engine='local', scheduler=None,
                   client=None, progress=None):
-    """Several campaigns (e.g. the points of a parameter sweep) as one pool of batches;
-    returns one :class:`CampaignResult` per campaign (``wall`` is the whole pool's).
-    ``progress`` as for :func:`run_campaign`."""
+    """
+    Run several campaigns (e.g. the points of a parameter sweep) as one pool of batches.
+
+    Returns one :class:`CampaignResult` per campaign (``wall`` is the whole pool's).
+    ``progress`` as for :func:`run_campaign`.
+    """
     campaigns = [c.validate() for c in campaigns]
     if engine not in ('local', 'dask'):
         raise ValueError("engine must be 'local' or 'dask'")
@@ -429,8 +469,8 @@ def run_campaigns(campaigns, workers=1, batch_size=None, engine='local', schedul
     elif workers == 1 or len(tasks) == 1:
         parts = [run_chunk(c, a, b, progress) for c, a, b in zip(*args)]
     else:
-        import multiprocessing
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        import multiprocessing
         ctx = multiprocessing.get_context('spawn')
         counter = ctx.Value('d', 0.0)       # runs simulated, reported by the workers
         with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx,
@@ -458,7 +498,7 @@ def run_campaigns(campaigns, workers=1, batch_size=None, engine='local', schedul
 
 
 def _run_dask(args, workers, scheduler, client, done):
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed, Client, LocalCluster
     own = []
     try:
         if client is None:
@@ -487,8 +527,11 @@ PERCENTILES = (0, 5, 25, 50, 75, 95, 99, 100)
 
 
 class CampaignResult:
-    """Per-run statistics of a campaign (``stats``: arrays over the runs, in run order)
-    and their distribution."""
+    """
+    Per-run statistics of a campaign and their distribution.
+
+    ``stats``: arrays over the runs, in run order.
+    """
 
     def __init__(self, campaign, stats, wall, engine, workers, batch_size):
         self.campaign = campaign
@@ -524,7 +567,7 @@ class CampaignResult:
                             for m in METRICS},
         }
 
-    def format(self):
+    def report(self):
         c = self.campaign
         sm = self.summary()
         units = {'terminal_sigma': '[-]', 'terminal_omega': '[rad/s]',
@@ -594,7 +637,8 @@ def add_campaign_arguments(p, default_scenario='fig4_noise_fft'):
     """Options shared by the montecarlo and sweep commands."""
     d = Dispersion()
     std = cli.number(lo=0.0)
-    cli.add_scenario_argument(p, default_scenario, help='base scenario (default %(default)s)')
+    cli.add_scenario_argument(p, default_scenario,
+                              help_text='base scenario (default %(default)s)')
     p.add_argument('--seed', type=cli.integer(lo=0), default=0,
                    help='campaign seed, an integer >= 0 (default 0)')
     p.add_argument('--tolerance', type=_tolerance, default=(1e-4, 1e-3), metavar='S[,W]',
@@ -631,14 +675,17 @@ def add_campaign_arguments(p, default_scenario='fig4_noise_fft'):
 
 
 def check_campaign_arguments(p, a):
-    """The checks that need several options together (argparse has checked each)."""
+    """Check what needs several options together (argparse has checked each)."""
     if a.scheduler and a.engine != 'dask':
         p.error('--scheduler needs --engine dask')
 
 
 def run_with_progress(p, a, runs, desc, work):
-    """``work(progress)`` under a progress bar of ``runs`` runs (see cli.progress);
-    a ValueError, or an unreachable --scheduler, is a one-line error of the parser ``p``."""
+    """
+    Run ``work(progress)`` under a progress bar of ``runs`` runs (see cli.progress).
+
+    A ValueError, or an unreachable --scheduler, is a one-line error of the parser ``p``.
+    """
     bar = cli.progress(runs, desc, 'run', a.quiet)
     try:
         return work(bar.update)
@@ -704,7 +751,7 @@ def main(argv=None):
                     not a.no_guard)
     res = run_with_progress(p, a, a.runs, scn.name, lambda progress: run_campaign(
         camp, a.workers, a.batch_size, a.engine, a.scheduler, progress=progress))
-    print(res.format())
+    print(res.report())
     if a.csv:
         print('per-run csv: %s' % res.to_csv(a.csv))
     return 0

@@ -1,4 +1,5 @@
-"""Modified Rodrigues Parameters (MRP): Eqs. 1-7 of the paper.
+"""
+Modified Rodrigues Parameters (MRP): Eqs. 1-7 of the paper.
 
 Conventions
 -----------
@@ -26,8 +27,12 @@ from .vec3 import as_tuple, cross, dot, scale, sqrt, tan
 
 
 def kinematics_t(sigma, omega):
-    """sigma_dot = 1/4 B(sigma) omega (Eq. 2), with B expanded from Eq. 3:
-    B omega = (1 - s^T s) omega + 2 s x omega + 2 s (s^T omega)."""
+    """
+    Return sigma_dot, the MRP kinematics of Eq. 2.
+
+    sigma_dot = 1/4 B(sigma) omega (Eq. 2), with B expanded from Eq. 3:
+    B omega = (1 - s^T s) omega + 2 s x omega + 2 s (s^T omega).
+    """
     s2 = dot(sigma, sigma)
     sw = dot(sigma, omega)
     sxw = cross(sigma, omega)
@@ -38,8 +43,11 @@ def kinematics_t(sigma, omega):
 
 
 def dcm_vec_t(sigma, v):
-    """C(sigma) v without forming C (Eq. 6):
-    C v = v + [8 s^*(s^* v) - 4 (1 - s^T s) s^* v] / (1 + s^T s)^2."""
+    """
+    Return C(sigma) v without forming C (Eq. 6).
+
+    C v = v + [8 s^*(s^* v) - 4 (1 - s^T s) s^* v] / (1 + s^T s)^2.
+    """
     s2 = dot(sigma, sigma)
     sv = cross(sigma, v)
     ssv = cross(sigma, sv)
@@ -63,7 +71,8 @@ def shadow_t(sigma):
 
 
 def compose_t(s1, s2):
-    """sigma_3 = s1 (x) s2 with C(sigma_3) = C(s1) C(s2) (Eq. 5), never dividing by zero.
+    """
+    sigma_3 = s1 (x) s2 with C(sigma_3) = C(s1) C(s2) (Eq. 5), never dividing by zero.
 
     Eq. 5's denominator ``1 + |s1|^2 |s2|^2 - 2 s1^T s2`` vanishes exactly when the
     composite rotation is 360 deg in the chosen representation (e.g. s1 = s2 on the
@@ -105,8 +114,11 @@ def compose_t(s1, s2):
 
 
 def relative_t(sigma, sigma_d):
-    """Tracking error delta-sigma = sigma (x) sigma_d^{-1}, with sigma^{-1} = -sigma (Eq. 7).
-    C(delta-sigma) = [BN][NR] = [BR]: the body attitude relative to the reference."""
+    """
+    Tracking error delta-sigma = sigma (x) sigma_d^{-1}, with sigma^{-1} = -sigma (Eq. 7).
+
+    C(delta-sigma) = [BN][NR] = [BR]: the body attitude relative to the reference.
+    """
     return compose_t(sigma, (-sigma_d[0], -sigma_d[1], -sigma_d[2]))
 
 
@@ -135,7 +147,11 @@ def skew(v):
 
 
 def B(sigma):
-    """B(sigma) = (1 - s^T s) I + 2 s^* + 2 s s^T (Eq. 3)."""
+    """
+    Return the matrix of the MRP kinematics (Eq. 3).
+
+    B(sigma) = (1 - s^T s) I + 2 s^* + 2 s s^T.
+    """
     s = np.asarray(sigma, dtype=float)
     return (1.0 - s @ s) * np.eye(3) + 2.0 * skew(s) + 2.0 * np.outer(s, s)
 
@@ -154,7 +170,7 @@ def inverse(sigma):
 
 
 def from_axis_angle(axis, angle):
-    """sigma = e tan(psi / 4) (Eq. 1), for a rotation psi about the unit axis e."""
+    """Return sigma = e tan(psi / 4) (Eq. 1), for a rotation psi about the unit axis e."""
     e = np.asarray(axis, dtype=float)
     e = e / np.linalg.norm(e)
     return e * math.tan(angle / 4.0)
@@ -166,7 +182,7 @@ def kinematics(sigma, omega):
 
 
 def shadow(sigma):
-    """The set of sigma with |sigma| <= 1."""
+    """Return the set of sigma with |sigma| <= 1."""
     return np.array(shadow_t(as_tuple(sigma)))
 
 
@@ -181,7 +197,7 @@ def relative(sigma, sigma_d):
 
 
 def angle(sigma):
-    """Principal rotation angle (rad, in [0, pi] for |sigma| <= 1): 4 atan |sigma|."""
+    """Return the principal rotation angle 4 atan |sigma| (rad, in [0, pi] for |sigma| <= 1)."""
     return 4.0 * math.atan(float(np.linalg.norm(sigma)))
 
 

@@ -1,4 +1,5 @@
-"""Unit quaternions: the package's one set of quaternion helpers.
+"""
+Unit quaternions: the package's one set of quaternion helpers.
 
 Conventions: ROS order ``(x, y, z, w)``, scalar last, Hamilton product; ``q`` is the
 attitude of the body with respect to the inertial frame (it rotates body-frame vectors
@@ -29,7 +30,7 @@ def mul_t(p, q):
 
 
 def conj_t(q):
-    """The inverse of a unit quaternion."""
+    """Return the inverse of a unit quaternion."""
     return (-q[0], -q[1], -q[2], q[3])
 
 
@@ -40,7 +41,11 @@ def normalise_t(q):
 
 
 def exp_t(v):
-    """Unit quaternion of the rotation vector ``v`` (rad): ``[sin(|v|/2) v/|v|, cos(|v|/2)]``."""
+    """
+    Return the unit quaternion of the rotation vector ``v`` (rad).
+
+    ``[sin(|v|/2) v/|v|, cos(|v|/2)]``.
+    """
     vx, vy, vz = v
     a = sqrt(vx * vx + vy * vy + vz * vz)
     h = 0.5 * a
@@ -80,7 +85,7 @@ def from_mrp_t(sigma):
 
 
 def _mrp_of(x, y, z, w, n):
-    """sigma = q_xyz / (n + |q_w|), n = |q|, of the hemisphere with w >= 0."""
+    """Return sigma = q_xyz / (n + |q_w|), n = |q|, of the hemisphere with w >= 0."""
     if isinstance(n, np.ndarray):
         n = np.where(w < 0.0, -n, n)
     elif w < 0.0:
@@ -90,8 +95,12 @@ def _mrp_of(x, y, z, w, n):
 
 
 def to_mrp_t(q):
-    """MRP (|sigma| <= 1) of a quaternion (x, y, z, w); q is normalised first and its
-    sign chosen so that w >= 0. Raises ValueError on a zero or non-finite one."""
+    """
+    Return the MRP (|sigma| <= 1) of a quaternion (x, y, z, w).
+
+    q is normalised first and its sign chosen so that w >= 0. Raises ValueError on a zero or
+    non-finite one.
+    """
     x, y, z, w = q
     n = sqrt(x * x + y * y + z * z + w * w)
     if isinstance(n, np.ndarray):
@@ -104,8 +113,12 @@ def to_mrp_t(q):
 
 
 def wire_t(sigma):
-    """What an MRP becomes after one trip through geometry_msgs/Quaternion (as the
-    plant, estimator and controller exchange attitudes). Non-finite in, NaN out."""
+    """
+    Return what an MRP becomes after one trip through geometry_msgs/Quaternion.
+
+    The plant, estimator and controller exchange attitudes that way. Non-finite in, NaN
+    out.
+    """
     x, y, z, w = from_mrp_t(sigma)
     n2 = x * x + y * y + z * z + w * w
     if isinstance(n2, np.ndarray):
@@ -131,7 +144,7 @@ def to_mrp(q):
 
 
 def from_columns(q):
-    """The components of an (..., 4) array of quaternions, for the kernels."""
+    """Return the components of an (..., 4) array of quaternions, for the kernels."""
     q = np.asarray(q, dtype=float)
     return tuple(np.ascontiguousarray(q[..., i]) for i in range(4))
 

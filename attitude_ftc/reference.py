@@ -1,4 +1,5 @@
-"""Reference trajectories for tracking.
+"""
+Reference trajectories for tracking.
 
 :class:`TorqueFreeReference` is the tumbling reference of Eq. 54:
     sigma_d_dot = g(sigma_d) omega_d,   J omega_d_dot = -omega_d^* J omega_d,

@@ -1,4 +1,5 @@
-"""The paper's simulation scenarios (section "Simulation Results", Figs. 1-4).
+"""
+The paper's simulation scenarios (section "Simulation Results", Figs. 1-4).
 
 Common to all: t_f = 30 s; J of Eq. 53; sigma(0) = e tan(pi/4) = e for a rotation of
 pi about e = [1, 1, 1]/sqrt(3) (Eq. 1; |sigma(0)| = 1, on the shadow-set boundary);
@@ -29,8 +30,8 @@ controller's is refused unless ``inertia_mismatch`` is True (a deliberate model 
 e.g. the dispersed plants of a Monte Carlo campaign); :meth:`Scenario.with_inertia`
 changes all three together.
 """
-import math
 from dataclasses import dataclass, replace
+import math
 
 from .constants import PAPER_ATTITUDE_STD, PAPER_RATE_STD
 from .control import ControllerConfig
@@ -76,22 +77,22 @@ class Scenario:
 
     @property
     def plant_inertia(self):
-        """The plant's J (9 floats, row major)."""
+        """Return the plant's J (9 floats, row major)."""
         return mat_as_tuple(self.controller.inertia if self.inertia is None else self.inertia)
 
     @property
     def controller_inertia(self):
-        """The J the controller assumes (9 floats, row major)."""
+        """Return the J the controller assumes (9 floats, row major)."""
         return mat_as_tuple(self.controller.inertia)
 
     @property
     def reference_body_inertia(self):
-        """The J of the reference body of Eq. 54 (9 floats, row major)."""
+        """Return the J of the reference body of Eq. 54 (9 floats, row major)."""
         J = self.reference_inertia
         return mat_as_tuple(self.controller.inertia if J is None else J)
 
     def with_inertia(self, inertia):
-        """The scenario for a spacecraft of inertia J: plant, controller and reference."""
+        """Return the scenario for a spacecraft of inertia J: plant, controller and reference."""
         return self.replace(controller=self.controller.replace(inertia=inertia),
                             inertia=None, reference_inertia=None, inertia_mismatch=False)
 

@@ -1,4 +1,5 @@
-"""Time-varying gain mu(t): Eq. 10 with the kappa cap of Eq. 52 and run-time caps.
+"""
+Time-varying gain mu(t): Eq. 10 with the kappa cap of Eq. 52 and run-time caps.
 
     mu(t) = t_f / (t_f - t),                t in [0, kappa t_f)          (10), (52)
     mu(t) = t_f / (t_f - kappa t_f) = 1/(1 - kappa),  t >= kappa t_f      (52)
@@ -21,8 +22,11 @@ GROWING, KAPPA, GUARD, FFT = range(4)
 
 
 class GainSchedule:
-    """mu(t), mu_dot(t) for a maneuver of duration t_f (s) with cap kappa in (0, 1), and a
-    ceiling (the sampled-data guard's mu cap; inf = none)."""
+    """
+    Gain schedule mu(t), mu_dot(t) for a maneuver of duration t_f (s).
+
+    The cap kappa is in (0, 1); ``ceiling`` is the sampled-data guard's mu cap (inf = none).
+    """
 
     __slots__ = ('t_f', 'kappa', 'mu_kappa', 't_kappa', 'ceiling', 'frozen')
 
@@ -39,8 +43,11 @@ class GainSchedule:
         self.frozen = math.inf          # the FFT cap: a float, or an array over the runs
 
     def freeze(self, mu, runs=None):
-        """Cap mu at ``mu`` from now on (the FFT heuristic), if lower than any cap so far:
-        for the one run (``runs`` None) or for the runs of the bool array ``runs``."""
+        """
+        Cap mu at ``mu`` from now on (the FFT heuristic), if lower than any cap so far.
+
+        For the one run (``runs`` None) or for the runs of the bool array ``runs``.
+        """
         if runs is None:
             if mu < self.frozen:
                 self.frozen = float(mu)

@@ -1,5 +1,8 @@
-"""Offline sensor streams: a truth trajectory, the gyro and star-tracker samples taken
-along it, and a filter replayed over them (ROS-free, numpy only).
+"""
+Offline sensor streams: a truth trajectory, its sensor samples, a filter replayed.
+
+A truth trajectory, the gyro and star-tracker samples taken along it, and a filter
+replayed over them (ROS-free, numpy only).
 
 The truth is a torque-free rigid body (:class:`~attitude_ftc.dynamics.RigidBody`, the
 package's one integrator, many runs at once) or the attitude path of a prescribed rate;
@@ -11,16 +14,16 @@ configuration). Quaternion conventions: :mod:`attitude_ftc.quaternion`.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 
 from . import quaternion as quat
 from .constants import PAPER_INERTIA
 from .dynamics import RigidBody
-from .sensors import (Gyro, GyroConfig, StarTracker, StarTrackerConfig, sensor_generators,
-                      star_every)
+from .sensors import (Gyro, GyroConfig, sensor_generators, star_every, StarTracker,
+                      StarTrackerConfig)
 
 # --------------------------------------------------------------------------- truth
 
@@ -28,6 +31,7 @@ from .sensors import (Gyro, GyroConfig, StarTracker, StarTrackerConfig, sensor_g
 @dataclass
 class Truth:
     """Truth trajectory on a uniform grid ``t_k = k dt``, k = 0..M."""
+
     dt: float
     q: np.ndarray      # (M+1, 4) xyzw, body w.r.t. inertial (w >= 0)
     w: np.ndarray      # (M+1, 3) body rate, rad/s
@@ -39,16 +43,22 @@ class Truth:
     @classmethod
     def torque_free(cls, q0, w0, duration: float, dt: float, inertia=PAPER_INERTIA,
                     substeps: int = 2) -> 'Truth':
-        """Torque-free rigid body ``J w_dot = -w x J w`` (RigidBody, ``substeps`` RK4
-        steps per dt) from the attitude q0 (xyzw) and body rate w0."""
+        """
+        Return the truth of a torque-free rigid body from attitude q0 (xyzw) and rate w0.
+
+        ``J w_dot = -w x J w`` (RigidBody, ``substeps`` RK4 steps per dt).
+        """
         return cls.torque_free_batch(np.reshape(q0, (1, 4)), np.reshape(w0, (1, 3)),
                                      duration, dt, inertia, substeps)[0]
 
     @classmethod
     def kinematic(cls, q0, rate, duration: float, dt: float, substeps: int = 10) -> 'Truth':
-        """The attitude path of a prescribed body rate ``rate(t)`` (rad/s, 3) from q0
-        (xyzw): ``substeps`` steps ``q <- q (x) exp(rate(t_mid) h)`` per dt (midpoint
-        rule, error O(h^2) per unit time times the rate's second derivative)."""
+        """
+        Return the attitude path of a prescribed body rate ``rate(t)`` (rad/s, 3) from q0.
+
+        q0 is xyzw; ``substeps`` steps ``q <- q (x) exp(rate(t_mid) h)`` per dt (midpoint rule,
+        error O(h^2) per unit time times the rate's second derivative).
+        """
         n = int(round(duration / dt))
         h = dt / substeps
         q = tuple(float(x) for x in np.asarray(q0, float) / np.linalg.norm(q0))
@@ -92,11 +102,13 @@ class Truth:
 
 @dataclass
 class SensorStream:
-    """Sensor samples generated from a :class:`Truth`.
+    """
+    Sensor samples generated from a :class:`Truth`.
 
     ``gyro[k]`` covers ``[t_k, t_k+1]`` and becomes available at ``t_k+1``; star-tracker
     sample ``j`` is taken at gyro-grid index ``star_idx[j]`` (time ``star_idx[j] * dt``).
     """
+
     truth: Truth
     gyro: np.ndarray              # (M, 3) rad/s
     bias: np.ndarray              # (M+1, 3) true bias at t_k, rad/s
@@ -114,8 +126,11 @@ class SensorStream:
 def simulate_sensors(truth: Truth, star: StarTrackerConfig = StarTrackerConfig(),
                      gyro: GyroConfig = GyroConfig(), seed: int = 0,
                      initial_bias=None) -> SensorStream:
-    """Seeded gyro and star-tracker streams along ``truth`` (independent generators for
-    the gyro, the star-tracker noise and its losses, from ``seed``).
+    """
+    Sample seeded gyro and star-tracker streams along ``truth``.
+
+    The gyro, the star-tracker noise and its losses have independent generators, from
+    ``seed``.
 
     ``truth.dt`` must be the gyro period; the star period must be a whole number of gyro
     periods (the star tracker is sampled on the gyro clock, latency is not modelled).
@@ -139,6 +154,7 @@ def simulate_sensors(truth: Truth, star: StarTrackerConfig = StarTrackerConfig()
 @dataclass
 class Replay:
     """What a filter produced along a :class:`SensorStream` (grid k = 0..M)."""
+
     q: np.ndarray          # (M+1, 4) estimate after any update at t_k
     bias: np.ndarray       # (M+1, 3)
     P: np.ndarray          # (M+1, 6, 6)
@@ -160,10 +176,13 @@ class Replay:
 
 
 def _steps(filt, stream: SensorStream, q0, bias0, P0, star_q, k_end):
-    """Initialise ``filt`` and step it along ``stream`` to grid time ``k_end``: at each
-    grid time propagate with the gyro sample that just ended, then update with the star
-    sample taken at that time, if any. Yields (k, what propagate returned (None at
-    k = 0), the innovation record or None) after each grid time."""
+    """
+    Initialise ``filt`` and step it along ``stream`` to grid time ``k_end``.
+
+    At each grid time propagate with the gyro sample that just ended, then update with the
+    star sample taken at that time, if any. Yields (k, what propagate returned (None at
+    k = 0), the innovation record or None) after each grid time.
+    """
     filt.initialize(q0, bias0, P0)
     star_at = dict(zip(stream.star_idx.tolist(), range(len(star_q))))
     gyro = stream.gyro.tolist()          # float lists: cheapest per-sample access
@@ -176,8 +195,11 @@ def _steps(filt, stream: SensorStream, q0, bias0, P0, star_q, k_end):
 
 
 def run_to(filt, stream: SensorStream, k: int, q0, bias0=None, P0=None, star_q=None):
-    """``filt`` run along ``stream`` as :func:`replay` does, up to grid time ``k``, with
-    nothing recorded (e.g. for one independent sample per run of a campaign)."""
+    """
+    Run ``filt`` along ``stream`` as :func:`replay` does, up to grid time ``k``.
+
+    Nothing is recorded (e.g. for one independent sample per run of a campaign).
+    """
     star_q = stream.star_q if star_q is None else np.asarray(star_q, float)
     for _ in _steps(filt, stream, q0, bias0, P0, star_q, k):
         pass
@@ -185,9 +207,11 @@ def run_to(filt, stream: SensorStream, k: int, q0, bias0=None, P0=None, star_q=N
 
 
 def replay(filt, stream: SensorStream, q0, bias0=None, P0=None, star_q=None) -> Replay:
-    """Run ``filt`` (a :class:`~attitude_ftc.mekf.Mekf` or anything with its
-    initialize/propagate/update/attitude/bias/P/time_since_update/star_tracker_stale)
-    on ``stream``.
+    """
+    Run ``filt`` on ``stream`` and record what it estimates.
+
+    ``filt`` is a :class:`~attitude_ftc.mekf.Mekf` or anything with its
+    initialize/propagate/update/attitude/bias/P/time_since_update/star_tracker_stale.
 
     At each grid time: propagate with the gyro sample that just ended, then update with
     the star sample taken at that time, if any. ``star_q`` replaces the measured

@@ -1,6 +1,9 @@
-"""Sensor models, as objects sampled step by step (the closed loop, the estimator node)
-or over a block of samples (the offline streams of :mod:`attitude_ftc.sensor_stream`):
-the same object and the same arithmetic either way. All noise is seeded through
+"""
+Sensor models, sampled step by step or over a block of samples.
+
+Objects sampled step by step (the closed loop, the estimator node) or over a block of
+samples (the offline streams of :mod:`attitude_ftc.sensor_stream`): the same object and
+the same arithmetic either way. All noise is seeded through
 :class:`numpy.random.Generator`, and every sample draws a fixed number of variates in a
 fixed order, so a seed fixes the sequence.
 
@@ -47,8 +50,8 @@ Quaternions: :mod:`attitude_ftc.quaternion` conventions (x, y, z, w; body w.r.t.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -65,9 +68,12 @@ def _generator(rng):
 # --------------------------------------------------------------------------- paper noise
 
 class NoiseModel:
-    """Seeded star-tracker attitude error and gyro rate noise (per-axis 1-sigma) at the
-    estimator output, for one run (``seed`` an int) or a batch (``seed`` a sequence of
-    ints, one per run)."""
+    """
+    Seeded star-tracker attitude error and gyro rate noise at the estimator output.
+
+    Per-axis 1-sigma, for one run (``seed`` an int) or a batch (``seed`` a sequence of ints,
+    one per run).
+    """
 
     CHUNK = 512      # samples drawn (and turned into error MRPs) at a time
 
@@ -92,8 +98,12 @@ class NoiseModel:
         return self.attitude_std == 0.0 and self.rate_std == 0.0
 
     def normals(self, n):
-        """The standard normals of the next n samples: (n, 6) for one run, (n, 6, runs)
-        for a batch (per sample 3 for the attitude error, then 3 for the rate)."""
+        """
+        Draw the standard normals of the next n samples.
+
+        (n, 6) for one run, (n, 6, runs) for a batch (per sample 3 for the attitude error, then
+        3 for the rate).
+        """
         z = [r.standard_normal((n, 6)) for r in self._rngs]
         return z[0] if self.runs is None else np.stack(z, axis=-1)
 
@@ -109,7 +119,7 @@ class NoiseModel:
         self._domega = list(zip(*dw))
 
     def measure_t(self, sigma, omega):
-        """The next sample's (sigma_meas, omega_meas) of the true (sigma, omega)."""
+        """Return the next sample's (sigma_meas, omega_meas) of the true (sigma, omega)."""
         if self.perfect:
             return sigma, omega
         k = self._k
@@ -133,15 +143,19 @@ class NoiseModel:
 # --------------------------------------------------------------------------- star tracker
 
 def _in_window(t, t0, t1):
-    """t in [t0, t1) with 1e-9 s of slack for grid times (floats or arrays)."""
+    """Test t in [t0, t1) with 1e-9 s of slack for grid times (floats or arrays)."""
     return (t >= t0 - 1e-9) & (t < t1 - 1e-9)
 
 
 @dataclass(frozen=True)
 class AttitudeError:
-    """Star-tracker output wrong by the rotation vector ``rotvec`` (rad) for samples at
-    times in ``[t0, t1)`` (s); ``frame`` ``'body'`` (``q (x) exp(r)``) or ``'inertial'``
-    (``exp(r) (x) q``)."""
+    """
+    Star-tracker output wrong by the rotation vector ``rotvec`` (rad).
+
+    For samples at times in ``[t0, t1)`` (s); ``frame`` ``'body'`` (``q (x) exp(r)``) or
+    ``'inertial'`` (``exp(r) (x) q``).
+    """
+
     t0: float
     t1: float
     rotvec: tuple[float, float, float]
@@ -155,13 +169,15 @@ class AttitudeError:
 
 @dataclass(frozen=True)
 class StarTrackerConfig:
-    """Star tracker attitude-quaternion output.
+    """
+    Star tracker attitude-quaternion output.
 
     Defaults: 10 Hz and 2 arcsec (9.7e-6 rad) 1-sigma per axis, the value the paper uses
     for its noisy-measurement runs; commercial trackers quote 1-2 arcsec cross-boresight
     (their roll axis is usually several times worse; set ``sigma_arcsec`` per axis to
     model that). 10 Hz is a typical commercial update rate. No dropouts by default.
     """
+
     rate_hz: float = 10.0
     sigma_arcsec: float | tuple[float, float, float] = 2.0   # 1-sigma per body axis
     dropout_windows: tuple[tuple[float, float], ...] = ()  # [t0, t1) seconds, no output
@@ -189,16 +205,22 @@ class StarTracker:
         self.sigma = tuple(float(s) for s in config.sigma)
 
     def sample(self, t, q):
-        """The measured quaternion at time t (s) of the true attitude q (4 floats), or
-        None when the sample is lost."""
+        """
+        Return the measured quaternion at time t (s) of the true attitude q (4 floats).
+
+        Returns None when the sample is lost.
+        """
         p = self.config.dropout_probability
         u = self.rng_loss.random() if p > 0.0 else None
         qm, lost = self._measure_t(t, q, self.rng.standard_normal(3).tolist(), u)
         return None if lost else qm
 
     def samples(self, t, q):
-        """Offline: the samples at the times ``t`` (array) of the attitudes q (components
-        as arrays): (measured quaternions (K, 4), lost (K,) bool)."""
+        """
+        Take the samples offline at the times ``t`` (array) of the attitudes q.
+
+        q's components are arrays. Returns (measured quaternions (K, 4), lost (K,) bool).
+        """
         t = np.asarray(t, float)
         p = self.config.dropout_probability
         u = self.rng_loss.random(t.size) if p > 0.0 else None
@@ -233,7 +255,8 @@ def _where(mask, a, b):
 
 @dataclass(frozen=True)
 class GyroConfig:
-    """Three-axis rate gyro, Farrenkopf model.
+    """
+    Three-axis rate gyro, Farrenkopf model.
 
     Defaults are a navigation-grade fibre-optic gyro: angle random walk 0.003 deg/sqrt(h)
     (the navigation-grade band is about 0.001-0.005 deg/sqrt(h)), rate random walk
@@ -245,6 +268,7 @@ class GyroConfig:
     round 100 deg/s, above the 27 deg/s the paper's Fig. 4 closed loop reaches: set the
     datasheet's value to model a saturating gyro. ``faults``: :class:`GyroFault` windows.
     """
+
     rate_hz: float = 100.0
     arw_deg_rt_h: float = 0.003                      # angle random walk, deg/sqrt(h)
     rrw_deg_h_rt_h: float = 0.004                    # rate (bias) random walk, deg/h/sqrt(h)
@@ -253,7 +277,7 @@ class GyroConfig:
     faults: tuple['GyroFault', ...] = ()
 
     @property
-    def range(self) -> float:
+    def range_rad_s(self) -> float:
         """Measurement range per axis, rad/s (outputs are clipped to +-range)."""
         return math.radians(self.range_deg_s)
 
@@ -269,7 +293,7 @@ class GyroConfig:
 
     @property
     def initial_bias(self) -> np.ndarray:
-        """Initial bias, rad/s (3,)."""
+        """Return the initial bias, rad/s (3,)."""
         return np.asarray(self.initial_bias_deg_h, float) * DEG_PER_H
 
     @property
@@ -289,10 +313,14 @@ class GyroConfig:
 
 @dataclass(frozen=True)
 class GyroFault:
-    """A gyro fault for the samples whose interval ends at a time in ``[t0, t1)`` (s
-    after the first attitude the gyro saw). ``kind``: ``'stuck'`` (output := ``value``,
-    3 rad/s), ``'offset'`` (output += ``value``, 3 rad/s: a glitch), ``'clip'`` (range
-    := ``value``, one rad/s figure), ``'nan'`` (output NaN; ``value`` unused)."""
+    """
+    A gyro fault for the samples whose interval ends at a time in ``[t0, t1)``.
+
+    Times in s after the first attitude the gyro saw. ``kind``: ``'stuck'`` (output :=
+    ``value``, 3 rad/s), ``'offset'`` (output += ``value``, 3 rad/s: a glitch), ``'clip'``
+    (range := ``value``, one rad/s figure), ``'nan'`` (output NaN; ``value`` unused).
+    """
+
     t0: float
     t1: float
     kind: str
@@ -300,13 +328,16 @@ class GyroFault:
 
     def __post_init__(self):
         if self.kind not in ('stuck', 'offset', 'clip', 'nan'):
-            raise ValueError("GyroFault.kind must be stuck, offset, clip or nan, got %r"
+            raise ValueError('GyroFault.kind must be stuck, offset, clip or nan, got %r'
                              % (self.kind,))
 
 
 class Gyro:
-    """A gyro sampled every ``config.dt`` along the true attitude (see the module
-    docstring). ``bias`` is the true bias at the last sample time (rad/s)."""
+    """
+    A gyro sampled every ``config.dt`` along the true attitude.
+
+    See the module docstring. ``bias`` is the true bias at the last sample time (rad/s).
+    """
 
     def __init__(self, config: GyroConfig = GyroConfig(), rng=None, initial_bias=None):
         self.config = config
@@ -316,13 +347,16 @@ class Gyro:
         self.bias = tuple(float(x) for x in np.reshape(b, 3))
         self._step = config.bias_step_sigma(self.dt)
         self._white = config.rate_noise_sigma(self.dt)
-        self._range = config.range
+        self._range = config.range_rad_s
         self._q = None               # the attitude at the last sample time
         self._k = 0                  # samples given so far
 
     def sample(self, q):
-        """The rate sample (3 floats, rad/s) over the interval that ends at the true
-        attitude q (4 floats); None at the first call (no interval yet)."""
+        """
+        Return the rate over the interval that ends at the true attitude q (4 floats).
+
+        The rate is 3 floats, rad/s; None at the first call (no interval yet).
+        """
         q0, self._q = self._q, q
         if q0 is None:
             return None
@@ -335,8 +369,12 @@ class Gyro:
         return tuple(r if x > r else -r if x < -r else x for x in w)
 
     def samples(self, q):
-        """Offline: the samples along K + 1 true attitudes q (components as arrays), one
-        block: (rates (K, 3), true bias at the K + 1 sample times (K + 1, 3))."""
+        """
+        Take the samples offline along K + 1 true attitudes q, as one block.
+
+        q's components are arrays. Returns (rates (K, 3), true bias at the K + 1 sample times
+        (K + 1, 3)).
+        """
         k = len(q[0]) - 1
         z = self.rng.standard_normal((k, 6))          # per sample: N_u (3), then N_v (3)
         w, bias = self._measure_t(tuple(c[:-1] for c in q), tuple(c[1:] for c in q),
@@ -347,8 +385,11 @@ class Gyro:
         return w, np.stack(bias, axis=-1)
 
     def _output(self, w, k0):
-        """Rates (K, 3) of the samples k0, k0+1, ... clipped to the range, with the faults
-        of their end times k dt applied."""
+        """
+        Return the rates (K, 3) of the samples k0, k0+1, and so on.
+
+        The rates are clipped to the range, with the faults of their end times k dt applied.
+        """
         rng = np.full(w.shape, self._range)
         t = (k0 + np.arange(len(w)))[:, None] * self.dt
         w = w.copy()
@@ -365,9 +406,12 @@ class Gyro:
         return np.clip(w, -rng, rng)
 
     def _measure_t(self, q0, q1, zb, zw):
-        """Rates over q0 -> q1 for the bias-walk and white-noise normals zb, zw (per
-        axis): one sample (floats) or consecutive samples (arrays); also returns the bias
-        path (one sample: its end)."""
+        """
+        Compute the rates over q0 -> q1 for the bias-walk and white-noise normals zb, zw.
+
+        Normals per axis: one sample (floats) or consecutive samples (arrays); also returns the
+        bias path (one sample: its end).
+        """
         phi = quat.log_t(quat.mul_t(quat.conj_t(q0), q1))
         b0, s = self.bias, self._step
         if isinstance(phi[0], np.ndarray):

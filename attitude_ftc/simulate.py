@@ -1,5 +1,7 @@
-"""Headless closed-loop simulator (no ROS): the sampled loop and the continuous-time
-loop of the paper, and their command line.
+"""
+Headless closed-loop simulator (no ROS) and its command line.
+
+The sampled loop and the continuous-time loop of the paper, and their command line.
 
 Two ways to close the loop:
 
@@ -42,9 +44,11 @@ from .vec3 import as_tuple, cross
 
 def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance, estimator,
                 reference, record):
-    """The sampled-data loop over the samples i = 0..n at t = i h (see the module
-    docstring), for one run (every component a float) or a batch (arrays over the runs,
-    with a batch ``controller`` and ``plant``, and a batch ``estimator`` if any).
+    """
+    Run the sampled-data loop over the samples i = 0..n at t = i h.
+
+    See the module docstring. For one run (every component a float) or a batch (arrays over
+    the runs, with a batch ``controller`` and ``plant``, and a batch ``estimator`` if any).
 
     ``plant`` a :class:`RigidBody`, ``controller`` a :class:`FiniteTimeController`,
     (``sigma``, ``omega``) the plant's initial state, ``disturbance`` the constant body
@@ -54,7 +58,8 @@ def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance, es
     turn: the true state, the :class:`~attitude_ftc.control.ControlOutput`, the true
     tracking errors (the state itself without a reference) and the reference attitude
     (or None). Returns the time at which the state became non-finite (every run's), or
-    None."""
+    None.
+    """
     d = disturbance
     update = controller.update_t
     step = plant.step_t
@@ -86,7 +91,7 @@ def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance, es
 
 
 def reference_of(scn):
-    """The scenario's reference trajectory (Eq. 54, its own J), or None."""
+    """Return the scenario's reference trajectory (Eq. 54, its own J), or None."""
     if scn.reference is None:
         return None
     return TorqueFreeReference(scn.reference_body_inertia, scn.reference[0],
@@ -99,16 +104,24 @@ def _format_inertia(J):
 
 
 def error_names(tracking):
-    """The names of the attitude and rate errors: |sigma|, |omega| when regulating,
-    |delta sigma|, |delta omega| when tracking (tables and plots alike)."""
+    """
+    Return the names of the attitude and rate errors.
+
+    |sigma|, |omega| when regulating, |delta sigma|, |delta omega| when tracking (tables and
+    plots alike).
+    """
     if tracking:
         return '|delta sigma|', '|delta omega| [rad/s]'
     return '|sigma|', '|omega| [rad/s]'
 
 
 def table_times(end, rows=8):
-    """Times for a summary table of a run ending at ``end`` [s]: 0, then steps of a round
-    size (1, 2 or 5 x 10^k s) with at most ``rows`` steps, and the end."""
+    """
+    Return the times for a summary table of a run ending at ``end`` [s].
+
+    0, then steps of a round size (1, 2 or 5 x 10^k s) with at most ``rows`` steps, and the
+    end.
+    """
     if end <= 0.0:
         return (0.0,)
     step = 10.0 ** math.floor(math.log10(end / rows))
@@ -165,13 +178,17 @@ class Result:
         return float(self.t[bad[-1] + 1])
 
     def tracking(self):
-        """True when the errors are tracking errors (delta sigma, delta omega)."""
+        """Return True when the errors are tracking errors (delta sigma, delta omega)."""
         return self.scenario.reference is not None
 
     def summary(self, times=None, last=10.0):
-        """Rows (t, |ds|, |dw|, |u|, mu) at ``times`` (default :func:`table_times`; times
-        past the end are left out) and statistics; the tail statistics cover the last
-        ``last`` seconds, or the whole run if it is shorter (``tail_from`` says from when)."""
+        """
+        Return rows (t, |ds|, |dw|, |u|, mu) at ``times`` and statistics.
+
+        ``times`` defaults to :func:`table_times`; times past the end are left out. The tail
+        statistics cover the last ``last`` seconds, or the whole run if it is shorter
+        (``tail_from`` says from when).
+        """
         ns, nw, nu = self.norms()
         end = float(self.t[-1])
         if times is None:
@@ -239,14 +256,17 @@ class Result:
             lines.append('%s below 1e-14 from t = %.2f s on' % (pair, b))
         return '\n'.join(lines)
 
+
 def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None):
-    """One run of the sampled-data loop at h = scn.h (:func:`closed_loop`).
+    """
+    One run of the sampled-data loop at h = scn.h (:func:`closed_loop`).
 
     ``seed`` overrides the scenario's noise seed; ``controller`` a fresh
     :class:`FiniteTimeController` to use (e.g. to read its state afterwards);
     ``estimator``: None for the scenario's own noise model (or perfect measurements), or
     an object with ``estimate_t(t, sigma, omega)`` from :mod:`attitude_ftc.estimators`
-    (e.g. the MEKF), fed the decoded truth every sample."""
+    (e.g. the MEKF), fed the decoded truth every sample.
+    """
     cfg = scn.controller.replace(control_period=scn.h, guard=guard)
     ctl = controller or FiniteTimeController(cfg)
     if estimator is None and scn.noisy:
@@ -293,7 +313,7 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None
 
 
 def simulate_continuous(scn, rtol=1e-12, atol=1e-20, method='DOP853'):
-    """The law inside an adaptive integrator (the paper's continuous-time figures)."""
+    """Run the law inside an adaptive integrator (the paper's continuous-time figures)."""
     from scipy.integrate import solve_ivp
     if scn.noisy:
         raise ValueError('continuous mode simulates perfect measurements only')
@@ -314,8 +334,12 @@ def simulate_continuous(scn, rtol=1e-12, atol=1e-20, method='DOP853'):
     # and rates whose difference would drown in their round-off. The plant state is
     # recovered as sigma = ds (x) sigma_d, omega = dw + C(ds) omega_d.
     def torque(mu, mu_dot, x):
-        """(u, ds, dw, omega, extras) for the state x (for tracking x = (ds, dw, sigma_d,
-        omega_d)): components floats, or arrays over the output samples."""
+        """
+        Return (u, ds, dw, omega, extras) for the state x.
+
+        For tracking x = (ds, dw, sigma_d, omega_d); components are floats, or arrays over the
+        output samples.
+        """
         if tracking:
             ds = (x[0], x[1], x[2])
             dw = (x[3], x[4], x[5])
@@ -408,24 +432,31 @@ def simulate(scenario, sampled=True, seed=None, guard=True, **kw):
     return simulate_continuous(scn, **kw)
 
 
-
 def _short_name(scn):
-    """'Fig. 4 (FKM)' of 'Fig. 4 (FKM): noisy measurements, ...' (the scenario's name if
-    its description has no colon)."""
+    """
+    Return the short name of a scenario from its description.
+
+    'Fig. 4 (FKM)' of 'Fig. 4 (FKM): noisy measurements, ...' (the scenario's name if its
+    description has no colon).
+    """
     head, colon, _ = scn.description.partition(':')
     return head if colon else scn.name
 
 
 def run_labels(results):
-    """Legend labels: the mode when every result is of one scenario, else scenario and
-    mode."""
+    """
+    Return the legend labels of the results.
+
+    The mode when every result is of one scenario, else scenario and mode.
+    """
     if len({r.scenario.name for r in results}) == 1:
         return [r.mode for r in results]
     return ['%s, %s' % (_short_name(r.scenario), r.mode) for r in results]
 
 
 def figure(results, title=None):
-    """The paper-style figure of one or more runs on the same axes (a matplotlib Figure).
+    """
+    Draw the paper-style figure of one or more runs on the same axes (a matplotlib Figure).
 
     Log panels of the attitude error, the rate error and |u| (|sigma|, |omega| when
     regulating, |delta sigma|, |delta omega| when tracking), one colour per run; each run's
@@ -433,7 +464,8 @@ def figure(results, title=None):
     (2.2e-16, constants.MACHINE_ZERO) drawn on a dotted floor line, so that they read as
     zero rather than as missing data. When a scenario has a disturbance, a fourth panel
     shows the torque components u_x, u_y, u_z (symmetric log scale) beside -d, the value
-    they must reach (Fig. 2). The title is the scenarios' descriptions."""
+    they must reach (Fig. 2). The title is the scenarios' descriptions.
+    """
     from matplotlib.figure import Figure
     disturbed = [r for r in results if any(x != 0.0 for x in r.scenario.disturbance)]
     rows = 4 if disturbed else 3
@@ -526,7 +558,7 @@ def build_parser():
         '  python -m attitude_ftc.simulate --scenario fig2_disturbance\n'
         '  python -m attitude_ftc.simulate --scenario fig1_regulation --both\n'
         '  python -m attitude_ftc.simulate --scenario fig4_noise_fkm --compare fig4_noise_fft'
-        '\n      (the paper\'s Fig. 4: FKM and FFT on the same axes, cap times marked)')
+        "\n      (the paper's Fig. 4: FKM and FFT on the same axes, cap times marked)")
     cli.add_scenario_argument(p, 'fig1_regulation')
     p.add_argument('--compare', type=cli.scenario, default=None, metavar='NAME',
                    help='a second scenario, run with the same options, summarised after the '
@@ -541,7 +573,7 @@ def build_parser():
                    help='noise seed of the noisy scenarios (integer >= 0)')
     p.add_argument('--duration', type=cli.number(lo=0.0, hi=MAX_DURATION, lo_open=True,
                                                  unit='s'), default=None,
-                   help='[s] simulated time, > 0 and <= %g (default: the scenario\'s, 30 s)'
+                   help="[s] simulated time, > 0 and <= %g (default: the scenario's, 30 s)"
                         % MAX_DURATION)
     p.add_argument('--out', default='out', metavar='DIR',
                    help='directory for the PNG plot (made if missing; default out)')

@@ -1,5 +1,7 @@
-"""Parameter sweep on the Monte Carlo API: terminal error and peak torque over a grid of
-(t_f, k, kappa).
+r"""
+Parameter sweep on the Monte Carlo API.
+
+Terminal error and peak torque over a grid of (t_f, k, kappa).
 
 Every grid point is a :class:`attitude_ftc.montecarlo.Campaign` of ``--runs`` dispersed
 runs with the same campaign seed, so run i starts from the same dispersed initial state,
@@ -7,7 +9,7 @@ inertia, disturbance and noise seed at every point (common random numbers: diffe
 between points come from the gains, not from the draws). The simulated time is
 ``--duration-factor`` x t_f, so "terminal" means at t_f by default.
 
-    python -m attitude_ftc.sweep --scenario fig4_noise_fkm --t-f 20,30,45 --k 0.5,1,2 \\
+    python -m attitude_ftc.sweep --scenario fig4_noise_fkm --t-f 20,30,45 --k 0.5,1,2 \
         --kappa 0.8,0.85,0.9,0.95 --runs 32 --out out/sweep
 
 writes ``<out>/sweep_<scenario>.csv`` (one row per grid point: percentiles of the terminal
@@ -48,7 +50,7 @@ def grid_campaigns(scn, t_fs, ks, kappas, runs, seed, dispersion, tolerance,
 
 
 def point_row(res):
-    """The CSV row of one grid point."""
+    """Return the CSV row of one grid point."""
     c = res.campaign.scenario.controller
     p = lambda m, q: float(res.percentiles(m, (q,))[0])  # noqa: E731
     return {'t_f': c.t_f, 'k': c.k, 'kappa': c.kappa, 'runs': res.runs,
@@ -64,8 +66,11 @@ def point_row(res):
 def sweep(scn, t_fs, ks, kappas, runs=32, seed=0, dispersion=mc.Dispersion(),
           tolerance=(1e-4, 1e-3), duration_factor=1.0, guard=True, workers=1,
           engine='local', scheduler=None, progress=None):
-    """Run the grid; returns (rows, results) in itertools.product(t_fs, ks, kappas) order.
-    ``progress``: as for :func:`attitude_ftc.montecarlo.run_campaigns`."""
+    """
+    Run the grid; returns (rows, results) in itertools.product(t_fs, ks, kappas) order.
+
+    ``progress``: as for :func:`attitude_ftc.montecarlo.run_campaigns`.
+    """
     camps = grid_campaigns(scn, t_fs, ks, kappas, runs, seed, dispersion, tolerance,
                            duration_factor, guard)
     results = mc.run_campaigns(camps, workers, None, engine, scheduler, progress=progress)
@@ -82,7 +87,7 @@ def write_csv(rows, path):
 
 
 def fixed_text(scn):
-    """What a sweep of ``scn`` keeps fixed, in words (everything but t_f, k and kappa)."""
+    """Say what a sweep of ``scn`` keeps fixed, in words (everything but t_f, k and kappa)."""
     c = scn.controller
     parts = ['lambda = %g' % c.lam, 'h = %g s' % scn.h]
     if scn.noisy:
@@ -99,7 +104,7 @@ def fixed_text(scn):
 
 
 def swept_text(t_fs, ks, kappas):
-    """The grid in words, e.g. 't_f = 20, 30 s x k = 1 1/s x kappa = 0.8, 0.9'."""
+    """Say the grid in words, e.g. 't_f = 20, 30 s x k = 1 1/s x kappa = 0.8, 0.9'."""
     j = lambda v: ', '.join('%g' % x for x in v)  # noqa: E731
     return 't_f = %s s x k = %s 1/s x kappa = %s' % (j(t_fs), j(ks), j(kappas))
 
@@ -111,9 +116,12 @@ def plot(rows, path, title, tracking=False):
 
 
 def figure(rows, title, tracking=False):
-    """Heat maps over (k, kappa), one column per t_f: log10 median terminal |sigma|
-    (|delta sigma| when ``tracking``; top) and median peak |u| (bottom), each cell
-    annotated (a matplotlib Figure)."""
+    """
+    Draw heat maps over (k, kappa), one column per t_f (a matplotlib Figure).
+
+    Log10 median terminal |sigma| (|delta sigma| when ``tracking``; top) and median peak |u|
+    (bottom), each cell annotated.
+    """
     from matplotlib.figure import Figure
     t_fs = sorted({r['t_f'] for r in rows})
     ks = sorted({r['k'] for r in rows})
@@ -217,6 +225,7 @@ def main(argv=None):
           % (name, swept_text(a.t_f, a.k, a.kappa), points, a.runs, a.seed))
     print('fixed: %s; simulated for %g x t_f' % (fixed_text(scn), a.duration_factor))
     sys.stdout.flush()
+
     def work(progress):
         return sweep(scn, a.t_f, a.k, a.kappa, a.runs, a.seed, mc.dispersion_from_args(a),
                      a.tolerance, a.duration_factor, not a.no_guard, a.workers, a.engine,

@@ -1,4 +1,5 @@
-"""Component-wise 3-vector and 3x3-matrix kernels, and the elementwise math they use.
+"""
+Component-wise 3-vector and 3x3-matrix kernels, and the elementwise math they use.
 
 Every equation of the core is written with these helpers. A vector is any sequence of
 three components, a matrix any sequence of nine (row major). The components may be
@@ -12,19 +13,19 @@ libm by an ulp, so :func:`power`, :func:`tan`, :func:`sin`, :func:`cos`, :func:`
 and :func:`log1p` call the libm function (the ``math`` module, which float arithmetic
 uses too) element by element on arrays.
 """
-import math
 from itertools import repeat
+import math
 
 import numpy as np
 
 
 def dot(a, b):
-    """a . b"""
+    """Return the dot product a . b."""
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def cross(a, b):
-    """a x b = a^* b (a^* is the skew-symmetric matrix of a)."""
+    """Return the cross product a x b = a^* b (a^* is the skew-symmetric matrix of a)."""
     return (a[1] * b[2] - a[2] * b[1],
             a[2] * b[0] - a[0] * b[2],
             a[0] * b[1] - a[1] * b[0])
@@ -68,8 +69,11 @@ def mat_as_tuple(m):
 
 
 def component(values):
-    """One component over the runs of a batch: a float when every run holds the same
-    bits (cheaper, same results), else an array."""
+    """
+    Return one component over the runs of a batch.
+
+    A float when every run holds the same bits (cheaper, same results), else an array.
+    """
     a = np.array(values, dtype=float)
     return float(a[0]) if np.all(a.view(np.int64) == a.view(np.int64)[0]) else a
 
@@ -81,7 +85,7 @@ def _each(fn, x):
 
 
 def power(x, e):
-    """x ** e (libm ``pow``)."""
+    """Return x ** e (libm ``pow``)."""
     if x.__class__ is float:
         return x ** e
     if isinstance(x, np.ndarray):

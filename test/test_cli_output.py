@@ -56,7 +56,7 @@ def test_full_run_summary_names_its_tail_and_its_errors(capsys):
 
 def test_montecarlo_table_is_aligned():
     camp = mc.Campaign(S.get('fig1_regulation').replace(duration=0.5), 2, seed=1)
-    text = mc.run_campaign(camp).format().splitlines()
+    text = mc.run_campaign(camp).report().splitlines()
     table = [x for x in text if x.startswith(('metric',) + mc.METRICS)]
     assert len(table) == 1 + len(mc.METRICS)
 

@@ -97,7 +97,7 @@ def test_summary_and_csv(tmp_path, reference_result):
     p = sm['percentiles']['terminal_sigma']
     assert list(p.values()) == sorted(p.values())
     assert sum(sm['cap_reasons'].values()) == 5
-    text = reference_result.format()
+    text = reference_result.report()
     assert 'met tolerance' in text and 'terminal_sigma' in text
     rows = list(csv.DictReader(open(reference_result.to_csv(tmp_path / 'mc.csv'))))
     assert len(rows) == 5 and rows[3]['run'] == '3'
