@@ -1,5 +1,8 @@
-"""Core (ROS-free) figures: accuracy and wall time of the 30 s Fig. 1 sampled loop, and the
-cost of one control-law evaluation.
+"""
+Core (ROS-free) figures: the Fig. 1 sampled loop and one control-law evaluation.
+
+Accuracy and wall time of the 30 s Fig. 1 sampled loop, and the cost of one control-law
+evaluation.
 
 Run from the repository root after ``. scripts/bootstrap``::
 
@@ -20,15 +23,19 @@ Anchor: Basilisk's C++ core, about 0.3 s for the same 30 s with its MRP PD law a
 the like-for-like row runs our PD mode at 1 kHz (30000 steps).
 """
 import argparse
+import os
+import sys
 
-import numpy as np
+# The repository first on sys.path (no install needed), so the imports below follow code
+# (E402); the third-party ones sort after attitude_ftc in the google order.
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from benchlib import header, per_call, repeat, spread
-
-from attitude_ftc import scenarios as S
-from attitude_ftc.control import FiniteTimeController
-from attitude_ftc.laws import regulation_torque_t, tracking_torque_t
-from attitude_ftc.simulate import simulate, simulate_sampled
+from attitude_ftc import scenarios as S  # noqa: E402 (see above)
+from attitude_ftc.control import FiniteTimeController  # noqa: E402 (see above)
+from attitude_ftc.laws import regulation_torque_t, tracking_torque_t  # noqa: E402 (see above)
+from attitude_ftc.simulate import simulate, simulate_sampled  # noqa: E402 (see above)
+from benchlib import header, per_call, repeat, spread  # noqa: E402 (see above)
+import numpy as np  # noqa: E402 (see above)
 
 BASILISK_S = 0.3          # s for 30 s simulated, MRP PD at 1 kHz (C++ core)
 
@@ -46,7 +53,7 @@ def accuracy():
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--runs', type=int, default=20, help='repetitions of each timing')
     a = ap.parse_args(argv)
     header()

@@ -1,4 +1,5 @@
-"""Lockstep real-time factor of the ROS loop (plant + estimator + controller at 100 Hz).
+"""
+Lockstep real-time factor of the ROS loop (plant + estimator + controller at 100 Hz).
 
 Run from the repository root after ``. scripts/bootstrap``::
 
@@ -24,6 +25,7 @@ under ``python -m cProfile``) and prints where the time goes, grouped.
 """
 import argparse
 import os
+from pathlib import Path
 import re
 import shutil
 import signal
@@ -31,16 +33,14 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
-from benchlib import REPO, header, loadavg, spread
+from benchlib import header, loadavg, REPO, spread
+import numpy as np
 
 # 201..231: outside the 1..200 that test/conftest.py gives test runs (no cross-talk)
 os.environ.setdefault('ROS_DOMAIN_ID', str(201 + os.getpid() % 31))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-
-import numpy as np  # noqa: E402
 
 CONFIG = str(Path(REPO) / 'config' / 'fig1_regulation.yaml')
 NODES = ('estimator', 'controller', 'plant')       # the plant last: it starts the loop
@@ -54,8 +54,11 @@ CLK_TCK = os.sysconf('SC_CLK_TCK')
 # ---------------------------------------------------------------------------------
 
 def inproc_run(duration, executor, profiler=None, clients_wall=False):
-    """One lockstep run of the three nodes on one executor: (wall s, cpu s, steps); a
-    ``profiler`` is enabled around the loop only (not start-up)."""
+    """
+    Run the three nodes in lockstep once on one executor: (wall s, cpu s, steps).
+
+    A ``profiler`` is enabled around the loop only (not start-up).
+    """
     os.environ['ATTITUDE_FTC_EXECUTOR'] = executor
     import rclpy
     from rclpy.context import Context
@@ -98,7 +101,7 @@ def inproc_run(duration, executor, profiler=None, clients_wall=False):
 
 
 def group_profile(stats, total):
-    """tottime grouped by where the code lives."""
+    """Group tottime by where the code lives."""
     groups = {}
     for (path, _line, name), row in stats.stats.items():
         tt = row[2]
@@ -145,9 +148,12 @@ def profile_inproc(duration, executor):
 
 
 def decompose(step_s):
-    """Split one in-process lockstep step (median wall) into the core's arithmetic,
-    building the six messages the nodes publish, and the rest (rclpy executor,
-    publish/take, rmw/DDS)."""
+    """
+    Split one in-process lockstep step (median wall) into its parts.
+
+    The parts: the core's arithmetic, building the six messages the nodes publish, and the
+    rest (rclpy executor, publish/take, rmw/DDS).
+    """
     import timeit
     from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
     from rosgraph_msgs.msg import Clock as ClockMsg
@@ -189,7 +195,7 @@ def decompose(step_s):
 # ---------------------------------------------------------------------------------
 
 def proc_cpu(pid):
-    """utime + stime (s) of a process."""
+    """Return utime + stime (s) of a process."""
     with open('/proc/%d/stat' % pid) as f:
         fields = f.read().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
@@ -205,8 +211,11 @@ def _log_time(path, pattern):
 
 
 def procs_run(duration, executor, workdir, install=None, profile=False, clients_wall=False):
-    """One lockstep run with each node in its own process.
-    Returns (wall s, {node: cpu s in the window}, steps, {node: profile path})."""
+    """
+    One lockstep run with each node in its own process.
+
+    Returns (wall s, {node: cpu s in the window}, steps, {node: profile path}).
+    """
     env = dict(os.environ, ATTITUDE_FTC_EXECUTOR=executor, PYTHONUNBUFFERED='1',
                RCUTILS_CONSOLE_OUTPUT_FORMAT=LOG_FORMAT, RCUTILS_COLORIZED_OUTPUT='0')
     if install is not None:
@@ -255,7 +264,7 @@ def procs_run(duration, executor, workdir, install=None, profile=False, clients_
             t1 = _log_time(logs['plant'], 'duration reached')
             time.sleep(0.01)
         steps = int(np.load(record)['steps'])
-        cpu0 = cpu0 or {n: 0.0 for n in procs}
+        cpu0 = cpu0 or dict.fromkeys(procs, 0.0)
         return t1 - t0, {n: cpu1[n] - cpu0[n] for n in procs}, steps, profs
     finally:
         for p in procs.values():
@@ -277,8 +286,8 @@ def profile_procs(duration, executor, workdir, install):
     for name, path in profs.items():
         st = pstats.Stats(path)
         total = sum(r[2] for r in st.stats.values())
-        print('   %s: %.2f s cpu profiled (%.0f us per step)' % (name, total,
-                                                              total / steps * 1e6))
+        print('   %s: %.2f s cpu profiled (%.0f us per step)'
+              % (name, total, total / steps * 1e6))
         for line in group_profile(st, total)[:6]:
             print('  ' + line)
 
@@ -286,7 +295,7 @@ def profile_procs(duration, executor, workdir, install):
 # ---------------------------------------------------------------------------------
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--duration', type=float, default=30.0, help='simulated s per run')
     ap.add_argument('--runs', type=int, default=3)
     ap.add_argument('--mode', choices=('inproc', 'procs', 'both'), default='both')
@@ -341,7 +350,7 @@ def main(argv=None):
 
 
 def run_procs(a, executors, install):
-    """The one-process-per-node rows (and their profiles)."""
+    """Return the one-process-per-node rows (and their profiles)."""
     with tempfile.TemporaryDirectory(prefix='bench_lockstep_') as wd:
         print('\none process per node (%s); target >= 10x:'
               % ('colcon-installed executables' if install else

@@ -1,4 +1,5 @@
-"""Cost of one 100 Hz MEKF step (propagate, plus update when a 10 Hz star sample is due).
+"""
+Cost of one 100 Hz MEKF step (propagate, plus update when a 10 Hz star sample is due).
 
 Run from the repository root after ``. scripts/bootstrap``::
 
@@ -19,15 +20,17 @@ import shlex
 import sys
 import time
 
-import numpy as np
-import scipy
-from scipy.spatial.transform import Rotation
-
+# The repository first on sys.path (no install needed), so the imports below follow code
+# (E402); the third-party ones sort after attitude_ftc in the google order.
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
-from attitude_ftc import sensor_stream as sg  # noqa: E402
-from attitude_ftc.mekf import Mekf, MekfConfig  # noqa: E402
-from attitude_ftc.sensors import GyroConfig, StarTrackerConfig  # noqa: E402
-from benchlib import cpu_model  # noqa: E402
+
+from attitude_ftc import sensor_stream as sg  # noqa: E402 (see above)
+from attitude_ftc.mekf import Mekf, MekfConfig  # noqa: E402 (see above)
+from attitude_ftc.sensors import GyroConfig, StarTrackerConfig  # noqa: E402 (see above)
+from benchlib import cpu_model  # noqa: E402 (see above)
+import numpy as np  # noqa: E402 (see above)
+import scipy  # noqa: E402 (see above)
+from scipy.spatial.transform import Rotation  # noqa: E402 (see above)
 
 
 def time_run(stream, cfg):
@@ -60,7 +63,7 @@ def describe(label, us):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--runs', type=int, default=5, help='repeated runs (default 5)')
     ap.add_argument('--duration', type=float, default=60.0, help='simulated s per run')
     ap.add_argument('--seed', type=int, default=0)

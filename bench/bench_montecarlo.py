@@ -1,4 +1,5 @@
-"""Monte Carlo throughput: 1000 dispersed runs of the 30 s Fig. 4 (FFT) scenario.
+"""
+Monte Carlo throughput: 1000 dispersed runs of the 30 s Fig. 4 (FFT) scenario.
 
 Run from the repository root after ``. scripts/bootstrap``::
 
@@ -13,21 +14,25 @@ Target: 1000 runs <= 30 s. Anchor: Basilisk's MonteCarlo controller ran 16 runs 
 scenario in 12 s on 2 processes here, about 750 s for 1000.
 """
 import argparse
+import os
+import sys
 import time
 
-import numpy as np
+# The repository first on sys.path (no install needed), so the imports below follow code
+# (E402); the third-party ones sort after attitude_ftc in the google order.
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from benchlib import header, loadavg, repeat, spread
-
-from attitude_ftc import montecarlo as mc
-from attitude_ftc import scenarios as S
-from attitude_ftc.simulate import simulate_sampled
+from attitude_ftc import montecarlo as mc  # noqa: E402 (see above)
+from attitude_ftc import scenarios as S  # noqa: E402 (see above)
+from attitude_ftc.simulate import simulate_sampled  # noqa: E402 (see above)
+from benchlib import header, loadavg, repeat, spread  # noqa: E402 (see above)
+import numpy as np  # noqa: E402 (see above)
 
 BASILISK_PER_RUN = 12.0 / 16       # s per run on 2 processes
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--runs', type=int, default=1000)
     ap.add_argument('--repeats', type=int, default=3)
     ap.add_argument('--workers', type=int, default=2)

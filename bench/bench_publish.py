@@ -1,5 +1,7 @@
-"""What one rclpy publish costs after the process was idle: the floor under the real-time
-latency on this machine.
+"""
+Measure what one rclpy publish costs after the process was idle.
+
+That cost is the floor under the real-time latency on this machine.
 
 Run from the repository root after ``. scripts/bootstrap``::
 
@@ -18,11 +20,10 @@ import resource
 import time
 
 from benchlib import header, loadavg
+import numpy as np
 
 os.environ.setdefault('ROS_DOMAIN_ID', str(201 + os.getpid() % 31))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-
-import numpy as np  # noqa: E402
 
 GAPS_S = (0.0, 0.001, 0.003, 0.01, 0.03)
 
@@ -35,7 +36,7 @@ def python_work():
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--n', type=int, default=200, help='publishes per idle gap')
     a = ap.parse_args(argv)
     import rclpy

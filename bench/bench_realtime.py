@@ -1,4 +1,5 @@
-"""Real-time mode of the ROS loop at 100 Hz, one process per node: timing and CPU.
+"""
+Real-time mode of the ROS loop at 100 Hz, one process per node: timing and CPU.
 
 Run from the repository root after ``. scripts/bootstrap``::
 
@@ -45,21 +46,20 @@ running) the window lasts ``--window`` seconds. Reported:
 import argparse
 import json
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
-from benchlib import REPO, header, loadavg
+from benchlib import header, loadavg, REPO
+import numpy as np
 
 # 201..231: outside the 1..101 that test/conftest.py gives test runs (no cross-talk)
 os.environ.setdefault('ROS_DOMAIN_ID', str(201 + os.getpid() % 31))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-
-import numpy as np  # noqa: E402
 
 CONFIG = str(Path(REPO) / 'config' / 'fig1_regulation.yaml')
 NODES = ('estimator', 'controller', 'plant')
@@ -67,7 +67,7 @@ H_NS = 10_000_000
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 ANCHOR_BARE_TIMER_CPU = 16.0         # % (rclpy issue 1389, default executor, 100 Hz)
 
-BARE_NODE = r'''
+BARE_NODE = r"""
 import os, sys, rclpy
 from rclpy.node import Node
 rclpy.init()
@@ -87,7 +87,7 @@ try:
         ex.spin_until_future_complete(f, timeout_sec=0.5)
 except KeyboardInterrupt:
     pass
-'''
+"""
 
 
 def proc_cpu(pid):
@@ -126,7 +126,7 @@ def pct(x, q):
 
 
 def load_record(path):
-    """stamp ns -> CLOCK_MONOTONIC ns of a node's timing record (first event per stamp)."""
+    """Map stamp ns -> CLOCK_MONOTONIC ns of a node's timing record (first event per stamp)."""
     if not os.path.exists(path):
         return {}
     with np.load(path) as z:
@@ -137,7 +137,7 @@ def load_record(path):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--window', type=float, default=60.0, help='measured seconds')
     ap.add_argument('--executor', choices=('events', 'single'), default='events')
     ap.add_argument('--listener', action='store_true',
@@ -156,7 +156,7 @@ def main(argv=None):
                     help='seconds of the bare 100 Hz timer anchor per executor (0: skip)')
     ap.add_argument('--plant-period', type=float, default=None, metavar='S',
                     help='step the plant every S seconds instead of the 10 ms of the params '
-                         'file (e.g. 0.02: a plant at half the estimator\'s rate)')
+                         "file (e.g. 0.02: a plant at half the estimator's rate)")
     a = ap.parse_args(argv)
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -178,8 +178,8 @@ def main(argv=None):
     print('real time, 100 Hz%s, one process per node, node executor %s; window %g s; %s; %s'
           % (' (plant every %g s)' % a.plant_period if a.plant_period else '', a.executor,
              a.window, 'SCHED_FIFO priority %d' % a.fifo if a.fifo
-             else 'normal scheduling (SCHED_OTHER%s)' % (', nice %d' % a.nice if a.nice
-                                                        else ''),
+             else 'normal scheduling (SCHED_OTHER%s)' % (', nice %d' % a.nice
+                                                         if a.nice else ''),
              'with a listener on the loop topics' if a.listener
              else 'no listener on the loop topics (timing records of the nodes)'))
     env = dict(os.environ, ATTITUDE_FTC_EXECUTOR=a.executor, PYTHONUNBUFFERED='1')
@@ -307,13 +307,13 @@ def main(argv=None):
                               src_text(jit_src),
                               verdict(jit_src[1], 0.5) if jit_src else 'n/a'))
     print('  estimate publications (estimator timing record, %d estimates; adds the '
-          'estimator\'s processing): %s' % (len(t_est), fig(pub_jitter)))
+          "estimator's processing): %s" % (len(t_est), fig(pub_jitter)))
     print('estimate-to-torque latency, stamps in -> stamps out: estimate published '
           '(estimator) -> torque with its stamp published (controller), one CLOCK_MONOTONIC '
           'for both processes, %d of %d estimates answered' % (len(lat), len(window)))
     print('  %s (target p50 and p99 <= 1 ms: %s)'
           % (fig(lat), verdict(max(pct(lat, 50), pct(lat, 99)), 1.0) if lat else 'n/a'))
-    print('  the controller\'s share (its /diagnostics: estimate complete -> torque '
+    print("  the controller's share (its /diagnostics: estimate complete -> torque "
           'published): %s' % src_text(src('controller', 'latency')))
     print('  estimate published -> torque accepted by the plant (actuation): %s' % fig(act))
     print('  sample time (estimate stamp) -> torque published (controller /diagnostics): %s'
@@ -339,8 +339,8 @@ def main(argv=None):
     print('  the same stalls seen at the source: estimator missed_ticks %s (timer periods '
           'skipped), plant late_ticks %s (plant ticks > 1.5 periods apart)'
           % (counter('estimator', 'missed_ticks'), counter('plant', 'late_ticks')))
-    repeats, estimates = counter('estimator', 'truth_repeats'), counter('estimator',
-                                                                         'estimates')
+    repeats = counter('estimator', 'truth_repeats')
+    estimates = counter('estimator', 'estimates')
     print('sampling (not a missed period): estimator truth_repeats %s of %s estimates%s '
           '(ticks that sampled the same plant state again), sample clock realigned %s '
           'times in the window (%s since the start); age of the sampled truth %s'

@@ -1,5 +1,9 @@
-"""What every figure of bench/ prints with it: the machine, the command, and min / median
-/ max over repeated runs. Imported by the bench scripts (not a test, not installed)."""
+"""
+What every figure of bench/ prints with it: machine, command, spread of repeats.
+
+The machine, the command, and min / median / max over repeated runs. Imported by the
+bench scripts (not a test, not installed).
+"""
 import os
 import platform
 import shlex
@@ -33,8 +37,11 @@ def loadavg():
 
 
 def header(extra=()):
-    """Print the command, machine and library versions (and the 1/5/15-min load, since a
-    busy machine slows every figure)."""
+    """
+    Print the command, machine and library versions, and the load.
+
+    The 1/5/15-min load is printed since a busy machine slows every figure.
+    """
     import scipy
     print('command: %s' % shlex.join([os.path.relpath(sys.executable, REPO)
                                       if sys.executable.startswith(REPO) else sys.executable]

@@ -1,4 +1,5 @@
-"""Print the README's table of the paper's figures beside this package's (headless core).
+"""
+Print the README's table of the paper's figures beside this package's (headless core).
 
     python bench/paper_table.py [--seeds 20] [--quiet]
 
@@ -10,18 +11,22 @@ stdout holds results only.
 import os
 import sys
 
-import numpy as np
-
+# The repository first on sys.path (no install needed), so the imports below follow code
+# (E402); the third-party ones sort after attitude_ftc in the google order.
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from attitude_ftc import cli  # noqa: E402
-from attitude_ftc.estimators import MekfEstimator  # noqa: E402
-from attitude_ftc.simulate import simulate  # noqa: E402
+from attitude_ftc import cli  # noqa: E402 (see above)
+from attitude_ftc.estimators import MekfEstimator  # noqa: E402 (see above)
+from attitude_ftc.simulate import simulate  # noqa: E402 (see above)
+import numpy as np  # noqa: E402 (see above)
 
 
 def from_text(t):
-    """The cell of a 'from t' time: '20.2 s', or 'never' when the errors never stayed
-    below the threshold."""
+    """
+    Return the cell of a 'from t' time: '20.2 s', or 'never'.
+
+    'never' when the errors never stayed below the threshold.
+    """
     return 'never' if t is None else '%.3g s' % t
 
 
@@ -77,7 +82,7 @@ def main(argv=None):
     print('| quantity | paper | FKM (kappa 0.85) | FFT | FFT + MEKF estimator |')
     print('|---|---|---|---|---|')
     spread = ('%.2f +- %.2f s (%.2f..%.2f)' % (caps.mean(), caps.std(ddof=1), caps.min(),
-                                                caps.max()) if caps.size > 1
+                                               caps.max()) if caps.size > 1
               else '%.2f s' % caps[0])
     print('| mu cap time | FKM 25.5 s, FFT 12.22 s | %.2f s | %s | %.2f s |'
           % (m(fkm, 'cap_time'), spread, m(mekf, 'cap_time')))
