@@ -1,6 +1,9 @@
-"""The PD baseline of the fault tests, computed by Basilisk (``bsk`` 2.12.1 from PyPI,
-"Basilisk: an Astrodynamics Simulation Framework"), an implementation independent of
-the package: its flight-software module ``Basilisk.fswAlgorithms.mrpFeedback``
+"""
+The PD baseline of the fault tests, computed by Basilisk.
+
+Basilisk (``bsk`` 2.12.1 from PyPI, "Basilisk: an Astrodynamics Simulation Framework") is
+an implementation independent of the package: its flight-software module
+``Basilisk.fswAlgorithms.mrpFeedback``
 (src/fswAlgorithms/attControl/mrpFeedback/mrpFeedback.c) closes the Fig. 1 loop at
 100 Hz in place of the package's PD law.
 
@@ -18,21 +21,23 @@ trip the package's loop gives its controller.
 """
 import functools
 
-import numpy as np
-
 from attitude_ftc import scenarios
 from attitude_ftc.control import ControllerConfig
 from attitude_ftc.dynamics import RigidBody
 from attitude_ftc.simulate import wire_t
+import numpy as np
 
 BASILISK = 'bsk 2.12.1, Basilisk.fswAlgorithms.mrpFeedback (controlLawType 1, Ki < 0)'
 
 
 @functools.lru_cache(maxsize=None)
 def fig1_pd():
-    """Fig. 1 (paper's initial state, 30 s at 100 Hz, zero-order hold) under Basilisk's
-    MRP_Feedback: (t, sigma, omega, u) arrays, u[i] the torque at t[i] (held until
-    t[i + 1])."""
+    """
+    Run Fig. 1 under Basilisk's MRP_Feedback: (t, sigma, omega, u) arrays.
+
+    The paper's initial state, 30 s at 100 Hz, zero-order hold; u[i] is the torque at t[i]
+    (held until t[i + 1]).
+    """
     from Basilisk.architecture import messaging
     from Basilisk.fswAlgorithms import mrpFeedback
 
@@ -80,5 +85,5 @@ def sigma_30():
 
 
 def peak_torque():
-    """The largest |u| (N m) Basilisk's PD commands on Fig. 1."""
+    """Return the largest |u| (N m) Basilisk's PD commands on Fig. 1."""
     return float(np.linalg.norm(fig1_pd()[3], axis=1).max())

@@ -1,4 +1,5 @@
-"""Figures of the fault tests for the fault matrix in docs/FAULTS.md.
+"""
+Figures of the fault tests for the fault matrix in docs/FAULTS.md.
 
 Each fault test calls :func:`record` with what it injected, what the loop did and the
 worst |sigma|, |omega|, |u| it saw. The row is printed (``pytest -s`` shows it) and, only
@@ -9,8 +10,8 @@ nothing.
 """
 import json
 import os
-import platform
 from pathlib import Path
+import platform
 
 import numpy as np
 
@@ -23,7 +24,7 @@ def _path():
 
 
 def machine():
-    """The kind of machine the figures come from (no host name, no date)."""
+    """Say the kind of machine the figures come from (no host name, no date)."""
     return '%s, %d cores, python %s' % (platform.machine(), os.cpu_count() or 0,
                                         platform.python_version())
 
@@ -42,8 +43,12 @@ def _plain(v):
 
 
 def worst(traj, start=None, stop=None):
-    """max |sigma|, |omega|, |u| of a plant trajectory (dict of arrays with t, sigma,
-    omega, u) over start <= t <= stop (s), and |sigma|, |omega| at its end."""
+    """
+    Return the worst |sigma|, |omega|, |u| of a plant trajectory, and its end.
+
+    max |sigma|, |omega|, |u| of a plant trajectory (dict of arrays with t, sigma,
+    omega, u) over start <= t <= stop (s), and |sigma|, |omega| at its end.
+    """
     t = np.asarray(traj['t'], dtype=float)
     s = np.linalg.norm(np.asarray(traj['sigma'], dtype=float).reshape(-1, 3), axis=1)
     w = np.linalg.norm(np.asarray(traj['omega'], dtype=float).reshape(-1, 3), axis=1)
@@ -58,11 +63,14 @@ def worst(traj, start=None, stop=None):
 
 
 def record(fault, injection, behaviour, figures=None, **extra):
-    """One row of the fault matrix: printed, and merged into the file that
-    ``ATTITUDE_FTC_FAULTS_JSON`` names (nothing is written when it is unset or empty).
-    ``injection`` says what the test did and must not carry figures of the run (it is
-    what ``scripts/fault_table --check`` compares); measured figures go to
-    ``behaviour``, ``figures`` and ``extra``."""
+    """
+    Record one row of the fault matrix.
+
+    The row is printed, and merged into the file that ``ATTITUDE_FTC_FAULTS_JSON`` names
+    (nothing is written when it is unset or empty). ``injection`` says what the test did and
+    must not carry figures of the run (it is what ``scripts/fault_table --check`` compares);
+    measured figures go to ``behaviour``, ``figures`` and ``extra``.
+    """
     path = _path()
     test = os.environ.get('PYTEST_CURRENT_TEST', '').split(' ')[0]
     row = {'fault': fault, 'injection': injection, 'behaviour': behaviour, 'test': test,

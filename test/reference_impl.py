@@ -1,4 +1,5 @@
-"""Independent re-implementation of the paper's equations with numpy matrices.
+"""
+Independent re-implementation of the paper's equations with numpy matrices.
 
 Written straight from the paper (Eqs. 3, 5, 6, 8, 20, 35, 36, 47-51, with the two
 corrections of Eq. 51), without the component kernels of the package, as the test oracle
@@ -37,8 +38,12 @@ def gains(J, lam, k, t_f):
 
 
 def regulation(J, lam, k, t_f, sigma, omega, mu, mu_dot):
-    """Eq. 35 with omega_r of Eq. 20 and omega_r_dot the derivative of Eq. 20 (Eq. 36
-    when mu_dot = mu^2 / t_f)."""
+    """
+    Compute the regulation torque of Eq. 35, independently of the package.
+
+    Eq. 35 with omega_r of Eq. 20 and omega_r_dot the derivative of Eq. 20 (Eq. 36
+    when mu_dot = mu^2 / t_f).
+    """
     phi, K = gains(J, lam, k, t_f)
     g = B(sigma) / 4
     wr = -phi * mu ** 2 * sigma

@@ -1,4 +1,7 @@
-"""One closed loop, one implementation: every run of a Monte Carlo batch
+"""
+One closed loop, one implementation: every batch run equals its single run bit for bit.
+
+One closed loop, one implementation: every run of a Monte Carlo batch
 (montecarlo.simulate_batch, arrays over the runs) is bit-identical to its single run
 (simulate.simulate_sampled, Python floats): every recorded history (np.array_equal)
 and every statistic, over 88 dispersed runs (sigma0, omega0, plant inertia, disturbance
@@ -6,20 +9,20 @@ and noise seed of each drawn by the campaign) that cover the laws (regulate, tra
 the mu caps (kappa, guard, fft), noise on and off (the paper's noise model, or one MEKF
 estimator per run), the hand-over to PD on and off (also runs of one batch handing over
 at different times), the torque limit on and off, RK4 sub-steps and runs that diverge
-(no guard)."""
-import numpy as np
-import pytest
-
+(no guard).
+"""
 from attitude_ftc import montecarlo as mc
 from attitude_ftc import scenarios as S
 from attitude_ftc.constants import PAPER_ATTITUDE_STD, PAPER_RATE_STD
 from attitude_ftc.estimators import MekfEstimator
 from attitude_ftc.schedule import CAP_REASONS
 from attitude_ftc.simulate import simulate_sampled
+import numpy as np
+import pytest
 
 RUNS = 8
 HISTORIES = ('sigma', 'omega', 'u', 'dsigma', 'domega', 'mu', 'V')
-NOISE = dict(attitude_std=PAPER_ATTITUDE_STD, rate_std=PAPER_RATE_STD)
+NOISE = {'attitude_std': PAPER_ATTITUDE_STD, 'rate_std': PAPER_RATE_STD}
 
 
 def _ctl(name, **changes):
@@ -31,38 +34,39 @@ def _ctl(name, **changes):
 # a few seconds: with t_f = 10 s the FFT detector fires after about 6-8 s.
 CASES = [
     ('regulate, fft cap, noise', 'fig4_noise_fft',
-     dict(duration=9.0, controller=_ctl('fig4_noise_fft', t_f=10.0)), True,
-     dict(law='regulate', cap='fft', noise=True)),
+     {'duration': 9.0, 'controller': _ctl('fig4_noise_fft', t_f=10.0)}, True,
+     {'law': 'regulate', 'cap': 'fft', 'noise': True}),
     ('regulate, fft cap, noise, pd_handover', 'fig4_noise_fft',
-     dict(duration=9.0, controller=_ctl('fig4_noise_fft', t_f=10.0, pd_handover=True)),
-     True, dict(law='regulate', cap='fft', noise=True, handover='apart')),
+     {'duration': 9.0, 'controller': _ctl('fig4_noise_fft', t_f=10.0, pd_handover=True)},
+     True, {'law': 'regulate', 'cap': 'fft', 'noise': True, 'handover': 'apart'}),
     ('regulate, kappa cap, noise, pd_handover, torque limit', 'fig4_noise_fkm',
-     dict(duration=6.0, controller=_ctl('fig4_noise_fkm', t_f=6.0, pd_handover=True,
-                                        torque_limit=15.0)), True,
-     dict(law='regulate', cap='kappa', noise=True, handover='together', limit=True)),
+     {'duration': 6.0,
+      'controller': _ctl('fig4_noise_fkm', t_f=6.0, pd_handover=True, torque_limit=15.0)},
+     True,
+     {'law': 'regulate', 'cap': 'kappa', 'noise': True, 'handover': 'together', 'limit': True}),
     ('regulate, guard cap, disturbance, torque limit', 'fig2_disturbance',
-     dict(duration=5.0, controller=_ctl('fig2_disturbance', t_f=5.0, torque_limit=40.0)),
-     True, dict(law='regulate', cap='guard', limit=True)),
+     {'duration': 5.0, 'controller': _ctl('fig2_disturbance', t_f=5.0, torque_limit=40.0)},
+     True, {'law': 'regulate', 'cap': 'guard', 'limit': True}),
     ('track, guard cap', 'fig3_tracking',
-     dict(duration=5.0, controller=_ctl('fig3_tracking', t_f=5.0)), True,
-     dict(law='track', cap='guard')),
+     {'duration': 5.0, 'controller': _ctl('fig3_tracking', t_f=5.0)}, True,
+     {'law': 'track', 'cap': 'guard'}),
     ('track, fft cap, noise', 'fig3_tracking',
-     dict(duration=8.0, controller=_ctl('fig3_tracking', t_f=10.0, mu_cap='fft'), **NOISE),
-     True, dict(law='track', cap='fft', noise=True)),
+     {'duration': 8.0, 'controller': _ctl('fig3_tracking', t_f=10.0, mu_cap='fft'), **NOISE},
+     True, {'law': 'track', 'cap': 'fft', 'noise': True}),
     ('pd, track, torque limit', 'fig3_tracking',
-     dict(duration=3.0, controller=_ctl('fig3_tracking', mode='pd', torque_limit=5.0)),
-     True, dict(law='pd', limit=True)),
+     {'duration': 3.0, 'controller': _ctl('fig3_tracking', mode='pd', torque_limit=5.0)},
+     True, {'law': 'pd', 'limit': True}),
     ('pd, regulate, noise', 'fig4_noise_fkm',
-     dict(duration=3.0, controller=_ctl('fig4_noise_fkm', mode='pd')), True,
-     dict(law='pd', noise=True)),
-    ('regulate, 3 RK4 sub-steps', 'fig1_regulation', dict(duration=2.0, substeps=3), True,
-     dict(law='regulate')),
+     {'duration': 3.0, 'controller': _ctl('fig4_noise_fkm', mode='pd')}, True,
+     {'law': 'pd', 'noise': True}),
+    ('regulate, 3 RK4 sub-steps', 'fig1_regulation', {'duration': 2.0, 'substeps': 3}, True,
+     {'law': 'regulate'}),
     ('regulate, no guard: diverges', 'fig1_regulation',
-     dict(duration=5.0, controller=_ctl('fig1_regulation', t_f=5.0)), False,
-     dict(law='regulate', diverges=True)),
+     {'duration': 5.0, 'controller': _ctl('fig1_regulation', t_f=5.0)}, False,
+     {'law': 'regulate', 'diverges': True}),
     ('regulate, guard cap, MEKF estimator', 'fig4_noise_fft',
-     dict(duration=9.0, controller=_ctl('fig4_noise_fft', t_f=10.0)), True,
-     dict(law='regulate', cap='guard', noise=True, mekf=True)),
+     {'duration': 9.0, 'controller': _ctl('fig4_noise_fft', t_f=10.0)}, True,
+     {'law': 'regulate', 'cap': 'guard', 'noise': True, 'mekf': True}),
 ]
 
 

@@ -1,19 +1,22 @@
-"""Every command line's bad arguments, as a user sees them: exit status 2, one line on
+"""
+Every command line's bad arguments, as a user sees them.
+
+Exit status 2, one line on
 stderr naming the option and what it takes, nothing on stdout (the work never started),
 no traceback. Every case runs in this process through the tool's main(argv); the marked
 ones (at least one per tool and kind of check) also as a separate process, the way a
 user starts it. And the scenario names: exactly those of scenarios.SCENARIOS, accepted by
-every tool and its params files, listed by every --help, the old short names rejected."""
+every tool and its params files, listed by every --help, the old short names rejected.
+"""
 import importlib.util
 import os
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
-
-import pytest
 
 from attitude_ftc import montecarlo, simulate, sweep
 from attitude_ftc.scenarios import SCENARIOS
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = sorted(SCENARIOS)
@@ -111,7 +114,7 @@ def workdir(tmp_path_factory):
 
 @pytest.fixture(scope='module')
 def process_runs(workdir):
-    """The marked command lines, all started at once, each a separate process."""
+    """Run the marked command lines, all started at once, each a separate process."""
     procs = {}
     for k, (cmd, args, _, *mark) in enumerate(BAD):
         if mark:
@@ -165,7 +168,7 @@ def test_every_tool_takes_exactly_the_scenario_names(build, capsys):
             build().parse_args(['--scenario', name])
         assert e.value.code == 2
         err = capsys.readouterr().err
-        assert ("unknown scenario %r; choose from %s" % (name, ', '.join(NAMES))) in err
+        assert ('unknown scenario %r; choose from %s' % (name, ', '.join(NAMES))) in err
     if build is simulate.build_parser:
         assert build().parse_args(['--compare', 'fig4_noise_fft']).compare == 'fig4_noise_fft'
         with pytest.raises(SystemExit):
@@ -195,7 +198,7 @@ def test_paper_table_help():
 
 
 def test_unreachable_dask_scheduler_is_one_line(workdir, capsys):
-    import dask          # requirements.txt (the dask engine)
+    import dask  # requirements.txt (the dask engine)
     with dask.config.set({'distributed.comm.timeouts.connect': '1s'}):
         with pytest.raises(SystemExit) as e:
             montecarlo.main(['--engine', 'dask', '--scheduler', 'tcp://127.0.0.1:1',

@@ -1,25 +1,28 @@
-"""What the command lines print and draw: summaries that say what they cover, in words;
+"""
+What the command lines print and draw.
+
+Summaries that say what they cover, in words;
 aligned tables; sweep headers that say what is swept and what is fixed; the paper's
 figures (Fig. 4 overlaid with cap markers, Fig. 2's torque components, a machine-zero
 floor, |sigma| or |delta sigma| as the run is), checked through the matplotlib objects;
-progress bars on a terminal only."""
+progress bars on a terminal only.
+"""
 import fcntl
 import os
+from pathlib import Path
 import pty
 import re
 import struct
 import subprocess
 import sys
 import termios
-from pathlib import Path
-
-import numpy as np
-import pytest
 
 from attitude_ftc import montecarlo as mc
 from attitude_ftc import scenarios as S
 from attitude_ftc import simulate, sweep
 from attitude_ftc.constants import MACHINE_ZERO
+import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -77,7 +80,7 @@ def test_sweep_says_what_is_swept_and_what_is_fixed(tmp_path, capsys):
                       'kappa = 0.8, 0.9: 2 grid points x 1 runs, seed 0')
     assert out[1].startswith('fixed: lambda = 8, h = 0.01 s, noisy measurements')
     assert 'kappa' not in out[1].replace('mu capped at kappa t_f', '')
-    rows = [dict(t_f=1.0, k=1.0, kappa=q, terminal_sigma_p50=1e-3, peak_torque_p50=5.0)
+    rows = [{'t_f': 1.0, 'k': 1.0, 'kappa': q, 'terminal_sigma_p50': 1e-3, 'peak_torque_p50': 5.0}
             for q in (0.8, 0.9)]
     fig = sweep.figure(rows, 'title')
     labels = [ax.get_ylabel() for ax in fig.axes if ax.get_ylabel().startswith('log10')]

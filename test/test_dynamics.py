@@ -1,14 +1,12 @@
 """Plant: Euler's equation (8), kinematics (2), RK4 integrator, reference (54)."""
 import math
 
-import numpy as np
-import pytest
-
 from attitude_ftc import mrp
 from attitude_ftc.constants import PAPER_INERTIA
 from attitude_ftc.dynamics import RigidBody
 from attitude_ftc.reference import TorqueFreeReference
-
+import numpy as np
+import pytest
 import reference_impl as ref
 
 J = np.array(PAPER_INERTIA)

@@ -1,11 +1,9 @@
 """Online estimators in the closed loop: the paper's noise model and the MEKF."""
+from attitude_ftc.estimators import make_estimator, MekfEstimator, PaperNoiseEstimator
+from attitude_ftc.sensors import AttitudeError, GyroConfig, GyroFault, StarTrackerConfig
+from attitude_ftc.simulate import simulate
 import numpy as np
 import pytest
-
-from attitude_ftc.estimators import MekfEstimator, PaperNoiseEstimator, make_estimator
-from attitude_ftc.simulate import simulate
-from attitude_ftc.sensors import (AttitudeError, GyroConfig, GyroFault,
-                                  StarTrackerConfig)
 
 
 def test_paper_noise_estimator_equals_the_simulators_noise_path():
@@ -46,11 +44,15 @@ def test_mekf_loop_survives_star_tracker_dropout_and_initial_error():
 
 
 def test_mekf_loop_rides_out_sensor_faults(loops):
-    """The Fig. 4 loop with a 0.3 s NaN gyro burst at 12 s, one gyro sample stuck at
+    """
+    The Fig. 4 loop with MEKF rides out gyro and star-tracker faults.
+
+    The Fig. 4 loop with a 0.3 s NaN gyro burst at 12 s, one gyro sample stuck at
     0.1 rad/s at 14 s, a first star fix 10 deg off and 3 s of a tracker 8 deg off at
     8 s: the filter rejects them all (counted), never resets on a wrong fix, and the
     loop's figures over the last 10 s stay within 25 % of the fault-free loop's (same
-    seed and draws; measured: within 10 %)."""
+    seed and draws; measured: within 10 %).
+    """
     seed = 3
     gyro = GyroConfig(faults=(GyroFault(12.0, 12.3, 'nan'),
                               GyroFault(14.0, 14.005, 'stuck', (0.1, 0.1, 0.1))))

@@ -1,13 +1,12 @@
 """Sampled-data guard: the 100 Hz loop's mu limit, checked by brute force."""
 import math
 
-import numpy as np
-import pytest
-
 from attitude_ftc import guard, scenarios
-from attitude_ftc.control import PAPER_INERTIA, ControllerConfig, FiniteTimeController
+from attitude_ftc.control import ControllerConfig, FiniteTimeController, PAPER_INERTIA
 from attitude_ftc.dynamics import RigidBody
 from attitude_ftc.simulate import simulate
+import numpy as np
+import pytest
 
 J = np.array(PAPER_INERTIA)
 H = 0.01
@@ -20,7 +19,7 @@ def sampled_map(ctl, body, x, t=0.0):
 
 
 def frozen_controller(mu, lam=8.0, k=1.0):
-    """A controller whose mu is fixed at ``mu`` (kappa cap reached, mu_dot = 0)."""
+    """Return a controller whose mu is fixed at ``mu`` (kappa cap reached, mu_dot = 0)."""
     cfg = ControllerConfig(lam=lam, k=k, kappa=1.0 - 1.0 / mu, guard=False, control_period=H)
     ctl = FiniteTimeController(cfg)
     ctl.arm(-1000.0)
@@ -42,8 +41,12 @@ def test_linearisation_matches_jacobian_of_the_real_sampled_loop(mu):
 
 
 def brute_force_mu_critical(lam, k):
-    """Largest mu for which the nonlinear 100 Hz loop, started 1e-6 off the target,
-    contracts over 20 s (bisection on simulation outcomes only)."""
+    """
+    Find the largest mu for which the nonlinear 100 Hz loop contracts, by bisection.
+
+    Largest mu for which the nonlinear 100 Hz loop, started 1e-6 off the target,
+    contracts over 20 s (bisection on simulation outcomes only).
+    """
     return brute_force_delayed(0, lam, k)
 
 
@@ -65,9 +68,13 @@ def test_guard_scales_with_sample_period():
 
 
 def test_paper_kappa_diverges_at_100hz_without_guard_and_converges_with_it():
-    """Without the guard the 100 Hz Fig. 1 loop (kappa = 0.995: mu grows to 200) is
+    """
+    The paper's kappa diverges at 100 Hz without the guard and converges with it.
+
+    Without the guard the 100 Hz Fig. 1 loop (kappa = 0.995: mu grows to 200) is
     finite while mu is below the guard's mu_critical and goes non-finite
-    (Result.diverged) after mu has passed it, before t_f; with the guard it converges."""
+    (Result.diverged) after mu has passed it, before t_f; with the guard it converges.
+    """
     scn = scenarios.get('fig1_regulation')
     bad = simulate(scn, guard=False)
     good = simulate(scn, guard=True)
@@ -98,8 +105,12 @@ def test_no_kappa_makes_the_guarded_100hz_loop_diverge(kappa):
 
 
 def brute_force_delayed(delay, lam=8.0, k=1.0):
-    """mu_critical of the nonlinear loop whose torque uses the state ``delay`` periods old:
-    the largest mu for which it contracts over 20 s from 1e-6 off the target."""
+    """
+    Find mu_critical of the nonlinear loop whose torque uses a ``delay`` periods old state.
+
+    mu_critical of the nonlinear loop whose torque uses the state ``delay`` periods old:
+    the largest mu for which it contracts over 20 s from 1e-6 off the target.
+    """
     body = RigidBody(J)
 
     def stable(mu):
@@ -153,10 +164,14 @@ def delayed_fig1(delay, guard_delay, duration=30.0):
 
 
 def test_guard_delay_keeps_a_delayed_loop_stable():
-    """One period of transport delay (a real-time loop) makes the delay-free cap
+    """
+    The guard told about a transport delay keeps the delayed loop stable.
+
+    One period of transport delay (a real-time loop) makes the delay-free cap
     (mu 9.66 > mu_critical 8.4 with the delay, rho = 1.17) unstable: over 60 s the
     round-off-sized state at the cap blows up. The guard told about the delay keeps
-    Fig. 1 with kappa = 0.995 converging."""
+    Fig. 1 with kappa = 0.995 converging.
+    """
     for d in (1, 2):
         assert delayed_fig1(d, guard_delay=0, duration=60.0) == math.inf
         assert delayed_fig1(d, guard_delay=d, duration=60.0) < 1e-30

@@ -1,21 +1,28 @@
-"""The optional hand-over to the PD law once in the residual set (the paper's Practical
-Considerations): ControllerConfig.pd_handover, off by default."""
-import dataclasses
+"""
+The optional hand-over to the PD law once in the residual set.
 
-import numpy as np
-import pytest
+The paper's Practical
+Considerations: ControllerConfig.pd_handover, off by default.
+"""
+import dataclasses
 
 from attitude_ftc import scenarios
 from attitude_ftc.control import ControllerConfig, FiniteTimeController
 from attitude_ftc.laws import pd_torque_t
 from attitude_ftc.simulate import simulate
+import numpy as np
+import pytest
 
 
 def test_off_by_default():
-    """Fig. 4 FKM (kappa t_f = 25.5 s) with a controller configured without mentioning
+    """
+    The hand-over to PD is off by default.
+
+    Fig. 4 FKM (kappa t_f = 25.5 s) with a controller configured without mentioning
     pd_handover against one with pd_handover on: bit for bit the same run until the
     hand-over time, different from it on (were the default on, the two would be one
-    run)."""
+    run).
+    """
     scn = scenarios.get('fig4_noise_fkm')
     given = {f.name: getattr(scn.controller, f.name) for f in dataclasses.fields(
         ControllerConfig) if f.name != 'pd_handover'}
@@ -52,8 +59,12 @@ def test_switches_to_pd_at_kappa_t_f_and_stays_there():
 
 
 def test_fft_cap_triggers_the_handover_and_noise_stays_bounded():
-    """Fig. 4 with the FFT cap: the switch comes when the FFT heuristic fires; with noise
-    the PD law then holds a residual set (finite, small) for 3 t_f."""
+    """
+    The FFT cap triggers the hand-over, and with noise the PD law stays bounded.
+
+    Fig. 4 with the FFT cap: the switch comes when the FFT heuristic fires; with noise
+    the PD law then holds a residual set (finite, small) for 3 t_f.
+    """
     scn = scenarios.get('fig4_noise_fft')
     ctl_cfg = scn.controller.replace(pd_handover=True, control_period=scn.h, guard=True)
     ctl = FiniteTimeController(ctl_cfg)

@@ -1,16 +1,14 @@
 """Control laws (35), (51), gain schedule (10)-(12), (52), Lyapunov decrease (37)."""
 import math
 
-import numpy as np
-import pytest
-
 from attitude_ftc import laws, mrp
 from attitude_ftc.constants import PAPER_INERTIA
 from attitude_ftc.control import ControllerConfig, FiniteTimeController
 from attitude_ftc.dynamics import RigidBody
-from attitude_ftc.schedule import FFT, GROWING, KAPPA, GainSchedule
+from attitude_ftc.schedule import FFT, GainSchedule, GROWING, KAPPA
 from attitude_ftc.vec3 import as_tuple, mat_as_tuple
-
+import numpy as np
+import pytest
 import reference_impl as ref
 
 J = np.array(PAPER_INERTIA)
@@ -134,8 +132,12 @@ def _vdot(g, body, t, s, w, sch, ref_state=None, printed=False, d=(0.0, 0.0, 0.0
 
 
 def test_lyapunov_decrease_eq37_regulation_and_tracking():
-    """V_dot <= -k mu^2 V (Eq. 37, d = 0) at many random states and times, and V decreases
-    along the Fig. 1 trajectory."""
+    """
+    V_dot <= -k mu^2 V (Eq. 37) at random states and along the Fig. 1 trajectory.
+
+    V_dot <= -k mu^2 V (Eq. 37, d = 0) at many random states and times, and V decreases
+    along the Fig. 1 trajectory.
+    """
     body = RigidBody(J)
     sch = GainSchedule(30.0, 0.995)
     rng = np.random.default_rng(4)
@@ -155,8 +157,12 @@ def test_lyapunov_decrease_eq37_regulation_and_tracking():
 
 
 def test_printed_eq51_violates_the_lyapunov_bound():
-    """The slips matter: with Eq. 51 as printed (sigma in the mu^(lambda-4) term and
-    J omega_r_dot), V_dot <= -k mu^2 V fails at generic tracking states."""
+    """
+    Eq. 51 as printed violates the Lyapunov bound of Eq. 37.
+
+    The slips matter: with Eq. 51 as printed (sigma in the mu^(lambda-4) term and
+    J omega_r_dot), V_dot <= -k mu^2 V fails at generic tracking states.
+    """
     body = RigidBody(J)
     sch = GainSchedule(30.0, 0.995)
     rng = np.random.default_rng(5)
@@ -205,10 +211,14 @@ def test_config_validation_names_the_problem(field, value):
 
 
 def test_lyapunov_bound_along_noise_free_trajectories_and_after_the_cap():
-    """Eq. 37 along the Fig. 1 (regulation) and Fig. 3 (tracking) trajectories of the
-    continuous simulation, including the capped phase t >= kappa t_f (mu_dot = 0)."""
-    from attitude_ftc.simulate import simulate
+    """
+    Eq. 37 holds along noise-free trajectories, also after the cap.
+
+    Eq. 37 along the Fig. 1 (regulation) and Fig. 3 (tracking) trajectories of the
+    continuous simulation, including the capped phase t >= kappa t_f (mu_dot = 0).
+    """
     from attitude_ftc import scenarios
+    from attitude_ftc.simulate import simulate
     body = RigidBody(J)
     sch = GainSchedule(30.0, 0.995)
     for name in ('fig1_regulation', 'fig3_tracking'):

@@ -1,4 +1,7 @@
-"""Tests of the star-tracker/gyro MEKF (attitude_ftc.mekf), its sensor models
+"""
+Tests of the star-tracker/gyro MEKF, its sensor models and the offline streams.
+
+Tests of the star-tracker/gyro MEKF (attitude_ftc.mekf), its sensor models
 (attitude_ftc.sensors) and the offline streams (attitude_ftc.sensor_stream): equations,
 sensor statistics, bad input, dropouts, large initial errors. ROS-free; all random
 streams are seeded. The filter's statistical consistency is in
@@ -6,20 +9,22 @@ test_mekf_consistency.py, its faults in test_mekf_faults.py.
 """
 import math
 
+from attitude_ftc import sensor_stream as sg
+from attitude_ftc import sensors
+from attitude_ftc.constants import DEG_PER_H
+from attitude_ftc.mekf import discrete_phi, discrete_q, Mekf, MekfConfig
+from attitude_ftc.quaternion import exp_t as quat_exp
+from attitude_ftc.quaternion import from_columns as quat_columns
+from attitude_ftc.quaternion import log_t as quat_log
+from attitude_ftc.quaternion import mul_t as quat_mul
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
 from scipy.integrate import quad_vec
 from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
-
-from attitude_ftc import sensor_stream as sg
-from attitude_ftc import sensors
-from attitude_ftc.constants import DEG_PER_H
-from attitude_ftc.mekf import Mekf, MekfConfig, discrete_phi, discrete_q
-from attitude_ftc.quaternion import exp_t as quat_exp, from_columns as quat_columns
-from attitude_ftc.quaternion import log_t as quat_log, mul_t as quat_mul
 
 DT = 0.01
 STAR = sensors.StarTrackerConfig()
@@ -35,7 +40,11 @@ def _skew(w):
 
 
 def _perturb(q, rotvec):
-    """q (x) exp(-rotvec): an estimate whose error dtheta (q = q_hat (x) exp(dtheta)) is rotvec."""
+    """
+    Return q (x) exp(-rotvec), an estimate whose error is rotvec.
+
+    The error dtheta is defined by q = q_hat (x) exp(dtheta).
+    """
     return (Rotation.from_quat(q) * Rotation.from_rotvec(-np.asarray(rotvec))).as_quat()
 
 
@@ -64,8 +73,12 @@ def test_phi_is_matrix_exponential(w, dt):
 
 
 def test_q_is_van_loan_integral():
-    """Q equals int_0^dt Phi(s) G Qc G^T Phi(s)^T ds exactly at zero rate, and to
-    O(|w| dt) at the tumbling rates used here."""
+    """
+    Q is the Van Loan integral of the continuous process noise.
+
+    Q equals int_0^dt Phi(s) G Qc G^T Phi(s)^T ds exactly at zero rate, and to
+    O(|w| dt) at the tumbling rates used here.
+    """
     sv, su, dt = GYRO.sigma_v, GYRO.sigma_u, DT
     G = np.diag([-1.0, -1, -1, 1, 1, 1])
     Qc = np.diag([sv ** 2] * 3 + [su ** 2] * 3)
@@ -101,8 +114,12 @@ def test_quaternion_helpers_match_scipy(p, q, v):
 
 
 def test_propagation_is_exact_for_noise_free_gyro():
-    """Bias-free, noise-free delta-angle gyro: 30 s of propagation only (no star tracker)
-    reproduces the tumbling truth to 1e-10 rad."""
+    """
+    Propagation with a noise-free, bias-free gyro reproduces the truth.
+
+    Bias-free, noise-free delta-angle gyro: 30 s of propagation only (no star tracker)
+    reproduces the tumbling truth to 1e-10 rad.
+    """
     truth = _truths(1, 30.0, 7)[0]
     gyro = sensors.GyroConfig(arw_deg_rt_h=0.0, rrw_deg_h_rt_h=0.0,
                               initial_bias_deg_h=(0, 0, 0))
@@ -116,10 +133,14 @@ def test_propagation_is_exact_for_noise_free_gyro():
 
 
 def test_converged_sigmas_after_60s(record_property):
-    """What the filter claims after 60 s of the default sensors on a tumbling body (the
+    """
+    The filter's converged sigmas after 60 s of the default sensors.
+
+    What the filter claims after 60 s of the default sensors on a tumbling body (the
     covariance depends on the rates only, not on the draws; test_mekf_consistency.py
     checks that the errors follow it): attitude 1-sigma below 0.25 x the star tracker's,
-    bias 3-sigma below 0.1 deg/h from the 5 deg/h prior."""
+    bias 3-sigma below 0.1 deg/h from the 5 deg/h prior.
+    """
     stream = _stream(60.0, 61)
     f = sg.run_to(Mekf(CFG), stream, len(stream.gyro), stream.truth.q[0])
     att, bias3 = f.attitude_sigma.max() / SIGMA_ST, 3 * f.bias_sigma.max() / DEG_PER_H
@@ -152,8 +173,12 @@ def _std_ok(x, sigma, n):
 
 
 def test_gyro_noise_statistics():
-    """White noise per sample sqrt(sv^2/dt + su^2 dt/12); bias steps su sqrt(dt); the
-    initial bias is the configured one (600 s at rest, 60k samples per axis)."""
+    """
+    The gyro's white noise, bias steps and initial bias have their stated statistics.
+
+    White noise per sample sqrt(sv^2/dt + su^2 dt/12); bias steps su sqrt(dt); the
+    initial bias is the configured one (600 s at rest, 60k samples per axis).
+    """
     stream = sg.simulate_sensors(_static_truth(600.0), STAR, GYRO, seed=3)
     b = stream.bias
     assert np.allclose(b[0], GYRO.initial_bias)
@@ -199,11 +224,15 @@ def test_sensor_streams_are_seeded():
 
 
 def test_online_sensors_and_offline_streams_are_one_model():
-    """The closed loop samples sensors.Gyro / StarTracker one step at a time, the offline
+    """
+    The online sensors and the offline streams are one model.
+
+    The closed loop samples sensors.Gyro / StarTracker one step at a time, the offline
     stream over a whole truth at once: one seed gives the same samples either way
     (dropout windows, losses, a clipping range and faults included), and a block of K
     gyro samples is the Farrenkopf sample of eq. 7.52 with, per sample, 3 bias-walk
-    normals then 3 white-noise normals (checked against scipy's rotation vectors)."""
+    normals then 3 white-noise normals (checked against scipy's rotation vectors).
+    """
     truth = _truths(1, 3.0, 17)[0]
     q = [tuple(x) for x in truth.q]
     star = sensors.StarTrackerConfig(
@@ -274,12 +303,16 @@ def _att_nees(rp, stream, k):
 
 
 def test_star_tracker_dropout_5s():
-    """20 runs with no star tracker during [30, 35) s: propagate only, covariance grows
+    """
+    A 5 s star-tracker dropout: propagation only, consistent, recovered within 3 s.
+
+    20 runs with no star tracker during [30, 35) s: propagate only, covariance grows
     and is reported (time_since_update, star_tracker_stale), the first fix after it is
     accepted; the attitude sigma is back within 10 % of its pre-gap value within 3 s.
     Consistency through the gap: the 6-state NEES summed over the (independent) runs at
     the gap's last step, and 3 s after it, each inside its chi-square(6 x 20) bounds at
-    2.5e-4 per bound pair (false-failure rate <= 5e-4 for a consistent filter)."""
+    2.5e-4 per bound pair (false-failure rate <= 5e-4 for a consistent filter).
+    """
     star = sensors.StarTrackerConfig(dropout_windows=((30.0, 35.0),))
     k0, k1 = int(round(29.9 / DT)), int(round(35.0 / DT))     # last fix before, first after
     runs = 20
@@ -420,9 +453,13 @@ def test_non_unit_quaternion_normalised_or_rejected():
 
 
 def test_30deg_initial_error_reset_on_a_confirmed_fix():
-    """Default: once acquire_fixes fixes agree with each other through the gyro, the
+    """
+    A 30 deg initial error is reset on a confirmed fix (the default).
+
+    Default: once acquire_fixes fixes agree with each other through the gyro, the
     newest replaces the attitude (P0 says 1 deg, the prior is 30 deg off); until then the
-    filter says it is acquiring."""
+    filter says it is acquiring.
+    """
     stream = _stream(30.0, 41)
     q0 = _perturb(stream.truth.q[0], np.radians(30.0) * np.array([1.0, 1.0, -1.0]) / math.sqrt(3))
     rp = sg.replay(Mekf(CFG), stream, q0)
@@ -439,10 +476,14 @@ def test_30deg_initial_error_reset_on_a_confirmed_fix():
 
 
 def test_30deg_initial_error_without_acquisition_gate_then_lost_lock():
-    """Without acquisition and with the 1-deg P0, the gate rejects the 30-deg fixes
+    """
+    A 30 deg initial error without the acquisition gate ends in a lost-lock reset.
+
+    Without acquisition and with the 1-deg P0, the gate rejects the 30-deg fixes
     (NIS ~ 1e3); they agree with each other through the gyro, so once they have done so
     for lost_lock_after (10 s) the lost-lock reset takes the newest fix (and the bias
-    prior) and the filter converges."""
+    prior) and the filter converges.
+    """
     cfg = MekfConfig.from_sensors(STAR, GYRO, acquire=False)
     stream = _stream(30.0, 42)
     q0 = _perturb(stream.truth.q[0], np.radians([30.0, 0.0, 0.0]))
@@ -464,8 +505,12 @@ def test_30deg_initial_error_without_acquisition_gate_then_lost_lock():
 
 
 def test_30deg_initial_error_honest_prior_converges_by_update():
-    """Without any reset, a prior that admits the error (30 deg 1-sigma) converges through
-    ordinary updates: the rotation-vector residual is exact at 30 deg and K ~ I."""
+    """
+    A 30 deg initial error with an honest prior converges by ordinary updates.
+
+    Without any reset, a prior that admits the error (30 deg 1-sigma) converges through
+    ordinary updates: the rotation-vector residual is exact at 30 deg and K ~ I.
+    """
     cfg = MekfConfig.from_sensors(STAR, GYRO, acquire=False, lost_lock_after=0.0)
     stream = _stream(30.0, 43)
     q0 = _perturb(stream.truth.q[0], np.radians([0.0, -30.0, 0.0]))

@@ -1,4 +1,5 @@
-"""Statistical consistency of the MEKF (attitude_ftc.mekf) over a seeded campaign.
+"""
+Statistical consistency of the MEKF (attitude_ftc.mekf) over a seeded campaign.
 
 Each of RUNS independent runs (a tumbling torque-free body with the paper's inertia,
 random attitude, rate ~ N(0, 0.05 rad/s) per axis, the default sensors, the true initial
@@ -24,13 +25,12 @@ campaign for other seeds.
 import argparse
 import sys
 
-import numpy as np
-from scipy.spatial.transform import Rotation
-from scipy.stats import binom, chi2
-
 from attitude_ftc import sensor_stream as sg
 from attitude_ftc import sensors
 from attitude_ftc.mekf import Mekf, MekfConfig
+import numpy as np
+from scipy.spatial.transform import Rotation
+from scipy.stats import binom, chi2
 
 DT = 0.01
 STAR = sensors.StarTrackerConfig()
@@ -43,8 +43,12 @@ P3SIG = chi2.cdf(9.0, 1)         # 0.9973, the 3-sigma probability
 
 
 def campaign(seed, runs=RUNS, duration=T_RUN):
-    """Errors (runs, 6) ``[dtheta, db]`` and covariances (runs, 6, 6) at one instant of
-    each of ``runs`` independent runs."""
+    """
+    Return errors and covariances at one instant of each of ``runs`` independent runs.
+
+    Errors (runs, 6) ``[dtheta, db]`` and covariances (runs, 6, 6) at one instant of
+    each of ``runs`` independent runs.
+    """
     rng = np.random.default_rng(seed)
     truths = sg.Truth.torque_free_batch(Rotation.random(runs, rng).as_quat(),
                                         rng.normal(0.0, 0.05, (runs, 3)), duration, DT,
@@ -94,8 +98,12 @@ def _report(seed, v):
 
 
 def test_consistency_pooled_over_independent_runs(record_property):
-    """The four statistics of the module docstring, each at ALPHA = 2.5e-4: this test
-    fails for a consistent filter with probability <= 1e-3."""
+    """
+    The filter is consistent, pooled over independent runs.
+
+    The four statistics of the module docstring, each at ALPHA = 2.5e-4: this test
+    fails for a consistent filter with probability <= 1e-3.
+    """
     v = verdicts(*campaign(SEED))
     print(_report(SEED, v))
     print('expected bias-outside count %.2f' % (RUNS * (1 - P3SIG)))

@@ -1,4 +1,5 @@
-"""The MEKF (attitude_ftc.mekf) under the faults real gyros and star trackers produce.
+"""
+The MEKF (attitude_ftc.mekf) under the faults real gyros and star trackers produce.
 
 Sensors: a set the other MEKF tests do not use: star tracker 5 Hz / 5 arcsec, gyro ARW
 0.01 deg/sqrt(h), RRW 0.01 deg/h/sqrt(h), turn-on bias (10, -5, 3) deg/h, 100 Hz; a
@@ -19,15 +20,14 @@ that run's. ``python test/test_mekf_faults.py`` prints the table of docs/MEKF.md
 import math
 import sys
 
-import numpy as np
-import pytest
-from scipy.spatial.transform import Rotation
-from scipy.stats import chi2
-
 from attitude_ftc import sensor_stream as sg
 from attitude_ftc import sensors
 from attitude_ftc.constants import ARCSEC
 from attitude_ftc.mekf import Mekf, MekfConfig
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
 
 DT = 0.01
 T_RUN = 40.0
@@ -97,8 +97,12 @@ class Run:
         return self.nees_att.max() <= BOUND and self.nees_bias.max() <= BOUND
 
     def recovered_by(self, nominal, after):
-        """First time >= ``after`` (s) from which the attitude sigma stays within 10 %
-        of the fault-free run's (inf if never)."""
+        """
+        Return when the attitude sigma has recovered to the fault-free run's.
+
+        First time >= ``after`` (s) from which the attitude sigma stays within 10 %
+        of the fault-free run's (inf if never).
+        """
         ok = np.all(self.sigma <= 1.1 * nominal.sigma, axis=1)
         k0 = int(round(after / DT))
         bad = np.nonzero(~ok[k0:])[0]
@@ -107,8 +111,12 @@ class Run:
         return math.inf if bad[-1] + k0 + 1 >= len(ok) else (bad[-1] + k0 + 1) * DT
 
     def worst(self):
-        """(max attitude error, the filter's 3-sigma (largest axis) there), arcsec, once
-        the filter has acquired (before, it says it is acquiring)."""
+        """
+        Return the largest attitude error and the filter's 3-sigma there, arcsec.
+
+        (max attitude error, the filter's 3-sigma (largest axis) there), arcsec, once
+        the filter has acquired (before, it says it is acquiring).
+        """
         k0 = next(k for k, r in self.rp.records if r.accepted)
         n = np.linalg.norm(self.err[k0:, :3], axis=1)
         k = int(np.argmax(n))
@@ -134,8 +142,12 @@ def test_tumbling_body_is_within_the_filters_acceleration_authority(nominal):
 
 
 def test_leading_nan_gyro_sample_advances_time_and_grows_the_covariance():
-    """The bug of a NaN after initialize and before any good reading: the step is taken
-    (clock, rotation at the unknown rate 0, covariance), not skipped."""
+    """
+    A leading NaN gyro sample advances time and grows the covariance.
+
+    The bug of a NaN after initialize and before any good reading: the step is taken
+    (clock, rotation at the unknown rate 0, covariance), not skipped.
+    """
     f = Mekf(_cfg())
     f.initialize([0.0, 0.0, 0.0, 1.0])
     P0 = f.P
@@ -161,8 +173,12 @@ def test_ten_leading_nan_gyro_samples(nominal, acquire):
 
 
 def test_one_stuck_gyro_sample(nominal):
-    """One sample stuck at 0.1 rad/s per axis, at 20 s: rejected, replaced by the last
-    good reading; nothing else changes."""
+    """
+    One stuck gyro sample is rejected and replaced; nothing else changes.
+
+    One sample stuck at 0.1 rad/s per axis, at 20 s: rejected, replaced by the last
+    good reading; nothing else changes.
+    """
     gyro = _gyro(faults=(sensors.GyroFault(19.995, 20.005, 'stuck', (0.1, 0.1, 0.1)),))
     run = Run(gyro=gyro)
     st = run.filter.stats
@@ -171,9 +187,13 @@ def test_one_stuck_gyro_sample(nominal):
 
 
 def test_one_stuck_gyro_sample_with_the_default_acceleration_authority():
-    """With the default rate_accel_sigma (1 rad/s^2, for the paper's closed loop) the
+    """
+    One stuck gyro sample is rejected with the default acceleration authority too.
+
+    With the default rate_accel_sigma (1 rad/s^2, for the paper's closed loop) the
     0.1 rad/s sample is still rejected (its jump is above the 0.05 rad/s gate); the
-    replacement then costs the filter ~20 arcsec of sigma, rebuilt over the next ~20 s."""
+    replacement then costs the filter ~20 arcsec of sigma, rebuilt over the next ~20 s.
+    """
     cfg = _cfg(rate_accel_sigma=MekfConfig.rate_accel_sigma)
     gyro = _gyro(faults=(sensors.GyroFault(19.995, 20.005, 'stuck', (0.1, 0.1, 0.1)),))
     run = Run(gyro=gyro, cfg=_cfg(gyro, rate_accel_sigma=cfg.rate_accel_sigma))
@@ -192,8 +212,12 @@ def test_one_glitch_is_not_absorbed_into_the_bias(nominal):
 
 
 def test_one_second_clipped():
-    """A gyro with a +-0.03 rad/s range on a body exceeding it for 1 s: the clipped
-    readings are flagged saturated, replaced, and the filter stays consistent."""
+    """
+    One second of clipped gyro readings: flagged, replaced, still consistent.
+
+    A gyro with a +-0.03 rad/s range on a body exceeding it for 1 s: the clipped
+    readings are flagged saturated, replaced, and the filter stays consistent.
+    """
     truth = sg.Truth.kinematic(TRUTH.q[0], _bump, T_RUN, DT)
     gyro = _gyro(range_deg_s=math.degrees(0.03))
     cfg = _cfg(gyro, rate_accel_sigma=0.05)          # the bump: up to 0.014 rad/s^2
@@ -207,8 +231,12 @@ def test_one_second_clipped():
 
 
 def test_whole_run_clipped_is_flagged_and_consistent():
-    """x rate 0.041-0.045 rad/s, range 0.03: every sample saturated on x. The filter says
-    so (counts, rate_valid) and its covariance covers the error it makes."""
+    """
+    A gyro clipped for the whole run is flagged saturated and the filter stays consistent.
+
+    x rate 0.041-0.045 rad/s, range 0.03: every sample saturated on x. The filter says
+    so (counts, rate_valid) and its covariance covers the error it makes.
+    """
     truth = _tumbling(w0=(0.045, 0.015, -0.01))
     gyro = _gyro(range_deg_s=math.degrees(0.03))
     run = Run(gyro=gyro, truth=truth)
@@ -236,10 +264,14 @@ def test_ten_degree_first_fix_does_not_capture_the_filter(nominal):
 
 
 def test_lost_lock_reset_returns_the_bias_to_its_prior():
-    """After a captured start (a 10 deg first fix taken unchecked) the gated fixes agree
+    """
+    The lost-lock reset returns the bias to its prior.
+
+    After a captured start (a 10 deg first fix taken unchecked) the gated fixes agree
     with each other; after lost_lock_after the filter resets the attitude to the newest
     fix and the bias to its prior (estimate and covariance), and is consistent from
-    there on."""
+    there on.
+    """
     star = _star(errors=(sensors.AttitudeError(0.0, 0.1, (TEN_DEG, 0.0, 0.0)),))
     cfg = _cfg(acquire_fixes=1)
     run = Run(star=star, cfg=cfg)
@@ -254,9 +286,13 @@ def test_lost_lock_reset_returns_the_bias_to_its_prior():
 
 @pytest.mark.parametrize('frame', ['body', 'inertial'])
 def test_six_seconds_of_a_star_tracker_wrong_by_ten_degrees(nominal, frame):
-    """[15, 21) s: every fix is gated; the filter rides on the gyro (body side: the wrong
+    """
+    Six seconds of a star tracker wrong by ten degrees are gated and ridden out.
+
+    [15, 21) s: every fix is gated; the filter rides on the gyro (body side: the wrong
     fixes disagree with each other through the gyro, the chain breaks at each; inertial
-    side: they agree, but for less than lost_lock_after) and takes the first right fix."""
+    side: they agree, but for less than lost_lock_after) and takes the first right fix.
+    """
     rot = tuple(TEN_DEG * np.array([0.6, 0.8, 0.0]))
     star = _star(errors=(sensors.AttitudeError(15.0, 21.0, rot, frame),))
     run = Run(star=star)
@@ -269,8 +305,12 @@ def test_six_seconds_of_a_star_tracker_wrong_by_ten_degrees(nominal, frame):
 
 
 def fault_table():
-    """Rows of the fault table of docs/MEKF.md: (case, max attitude error, the 3-sigma
-    there, max NEES, recovery time after the fault's end)."""
+    """
+    Compute the rows of the fault table of docs/MEKF.md.
+
+    Rows of the fault table of docs/MEKF.md: (case, max attitude error, the 3-sigma
+    there, max NEES, recovery time after the fault's end).
+    """
     nominal = Run()
     rows = []
 

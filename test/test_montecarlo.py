@@ -1,14 +1,17 @@
-"""Monte Carlo campaigns: results do not depend on batch size or workers, a campaign seed
-fixes every run, the dispersions have their stated statistics (the batch engine's runs
-equal their single runs bit for bit: test_batch_equals_single.py)."""
-import csv
+"""
+Monte Carlo campaigns: reproducible, independent of batch size and workers.
 
-import numpy as np
-import pytest
+Results do not depend on batch size or workers, a campaign seed
+fixes every run, the dispersions have their stated statistics (the batch engine's runs
+equal their single runs bit for bit: test_batch_equals_single.py).
+"""
+import csv
 
 from attitude_ftc import montecarlo as mc
 from attitude_ftc import mrp
 from attitude_ftc import scenarios as S
+import numpy as np
+import pytest
 
 
 @pytest.fixture(scope='module')

@@ -1,12 +1,15 @@
-"""The Monte Carlo campaign on Dask: a LocalCluster started here (loopback only), reached
-through a Client and through its scheduler address (what a real cluster needs), gives
-exactly the local results for the same seeds."""
-import distributed        # dask[distributed]: requirements.txt, installed by scripts/bootstrap
-import numpy as np
-import pytest
+"""
+The Monte Carlo campaign on Dask gives exactly the local results.
 
+A LocalCluster started here (loopback only), reached
+through a Client and through its scheduler address (what a real cluster needs), gives
+exactly the local results for the same seeds.
+"""
 from attitude_ftc import montecarlo as mc
 from attitude_ftc import scenarios as S
+import distributed  # dask[distributed]: requirements.txt, installed by scripts/bootstrap
+import numpy as np
+import pytest
 
 
 @pytest.mark.slow

@@ -1,15 +1,14 @@
 """MRP algebra (Eqs. 1-7) against scipy.spatial.transform.Rotation and identities."""
 import math
 
-import numpy as np
-import pytest
-from hypothesis import given, settings, strategies as st
-from scipy.spatial.transform import Rotation as R
-
 from attitude_ftc import mrp, quaternion
 from attitude_ftc.vec3 import as_tuple
-
+from hypothesis import given, settings
+from hypothesis import strategies as st
+import numpy as np
+import pytest
 import reference_impl as ref
+from scipy.spatial.transform import Rotation as R
 
 E = np.ones(3) / math.sqrt(3.0)
 
@@ -186,10 +185,14 @@ def test_composition_is_associative_as_rotations(a, b, c):
 
 
 def test_elementwise_math_and_quaternion_kernels_give_a_floats_bits_on_arrays():
-    """What makes a batch bit-identical to its single runs: every libm-backed helper of
+    """
+    The element-wise math and quaternion kernels give a float's bits on arrays.
+
+    What makes a batch bit-identical to its single runs: every libm-backed helper of
     vec3 (power, tan, sin, cos, log1p, atan2, and sqrt, which IEEE rounds correctly) and
     every quaternion / rotation-vector kernel returns, for each array element, exactly
-    what it returns for that element as a float (numpy's SIMD transcendentals may not)."""
+    what it returns for that element as a float (numpy's SIMD transcendentals may not).
+    """
     from attitude_ftc import vec3
     rng = np.random.default_rng(13)
     x = np.concatenate([rng.uniform(0.0, 250.0, 4000), rng.uniform(-4.0, 4.0, 4000),

@@ -1,10 +1,9 @@
 """The paper's Figs. 1-4 as the test oracle (continuous as the paper, and 100 Hz sampled)."""
-import numpy as np
-import pytest
-
 from attitude_ftc import scenarios
 from attitude_ftc.constants import MACHINE_ZERO
 from attitude_ftc.simulate import simulate
+import numpy as np
+import pytest
 
 cache = {}
 
@@ -45,8 +44,12 @@ def test_fig2_disturbance_rejection_continuous():
 
 
 def test_fig2_sampled_is_limited_by_the_guard():
-    """At 100 Hz mu may not exceed the guard cap (~9.7), so the residual attitude error
-    is the fixed-gain one, d / (gain mu^4): bounded, small, reported in the README."""
+    """
+    At 100 Hz Fig. 2 is limited by the guard: a small, bounded residual error.
+
+    At 100 Hz mu may not exceed the guard cap (~9.7), so the residual attitude error
+    is the fixed-gain one, d / (gain mu^4): bounded, small, reported in the README.
+    """
     r = run('fig2_disturbance', True)
     ns, nw, nu = r.norms()
     assert r.cap_reason == 'guard'
@@ -121,12 +124,16 @@ def test_fig4_paper_claims(fig4):
 
 
 def test_noise_model_statistics_and_seeding():
-    """Sample k uses normals 6k..6k+5 of its seed's generator (3 attitude, 3 rate),
+    """
+    The noise model's statistics and seeding, for one run and for a batch.
+
+    Sample k uses normals 6k..6k+5 of its seed's generator (3 attitude, 3 rate),
     whatever the model draws ahead, and the error rotation is composed on the body side:
     checked against scipy over 1100 samples (past the model's 512-sample blocks), for
-    one run and for the runs of a batch (one seed each)."""
-    from scipy.spatial.transform import Rotation as R
+    one run and for the runs of a batch (one seed each).
+    """
     from attitude_ftc.sensors import NoiseModel
+    from scipy.spatial.transform import Rotation as R
     s0, w0 = (0.2, -0.4, 0.1), (0.01, -0.02, 0.03)
     n = 1100
     one, batch = NoiseModel(seed=3), NoiseModel(seed=[5, 3])

@@ -1,9 +1,10 @@
-"""Core-level fault cases of issue 4: actuator limits against the PD baseline, edge
-attitudes, a jumping reference, behaviour long after t_f."""
-import math
+"""
+Core-level fault cases: actuator limits, edge attitudes, a jumping reference, late times.
 
-import numpy as np
-import pytest
+Actuator limits against the PD baseline, edge attitudes, a jumping reference,
+behaviour long after t_f.
+"""
+import math
 
 from attitude_ftc import mrp, scenarios
 from attitude_ftc.constants import PAPER_INERTIA
@@ -11,16 +12,21 @@ from attitude_ftc.control import ControllerConfig, FiniteTimeController
 from attitude_ftc.dynamics import RigidBody
 from attitude_ftc.reference import HoldReference
 from attitude_ftc.simulate import simulate
-
 import basilisk_pd
+import numpy as np
+import pytest
 
 J = np.array(PAPER_INERTIA)
 
 
 def test_pd_baseline_reproduces_basilisk():
-    """The package's PD mode on Fig. 1 at 100 Hz is Basilisk's MRP_Feedback (no
+    """
+    The package's PD mode on Fig. 1 reproduces Basilisk's MRP_Feedback.
+
+    The package's PD mode on Fig. 1 at 100 Hz is Basilisk's MRP_Feedback (no
     integral, controlLawType 1) to round-off: the same torques at every sample, the
-    same trajectory (|sigma(30 s)| about 0.018, peak |u| about 28.8 N m at t = 0)."""
+    same trajectory (|sigma(30 s)| about 0.018, peak |u| about 28.8 N m at t = 0).
+    """
     scn = scenarios.get('fig1_regulation')
     pd = simulate(scn.replace(controller=scn.controller.replace(mode='pd')))
     t, sigma, omega, u = basilisk_pd.fig1_pd()
@@ -35,8 +41,12 @@ def test_pd_baseline_reproduces_basilisk():
 
 
 def test_saturated_finite_time_beats_pd_by_1e6():
-    """Limited to the peak torque of Basilisk's PD on Fig. 1, the finite-time law ends
-    at least 1e6 times closer to the target at t = 30 s than that PD run."""
+    """
+    Saturated to Basilisk's PD peak torque, the finite-time law ends 1e6 times closer.
+
+    Limited to the peak torque of Basilisk's PD on Fig. 1, the finite-time law ends
+    at least 1e6 times closer to the target at t = 30 s than that PD run.
+    """
     limit = basilisk_pd.peak_torque()
     scn = scenarios.get('fig1_regulation')
     ctl = scn.controller.replace(torque_limit=limit)

@@ -1,8 +1,9 @@
-"""A scenario states the plant's J, the J the controller assumes and the reference body's
-J: equal unless a mismatch is asked for, used where they belong, shown in the summary."""
-import numpy as np
-import pytest
+"""
+A scenario states the plant's J, the controller's J and the reference body's J.
 
+The plant's J, the J the controller assumes and the reference body's
+J: equal unless a mismatch is asked for, used where they belong, shown in the summary.
+"""
 from attitude_ftc import scenarios as S
 from attitude_ftc.constants import PAPER_INERTIA
 from attitude_ftc.control import FiniteTimeController
@@ -11,6 +12,8 @@ from attitude_ftc.nodes.defaults import scenario_params
 from attitude_ftc.reference import TorqueFreeReference
 from attitude_ftc.simulate import simulate_sampled
 from attitude_ftc.vec3 import mat_as_tuple
+import numpy as np
+import pytest
 
 J0 = mat_as_tuple(PAPER_INERTIA)
 J2 = mat_as_tuple(np.diag([60.0, 80.0, 70.0]))
@@ -39,10 +42,14 @@ def _summary_line(res):
 
 
 def test_plant_controller_and_reference_use_their_own_inertia():
-    """Tracking Fig. 3 for 2 s with plant J2, controller J0 and reference body J2: the
+    """
+    Plant, controller and reference each use their own inertia.
+
+    Tracking Fig. 3 for 2 s with plant J2, controller J0 and reference body J2: the
     plant steps as RigidBody(J2), the controller computes with J0 (its torques differ
     from those of a controller told J2), the reference is the torque-free motion of J2,
-    and the summary says so."""
+    and the summary says so.
+    """
     fig3 = S.get('fig3_tracking').replace(duration=2.0)
     mixed = fig3.replace(inertia=J2, reference_inertia=J2, inertia_mismatch=True)
     ctl = FiniteTimeController(mixed.controller.replace(control_period=mixed.h))

@@ -1,14 +1,17 @@
-"""scripts/bootstrap leaves the caller's shell options as they were; scripts/demo answers
--h/--help and checks its scenario name before it builds anything."""
+"""
+The shell scripts: bootstrap's shell options, demo's help and scenario check.
+
+scripts/bootstrap leaves the caller's shell options as they were; scripts/demo answers
+-h/--help and checks its scenario name before it builds anything.
+"""
 import hashlib
 import os
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
-
-import pytest
 
 from attitude_ftc.scenarios import SCENARIOS
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = sorted(SCENARIOS)
@@ -16,9 +19,12 @@ NAMES = sorted(SCENARIOS)
 
 @pytest.fixture
 def ready_venv(tmp_path):
-    """A virtual environment that bootstrap takes as up to date (its python and the
-    stamp of requirements.txt + requirements-nodeps.txt), so sourcing it installs
-    nothing."""
+    """
+    Make a virtual environment that bootstrap takes as up to date.
+
+    Its python and the stamp of requirements.txt + requirements-nodeps.txt, so sourcing it
+    installs nothing.
+    """
     venv = tmp_path / 'venv'
     (venv / 'bin').mkdir(parents=True)
     (venv / 'bin' / 'python').symlink_to(sys.executable)

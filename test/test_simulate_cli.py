@@ -1,12 +1,11 @@
 """The headless simulator's command line: summary table, plots, argument errors."""
 import math
 
-import pytest
-
 from attitude_ftc import simulate
 from attitude_ftc.control import FiniteTimeController
 from attitude_ftc.scenarios import SCENARIOS
 from attitude_ftc.simulate import wire_t
+import pytest
 
 
 def test_cli_prints_summary_and_writes_plot(tmp_path, capsys):

@@ -1,13 +1,16 @@
-"""The continuous-time simulator (the paper's figures) runs for every (t_f, kappa,
+"""
+The continuous-time simulator splits its integration at the mu cap kappa t_f.
+
+The continuous-time simulator (the paper's figures) runs for every (t_f, kappa,
 output step h): its integration is split at the mu cap kappa t_f, every output time is
 evaluated once, in the segment that holds it (also when i h lands an ulp above or below
 kappa t_f, e.g. 1990 * 0.01 = 19.900000000000002 for t_f = 20, kappa = 0.995), and the
-state is carried across the split."""
-import numpy as np
-import pytest
-
+state is carried across the split.
+"""
 from attitude_ftc import scenarios as S
 from attitude_ftc.simulate import simulate_continuous
+import numpy as np
+import pytest
 
 KAPPAS = (0.85, 0.9, 0.95, 0.99, 0.995)
 FIG1 = S.get('fig1_regulation')
@@ -19,18 +22,22 @@ def _scenario(t_f, kappa, h, **changes):
 
 
 def _near_the_cap(t_f, kappa, h):
-    """Some output time i h within 1e-12 s of kappa t_f but not equal to it."""
+    """Return some output time i h within 1e-12 s of kappa t_f but not equal to it."""
     t = np.arange(int(round(t_f / h)) + 1) * h
     d = np.abs(t - kappa * t_f)
     return bool(np.any((d > 0.0) & (d <= 1e-12)))
 
 
 def test_every_output_time_is_split_at_the_cap():
-    """At rest (sigma0 = omega0 = 0, no disturbance) the law gives u = 0 and the state
+    """
+    Every output time is evaluated once, in the segment split at the cap.
+
+    At rest (sigma0 = omega0 = 0, no disturbance) the law gives u = 0 and the state
     stays 0, so the integrator's work is trivial and the grid cheap: whole t_f in 5..60 s
     x the five kappas x output steps 0.01 and 0.05 s (560 runs). Each returns all
     samples (NaN marks one no segment evaluated), split at kappa t_f, with mu of every
-    sample the schedule's mu at its own time (the cap from kappa t_f on)."""
+    sample the schedule's mu at its own time (the cap from kappa t_f on).
+    """
     near = {0.01: 0, 0.05: 0}
     for h in (0.01, 0.05):
         for t_f in range(5, 61):
@@ -56,9 +63,13 @@ def test_every_output_time_is_split_at_the_cap():
 
 @pytest.mark.parametrize('t_f, kappa', [(6, 0.85), (9, 0.85), (7, 0.95)])
 def test_the_state_is_carried_across_the_cap(t_f, kappa):
-    """Fig. 1 with t_f where 100 Hz output times land an ulp from kappa t_f: the run
+    """
+    The state is carried across the cap.
+
+    Fig. 1 with t_f where 100 Hz output times land an ulp from kappa t_f: the run
     agrees at the common times with the same run sampled every 0.03 s (no output near
-    the cap), and the loop converges."""
+    the cap), and the loop converges.
+    """
     assert _near_the_cap(t_f, kappa, 0.01) and not _near_the_cap(t_f, kappa, 0.03)
     fine = simulate_continuous(_scenario(t_f, kappa, 0.01), rtol=1e-10, atol=1e-14)
     coarse = simulate_continuous(_scenario(t_f, kappa, 0.03), rtol=1e-10, atol=1e-14)

@@ -1,13 +1,12 @@
 """Parameter sweep example: grid order, CSV and heat-map PNG, rows from the campaigns."""
 import csv
 
-import matplotlib
-import matplotlib.image
-import numpy as np
-
 from attitude_ftc import montecarlo as mc
 from attitude_ftc import scenarios as S
 from attitude_ftc import sweep
+import matplotlib
+import matplotlib.image
+import numpy as np
 
 
 def test_grid_campaigns_order_and_common_draws():
@@ -22,10 +21,14 @@ def test_grid_campaigns_order_and_common_draws():
 
 
 def check_heat_maps(path, rows):
-    """The PNG of a sweep over two k values (one t_f, one kappa): two heat maps, one
+    """
+    Check the heat maps of a sweep's PNG against its CSV.
+
+    The PNG of a sweep over two k values (one t_f, one kappa): two heat maps, one
     above the other (terminal |delta sigma|, then peak |u|), k growing upwards. Each map
     spans its own value range, so one cell is viridis' lowest colour and the other its
-    highest; the highest is the cell of the larger value in the CSV."""
+    highest; the highest is the cell of the larger value in the CSV.
+    """
     img = np.asarray(matplotlib.image.imread(str(path)))
     assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100, img.shape
     rgb = np.round(img[..., :3] * 255).astype(int)
