@@ -120,7 +120,10 @@ def _mu_limit(J, lam, k, t_f, h, margin, mu_max, delay):
         return GuardResult(math.inf, math.inf, 0.0, margin, h, True)
     if not 0.0 <= margin < 1.0:
         raise ValueError('guard margin must be in [0, 1)')
-    rho = lambda mu: spectral_radius(J, lam, k, t_f, h, mu, delay)  # noqa: E731
+
+    def rho(mu):
+        return spectral_radius(J, lam, k, t_f, h, mu, delay)
+
     # First instability on a geometric grid (about 2 % apart), then bisection.
     grid = np.geomspace(1.0, mu_max, 700)
     prev = 1.0

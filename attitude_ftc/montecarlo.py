@@ -363,7 +363,10 @@ def result_stats(res, tolerance=(1e-4, 1e-3)):
         ns, nw, nu = res.norms()
     n = res.t.size - 1
     code = CAP_REASONS.index(res.cap_reason) if res.cap_time is not None else 0
-    one = lambda x: np.array([np.nan if x is None else float(x)])  # noqa: E731
+
+    def one(x):
+        return np.array([np.nan if x is None else float(x)])
+
     return _finish(res.t, _tf_index(res.scenario, n), tolerance, ns[None], nw[None],
                    nu[None], one(res.cap_time), np.array([code]), one(res.fft_time),
                    one(res.handover_time))

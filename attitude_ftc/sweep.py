@@ -52,7 +52,10 @@ def grid_campaigns(scn, t_fs, ks, kappas, runs, seed, dispersion, tolerance,
 def point_row(res):
     """Return the CSV row of one grid point."""
     c = res.campaign.scenario.controller
-    p = lambda m, q: float(res.percentiles(m, (q,))[0])  # noqa: E731
+
+    def p(m, q):
+        return float(res.percentiles(m, (q,))[0])
+
     return {'t_f': c.t_f, 'k': c.k, 'kappa': c.kappa, 'runs': res.runs,
             'terminal_sigma_p50': p('terminal_sigma', 50),
             'terminal_sigma_p95': p('terminal_sigma', 95),
@@ -105,7 +108,10 @@ def fixed_text(scn):
 
 def swept_text(t_fs, ks, kappas):
     """Say the grid in words, e.g. 't_f = 20, 30 s x k = 1 1/s x kappa = 0.8, 0.9'."""
-    j = lambda v: ', '.join('%g' % x for x in v)  # noqa: E731
+
+    def j(v):
+        return ', '.join('%g' % x for x in v)
+
     return 't_f = %s s x k = %s 1/s x kappa = %s' % (j(t_fs), j(ks), j(kappas))
 
 

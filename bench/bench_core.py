@@ -42,10 +42,17 @@ BASILISK_S = 0.3          # s for 30 s simulated, MRP PD at 1 kHz (C++ core)
 
 def accuracy():
     base = S.get('fig1_regulation')
-    run = lambda k: simulate_sampled(base.replace(substeps=k))        # noqa: E731
-    X = lambda r: np.hstack([r.sigma, r.omega])                       # noqa: E731
+
+    def run(k):
+        return simulate_sampled(base.replace(substeps=k))
+
+    def X(r):
+        return np.hstack([r.sigma, r.omega])
+
+    def g(a, b):
+        return np.abs(a - b).max() / np.abs(b).max()
+
     x, ref, ref2 = X(run(1)), X(run(64)), X(run(128))
-    g = lambda a, b: np.abs(a - b).max() / np.abs(b).max()            # noqa: E731
     nr = np.linalg.norm(ref, axis=1)
     ok = nr > 0.0
     pw = (np.linalg.norm(x - ref, axis=1)[ok] / nr[ok]).max()

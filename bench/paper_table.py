@@ -74,7 +74,10 @@ def main(argv=None):
         mekf.append(run('fig4_noise_fft', seed=seed, estimator=MekfEstimator(seed=seed))
                     .summary())
     caps = np.array([x['cap_time'] for x in fft])
-    m = lambda rows, k: np.mean([x[k] for x in rows])  # noqa: E731
+
+    def m(rows, k):
+        return np.mean([x[k] for x in rows])
+
     print()
     print('Fig. 4 over %d seeds (100 Hz, noisy; mean and rms over t = %g..%g s):'
           % (a.seeds, fft[0]['tail_from'], fft[0]['end']))

@@ -80,7 +80,9 @@ def case(request):
     label, name, changes, guard, features = CASES[request.param]
     scns = _runs(name, changes, seed=100 + request.param)
     if features.get('mekf'):        # the star tracker and gyro of each run, seeded by run
-        est = lambda: [MekfEstimator(seed=j) for j in range(RUNS)]   # noqa: E731
+        def est():
+            return [MekfEstimator(seed=j) for j in range(RUNS)]
+
         batch = mc.simulate_batch(scns, guard=guard, record=True, estimators=est())
         singles = [simulate_sampled(s, guard=guard, estimator=e)
                    for s, e in zip(scns, est())]

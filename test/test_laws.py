@@ -70,7 +70,10 @@ def test_eq36_equals_derivative_of_eq20_along_the_closed_loop():
         u = laws.regulation_torque_t(G, as_tuple(s), as_tuple(w), mu, mu_dot)
         sp, _ = body.step(s, w, u, h=h)
         sm, _ = body.step(s, w, u, h=-h)
-        wr = lambda tt, ss: -phi * sch.evaluate(tt)[0] ** 2 * ss  # noqa: E731
+
+        def wr(tt, ss):
+            return -phi * sch.evaluate(tt)[0] ** 2 * ss
+
         fd = (wr(t + h, sp) - wr(t - h, sm)) / (2 * h)
         eq36 = -phi * mu ** 2 * (2 / 30 * mu * s + mrp.B(s) / 4 @ w)
         np.testing.assert_allclose(fd, eq36, rtol=1e-7)

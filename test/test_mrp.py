@@ -211,7 +211,10 @@ def test_elementwise_math_and_quaternion_kernels_give_a_floats_bits_on_arrays():
     q[:1000] *= -1.0                                  # both hemispheres
     v = rng.normal(size=(3000, 3)) * 10.0 ** rng.uniform(-10, 0.5, (3000, 1))
     s = R.random(3000, random_state=rng).as_mrp()
-    cols = lambda a: tuple(np.ascontiguousarray(c) for c in a.T)   # noqa: E731
+
+    def cols(a):
+        return tuple(np.ascontiguousarray(c) for c in a.T)
+
     for name, fn, arg in (('log_t', quaternion.log_t, q), ('exp_t', quaternion.exp_t, v),
                           ('from_mrp_t', quaternion.from_mrp_t, s),
                           ('to_mrp_t', quaternion.to_mrp_t, q),

@@ -111,7 +111,10 @@ def test_fig4_fft_cap_time(fig4):
 def test_fig4_paper_claims(fig4):
     fft = [r.summary() for r in fig4['fft']]
     fkm = [r.summary() for r in fig4['fkm']]
-    mean = lambda rows, key: np.mean([x[key] for x in rows])  # noqa: E731
+
+    def mean(rows, key):
+        return np.mean([x[key] for x in rows])
+
     # 1. FKM needs more mean torque than FFT over the last 10 s
     assert mean(fkm, 'mean_torque_last') > 2 * mean(fft, 'mean_torque_last')
     # 2. FKM's delta-sigma residual is smaller ...
