@@ -18,6 +18,8 @@ from .vec3 import as_tuple
 
 
 class TorqueFreeReference:
+    """Torque-free rigid-body motion from (sigma0, omega0): the reference of Fig. 3."""
+
     def __init__(self, inertia, sigma0, omega0, h=0.01, substeps=1):
         if not h > 0.0:
             raise ValueError('reference step h must be > 0 s')
