@@ -20,7 +20,11 @@ setup(
     maintainer_email='dev@attitude-ftc.invalid',
     description='Finite-time spacecraft attitude control in a simulated ROS 2 loop.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={
+        'test': [
+            'pytest',
+        ],
+    },
     entry_points={
         'console_scripts': [
             'plant = attitude_ftc.nodes.plant:main',

@@ -28,6 +28,9 @@ from attitude_ftc.simulate import wire_t
 import numpy as np
 
 BASILISK = 'bsk 2.12.1, Basilisk.fswAlgorithms.mrpFeedback (controlLawType 1, Ki < 0)'
+# bsk has no rosdep key (package.xml says so): rosdep install does not bring it
+NEEDS_BSK = ('Basilisk is missing: the tests using test/basilisk_pd.py need the PyPI package '
+             'bsk==2.12.1 (no rosdep key): pip install --no-deps -r requirements-nodeps.txt')
 
 
 @functools.lru_cache(maxsize=None)
@@ -38,8 +41,11 @@ def fig1_pd():
     The paper's initial state, 30 s at 100 Hz, zero-order hold; u[i] is the torque at t[i]
     (held until t[i + 1]).
     """
-    from Basilisk.architecture import messaging
-    from Basilisk.fswAlgorithms import mrpFeedback
+    try:
+        from Basilisk.architecture import messaging
+        from Basilisk.fswAlgorithms import mrpFeedback
+    except ImportError as exc:
+        raise ImportError(NEEDS_BSK) from exc
 
     scn = scenarios.get('fig1_regulation')
     cfg = ControllerConfig()
