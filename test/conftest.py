@@ -1,10 +1,12 @@
-"""Shared fixtures. ROS isolation comes first: before anything imports rclpy, every test
-run gets a private DDS domain (unless ROS_DOMAIN_ID is already set) and discovery
-restricted to this machine's loopback. The domain is one of 1..101 (the ids whose DDS
-ports stay below Linux's ephemeral port range) that no other test run on this machine
-holds: each run keeps an exclusive lock on ``<tmp>/attitude_ftc_ros_domain_<id>.lock``
-for its lifetime, so two runs at once (several worktrees, CI beside a developer) never
-share a domain.
+"""
+Shared fixtures.
+
+ROS isolation comes first: before anything imports rclpy, every test run gets a private DDS domain
+(unless ROS_DOMAIN_ID is already set) and discovery restricted to this machine's loopback. The
+domain is one of 1..101 (the ids whose DDS ports stay below Linux's ephemeral port range) that no
+other test run on this machine holds: each run keeps an exclusive lock on
+``<tmp>/attitude_ftc_ros_domain_<id>.lock`` for its lifetime, so two runs at once (several
+worktrees, CI beside a developer) never share a domain.
 
 ROS fixtures:
 * ``ros_context``   -- a fresh rclpy Context per test, always shut down afterwards.
@@ -16,14 +18,25 @@ ROS fixtures:
 """
 import fcntl
 import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
 import tempfile
+import time
+
+import pytest
 
 DOMAINS = range(1, 102)     # 0..101 keep clear of the ephemeral ports; 0 is everyone's
 
 
 def _claim_domain():
-    """A free domain id (searched from one derived from the pid) and the open lock file
-    that holds it, or (an id from the pid, None) if all are held."""
+    """
+    Claim a free domain id, searched from one derived from the pid.
+
+    A free domain id (searched from one derived from the pid) and the open lock file
+    that holds it, or (an id from the pid, None) if all are held.
+    """
     first = os.getpid() % len(DOMAINS)
     for i in range(len(DOMAINS)):
         domain = DOMAINS[(first + i) % len(DOMAINS)]
@@ -44,21 +57,17 @@ if not os.environ.get('ROS_DOMAIN_ID'):
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 
-import signal  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import pytest  # noqa: E402
-
 REPO = Path(__file__).resolve().parents[1]
 EXECUTABLES = ('plant', 'estimator', 'controller', 'reference', 'sim')
 
 
 class RosSession:
-    """rclpy objects of one test: contexts, executors and nodes, all torn down by
-    :meth:`close` (executors shut down, nodes destroyed, contexts shut down)."""
+    """
+    Hold the rclpy objects of one test, all torn down by :meth:`close`.
+
+    rclpy objects of one test: contexts, executors and nodes, all torn down by
+    :meth:`close` (executors shut down, nodes destroyed, contexts shut down).
+    """
 
     def __init__(self):
         self.contexts = []
@@ -66,8 +75,12 @@ class RosSession:
         self.nodes = []
 
     def context(self, args=None):
-        """A fresh, initialised Context; ``args`` are command-line style arguments after
-        the program name, e.g. ['--ros-args', '--params-file', path]."""
+        """
+        Return a fresh, initialised Context.
+
+        A fresh, initialised Context; ``args`` are command-line style arguments after
+        the program name, e.g. ['--ros-args', '--params-file', path].
+        """
         import rclpy
         from rclpy.context import Context
         ctx = Context()
@@ -87,8 +100,12 @@ class RosSession:
         return node
 
     def spin_until(self, executor, done, timeout=120.0, what='the condition'):
-        """Spin until ``done()`` is true (a guard against hangs, not a timing check);
-        fail naming ``what`` never happened."""
+        """
+        Spin until ``done()`` is true, or fail naming ``what`` never happened.
+
+        Spin until ``done()`` is true (a guard against hangs, not a timing check);
+        fail naming ``what`` never happened.
+        """
         deadline = time.monotonic() + timeout
         while not done():
             if time.monotonic() > deadline:
@@ -102,8 +119,12 @@ class RosSession:
         return future.result()
 
     def dispose(self, ctx):
-        """Tear down ``ctx`` with its executors and nodes now (e.g. a finished loop whose
-        transient-local samples must not reach the next loop of the same test)."""
+        """
+        Tear down ``ctx`` with its executors and nodes now.
+
+        Tear down ``ctx`` with its executors and nodes now (e.g. a finished loop whose
+        transient-local samples must not reach the next loop of the same test).
+        """
         import rclpy
         for ex in [e for e in self.executors if e.context is ctx]:
             ex.shutdown()
@@ -167,7 +188,7 @@ class ParamClient:
         req = self.types[service].Request(**fields)
         return self.ros.wait(self.executor, client.call_async(req), timeout=60.0)
 
-    def list(self):
+    def list(self):  # noqa: A003 (the ros2 param verb, as ParamClient's other methods)
         return list(self.call('list_parameters').result.names)
 
     def get(self, names):
@@ -180,7 +201,7 @@ class ParamClient:
         return {d.name: d for d in self.call('describe_parameters',
                                              names=list(names)).descriptors}
 
-    def set(self, **values):
+    def set(self, **values):  # noqa: A003 (the ros2 param verb)
         """set_parameters, one result per parameter."""
         return list(self.call('set_parameters', parameters=_msgs(values)).results)
 
@@ -188,7 +209,7 @@ class ParamClient:
         return self.call('set_parameters_atomically', parameters=_msgs(values)).result
 
     def dump(self):
-        """The YAML document ``ros2 param dump <target>`` writes."""
+        """Return the YAML document ``ros2 param dump <target>`` writes."""
         import yaml
         names = sorted(self.list())
         values = self.get(names)
@@ -204,7 +225,7 @@ class ParamClient:
 
 def _plain(v):
     if isinstance(v, (list, tuple)) or type(v).__name__ == 'array':
-        return [x for x in v]
+        return list(v)
     return v
 
 
@@ -215,7 +236,7 @@ def _msgs(values):
 
 @pytest.fixture
 def param_client(ros):
-    """param_client(executor, ctx, '/controller') -> ParamClient."""
+    """Return a factory of ParamClients, called as (executor, ctx, '/controller')."""
     return lambda executor, ctx, target: ParamClient(ros, executor, ctx, target)
 
 
@@ -250,7 +271,7 @@ class Install:
 
 
 def colcon_build(root):
-    """colcon build of the repo into ``root``/{build,install,log}; returns the result."""
+    """Run colcon build of the repo into ``root``/{build,install,log}; return the result."""
     root = Path(root)
     colcon = str(Path(sys.executable).with_name('colcon'))
     cmd = [colcon, '--log-base', str(root / 'log'), 'build',
@@ -269,8 +290,8 @@ def ros_install(tmp_path_factory):
     root = tmp_path_factory.mktemp('colcon_ws')
     result = colcon_build(root)
     if result.returncode != 0:
-        pytest.fail('colcon build failed:\n%s\n%s' % (result.stdout[-4000:],
-                                                     result.stderr[-4000:]))
+        pytest.fail('colcon build failed:\n%s\n%s' % (
+            result.stdout[-4000:], result.stderr[-4000:]))
     inst = Install(root)
     inst.build_output = result.stdout + result.stderr
     return inst
@@ -331,8 +352,8 @@ class Processes:
         for p in self.procs:
             if not p.log_file.closed:
                 p.log_file.flush()
-            out.append('--- %s (rc=%s) ---\n%s' % (p.name, p.poll(),
-                                                    p.log_path.read_text()[-3000:]))
+            out.append('--- %s (rc=%s) ---\n%s' % (
+                p.name, p.poll(), p.log_path.read_text()[-3000:]))
         return '\n'.join(out)
 
 

@@ -1,8 +1,12 @@
-"""colcon build of the package (PyPI-only toolchain) and the installed executables'
-start-up behaviour: everything `ros2 run attitude_ftc <exe>` relies on."""
+"""
+colcon build of the package and the installed executables' start-up behaviour.
+
+colcon build of the package (PyPI-only toolchain) and the installed executables'
+start-up behaviour: everything `ros2 run attitude_ftc <exe>` relies on.
+"""
 import os
-import subprocess
 from pathlib import Path
+import subprocess
 
 import pytest
 import yaml
@@ -49,7 +53,7 @@ def test_installed_package_is_found_through_the_ament_index(ros_install, tmp_pat
 
 
 def _python(install):
-    """The interpreter in the executables' shebang line."""
+    """Return the interpreter in the executables' shebang line."""
     first = (install.lib / 'plant').read_text().splitlines()[0]
     assert first.startswith('#!')
     return first[2:].strip()
@@ -74,7 +78,7 @@ def _run(install, exe, *args):
 ], ids=['kappa-range', 'k-negative', 'int-for-double', 'bad-choice', 'singular-inertia',
         'unknown-estimator', 'short-array', 'sim'])
 def test_bad_params_file_exits_with_a_clear_message(ros_install, tmp_path, content, exe,
-                                                     words):
+                                                    words):
     path = tmp_path / 'bad.yaml'
     path.write_text(yaml.safe_dump(content))
     out = _run(ros_install, exe, '--ros-args', '--params-file', str(path))

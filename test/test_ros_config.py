@@ -1,15 +1,18 @@
-"""config/*.yaml carry the scenarios of attitude_ftc.scenarios (the paper's values) and
-load into the ``sim`` process and into each separate node unchanged."""
+"""
+config/*.yaml: the scenarios' values, loaded unchanged into sim and each node.
+
+config/*.yaml carry the scenarios of attitude_ftc.scenarios (the paper's values) and
+load into the ``sim`` process and into each separate node unchanged.
+"""
 import math
 from pathlib import Path
-
-import numpy as np
-import pytest
-import yaml
 
 from attitude_ftc.nodes import defaults
 from attitude_ftc.nodes.sim import NODE_CLASSES
 from attitude_ftc.scenarios import SCENARIOS
+import numpy as np
+import pytest
+import yaml
 
 pytestmark = pytest.mark.ros
 
@@ -31,7 +34,7 @@ def test_every_scenario_has_a_config_file():
 
 @pytest.mark.parametrize('name', sorted(defaults.CONFIG_FILES))
 def test_config_equals_scenario(name):
-    """yaml == scenarios: every value the core scenario defines, and nothing else."""
+    """The YAML equals the scenario: every value the core scenario defines, and nothing else."""
     scen = SCENARIOS[name]
     data = _load(name)
     assert sorted(data) == ['/controller', '/estimator', '/plant', '/reference']
@@ -86,8 +89,12 @@ def test_config_carries_the_papers_values(name):
 
 @pytest.mark.parametrize('name', sorted(defaults.CONFIG_FILES))
 def test_config_loads_into_sim_and_separate_nodes(ros, name):
-    """`sim --ros-args --params-file` (all nodes, one context) and each node on its own
-    (its own context, as a separate process would) read every value of the file."""
+    """
+    The params file loads into sim and into each separate node unchanged.
+
+    `sim --ros-args --params-file` (all nodes, one context) and each node on its own
+    (its own context, as a separate process would) read every value of the file.
+    """
     path = str(CONFIG / (name + '.yaml'))
     data = _load(name)
     ctx = ros.context(['--ros-args', '--params-file', path])
@@ -117,8 +124,12 @@ def test_every_parameter_is_documented():
 
 
 def test_rolling_stats_nearest_rank_over_the_window():
-    """The /diagnostics timing figures: nearest-rank p50 / p99 and max of the last n
-    samples (ns in, ms out)."""
+    """
+    The /diagnostics timing figures are nearest-rank statistics over the window.
+
+    The /diagnostics timing figures: nearest-rank p50 / p99 and max of the last n
+    samples (ns in, ms out).
+    """
     from attitude_ftc.nodes.diagnostics import RollingStats
     st = RollingStats(n=100)
     assert st.values('x') == {}

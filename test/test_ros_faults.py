@@ -1,20 +1,16 @@
-"""Faults at the ROS level, in one process: malformed input on every loop topic from a
+"""
+Faults at the ROS level, in one process.
+
+Faults at the ROS level, in one process: malformed input on every loop topic from a
 rogue rclpy publisher, normalised quaternions, the reference's /clock guard, stale input
 (estimator or controller gone), actuator limits through the nodes, and a hypothesis fuzz
 of the controller's (and the plant's) message handling. Every test records its figures
-for docs/FAULTS.md (test/fault_matrix.py)."""
+for docs/FAULTS.md (test/fault_matrix.py).
+"""
 import json
 import math
-import time
 from pathlib import Path
-
-import numpy as np
-import pytest
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
-from rclpy.node import Node
-from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import String
+import time
 
 from attitude_ftc.nodes import qos
 from attitude_ftc.nodes.conversions import ns_to_stamp, stamp_ns
@@ -23,9 +19,15 @@ from attitude_ftc.nodes.reference import Reference
 from attitude_ftc.nodes.sim import NODE_CLASSES
 from attitude_ftc.scenarios import SCENARIOS
 from attitude_ftc.simulate import simulate
-
 import basilisk_pd
+from diagnostic_msgs.msg import DiagnosticArray
 from fault_matrix import record, worst
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import String
 
 pytestmark = pytest.mark.ros
 
@@ -46,13 +48,18 @@ KIND = {'nan': 'non_finite', 'inf': 'non_finite', 'zero': 'bad_quaternion',
 
 
 class Rogue(Node):
-    """Publishes malformed messages on the loop's input topics, round robin, one per new
+    """
+    Publish malformed messages on the loop's input topics, one per new /clock time.
+
+    Publishes malformed messages on the loop's input topics, round robin, one per new
     /clock time (one per plant step: how many it sends does not depend on how fast the
-    machine runs the loop). Stamps follow the plant's /clock (which it leaves alone): 'race' stamps are the current time t (the sample the loop is working on:
+    machine runs the loop). Stamps follow the plant's /clock (which it leaves alone):
+    'race' stamps are the current time t (the sample the loop is working on:
     a rejected message must not displace the real one); 'duplicate' ones the newest
     sample the receiving node has certainly processed (the estimator: the newest
     estimate; the controller: the newest torque; the plant: t - h), 'old' ones five
-    periods before that, both with valid but wrong content."""
+    periods before that, both with valid but wrong content.
+    """
 
     def __init__(self, context):
         super().__init__('rogue', context=context)
@@ -130,12 +137,16 @@ class Probe(Node):
 
 
 def test_rogue_publisher_on_every_input_topic_changes_nothing(ros):
-    """Fig. 3 (tracking: every loop topic is used) in lockstep with a rogue publisher
+    """
+    A rogue publisher on every input topic changes nothing in the Fig. 3 loop.
+
+    Fig. 3 (tracking: every loop topic is used) in lockstep with a rogue publisher
     flooding all eight input topics with NaN / Inf components, zero and far-from-unit
     quaternions, older, duplicate, future and invalid stamps. Every one is rejected (or,
     a duplicate, ignored) with a counter in status and /diagnostics and throttled
     warnings, and the trajectory is the headless one exactly: none of it reached the
-    loop."""
+    loop.
+    """
     path = str(CONFIG / 'fig3_tracking.yaml')
     ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'torque_timeout:=0.05'])
     ex = ros.executor(ctx)
@@ -196,8 +207,12 @@ def test_rogue_publisher_on_every_input_topic_changes_nothing(ros):
 
 
 def test_slightly_denormalised_quaternion_is_normalised(ros):
-    """A lone estimator fed by a test publisher: |q|^2 = 1.008 is normalised (counted),
-    |q|^2 = 1.02 rejected (counted), both with the same stamp rules."""
+    """
+    A slightly denormalised quaternion is normalised, a worse one rejected.
+
+    A lone estimator fed by a test publisher: |q|^2 = 1.008 is normalised (counted),
+    |q|^2 = 1.02 rejected (counted), both with the same stamp rules.
+    """
     ctx = ros.context(['--ros-args', '-p', 'use_sim_time:=false'])
     ex = ros.executor(ctx)
     est = ros.add(ex, Estimator(context=ctx))
@@ -238,8 +253,12 @@ def test_slightly_denormalised_quaternion_is_normalised(ros):
 
 
 def test_reference_rejects_bad_clock_stamps(ros):
-    """The reference node's /clock input: older and invalid stamps are rejected, a
-    repeated tick gets the same reference again."""
+    """
+    The reference node rejects older and invalid /clock stamps.
+
+    The reference node's /clock input: older and invalid stamps are rejected, a
+    repeated tick gets the same reference again.
+    """
     ctx = ros.context(['--ros-args', '-p', 'use_sim_time:=true'])
     ex = ros.executor(ctx)
     ref = ros.add(ex, Reference(context=ctx))
@@ -251,8 +270,12 @@ def test_reference_rejects_bad_clock_stamps(ros):
     ros.spin_until(ex, lambda: pc.get_subscription_count() > 0)
 
     def handled():
-        """/clock ticks the reference has dealt with: each one is rejected by the guard,
-        published, repeated or dropped as out of order (exactly one of these)."""
+        """
+        Count the /clock ticks the reference has dealt with.
+
+        /clock ticks the reference has dealt with: each one is rejected by the guard,
+        published, repeated or dropped as out of order (exactly one of these).
+        """
         c, r = ref.guard.counters, ref.counters
         return (c['old_stamp'] + c['bad_stamp'] + c['future_stamp'] + r['published'] +
                 r['repeated'] + r['out_of_order'])
@@ -285,11 +308,15 @@ def test_reference_rejects_bad_clock_stamps(ros):
 
 
 def _fig1_through_the_nodes(ros, *params):
-    """Fig. 1 in lockstep, all four nodes on one executor, with ``-p`` overrides; returns
+    """
+    Run Fig. 1 in lockstep through the nodes with ``-p`` overrides.
+
+    Fig. 1 in lockstep, all four nodes on one executor, with ``-p`` overrides; returns
     (plant, controller, the controller's status messages). The loop is torn down before
     returning: its transient-local samples (the final state at t = 30 s, /clock) would
     otherwise reach the nodes of the next loop of the same test, whose estimator then
-    rejects the new t = 0 state as older (a race that hung this test once)."""
+    rejects the new t = 0 state as older (a race that hung this test once).
+    """
     args = ['--ros-args', '--params-file', str(CONFIG / 'fig1_regulation.yaml')]
     for p in params:
         args += ['-p', p]
@@ -305,11 +332,15 @@ def _fig1_through_the_nodes(ros, *params):
 
 
 def test_torque_limited_finite_time_beats_pd_by_1e6_through_the_nodes(ros):
-    """With |u| limited to the peak of Basilisk's PD on Fig. 1 (test/basilisk_pd.py) in
+    """
+    Torque-limited, the finite-time law beats the PD mode by 1e6 through the nodes.
+
+    With |u| limited to the peak of Basilisk's PD on Fig. 1 (test/basilisk_pd.py) in
     the controller AND the plant, the finite-time law ends >= 1e6 times closer to the
     target at t = 30 s than the PD mode, both through the ROS nodes at 100 Hz (the PD
     mode through the nodes is Basilisk's run); the status reports the limit, the
-    saturated time and the duty."""
+    saturated time and the duty.
+    """
     limit = basilisk_pd.peak_torque()
     ftc_plant, ftc_ctl, ftc_status = _fig1_through_the_nodes(
         ros, 'torque_limit:=%r' % limit)        # both nodes declare it
@@ -331,7 +362,7 @@ def test_torque_limited_finite_time_beats_pd_by_1e6_through_the_nodes(ros):
                                                   rel=1e-9)
     # the controller's limit acts first: the plant's clips at most round-off (1 ulp)
     assert ftc_plant.counters['saturated'] <= ftc_ctl.counters['updates']
-    record('actuator_limit_pd_peak', 'torque_limit %.4g N m (the peak of Basilisk\'s PD '
+    record('actuator_limit_pd_peak', "torque_limit %.4g N m (the peak of Basilisk's PD "
            'on Fig. 1) in controller and plant (Fig. 1, lockstep, nodes in one process) '
            'vs the PD mode' % limit, '/sigma(30)/ FTC %.3g vs PD %.4f (ratio %.3g); '
            'saturated %.2f s (duty %.1f %%)' % (
@@ -342,9 +373,13 @@ def test_torque_limited_finite_time_beats_pd_by_1e6_through_the_nodes(ros):
 
 
 def test_plant_enforces_its_own_torque_limit(ros):
-    """The plant's actuator limit acts even when the controller has none: |u| applied
+    """
+    The plant enforces its own torque limit when the controller has none.
+
+    The plant's actuator limit acts even when the controller has none: |u| applied
     <= 10 N m, counted, the state stays finite (10 N m is too little for the 30 s
-    maneuver: the figures record how far it gets)."""
+    maneuver: the figures record how far it gets).
+    """
     plant, ctl, status = _fig1_through_the_nodes(ros, 'plant:torque_limit:=10.0')
     traj = plant.trajectory()
     u = np.linalg.norm(traj['u'], axis=1)
@@ -359,10 +394,14 @@ def test_plant_enforces_its_own_torque_limit(ros):
 
 
 def test_pd_handover_after_the_residual_set_through_the_nodes(ros):
-    """Fig. 4 (fixed kappa = 0.85, noisy) with pd_handover: the controller node switches
+    """
+    The PD handover after the residual set works through the nodes, bit for bit.
+
+    Fig. 4 (fixed kappa = 0.85, noisy) with pd_handover: the controller node switches
     to the PD law at kappa t_f = 25.5 s (status handover_time, mode pd) and the loop is
     the headless one with the same controller bit for bit; the torque after the switch
-    drops to the PD level."""
+    drops to the PD level.
+    """
     from attitude_ftc.control import FiniteTimeController
     path = str(CONFIG / 'fig4_noise_fkm.yaml')
     ctx = ros.context(['--ros-args', '--params-file', path, '-p',

@@ -1,4 +1,7 @@
-"""Hypothesis fuzz of the nodes' message handling: a live controller (and plant) node is
+"""
+Hypothesis fuzz of the nodes' message handling.
+
+Hypothesis fuzz of the nodes' message handling: a live controller (and plant) node is
 fed arbitrary floats, quaternions and stamps through its own subscription and timer
 callbacks (the functions rclpy calls for each message and timer event), on a sim-time
 clock the fuzz sets. Whatever it is fed, every torque the controller publishes is finite
@@ -9,25 +12,24 @@ What the controller publishes is read off the wire: a probe node, spun on its ow
 executor, subscribes cmd/torque and the status; after every callback the probe is spun
 until it has received as many torques as the controller's counters say it published
 (one per update, per repeated sample and per watchdog zero), so each torque is checked
-against the limit in force when it was published."""
+against the limit in force when it was published.
+"""
 import json
 import math
 import time
 
-import pytest
+from attitude_ftc.nodes import qos
+from attitude_ftc.nodes.controller import Controller
+from attitude_ftc.nodes.plant import Plant
+from fault_matrix import record
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
+import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 from std_msgs.msg import String
-
-from attitude_ftc.nodes import qos
-from attitude_ftc.nodes.controller import Controller
-from attitude_ftc.nodes.plant import Plant
-
-from fault_matrix import record
 
 pytestmark = pytest.mark.ros
 
@@ -82,8 +84,12 @@ FUZZ_NS = '/attitude_ftc_fuzz'
 
 
 def _resolve(stamp, base=None):
-    """(sec, nanosec) of a drawn stamp: ('step', d) is d periods after ``base``
-    (default: the fake clock's now)."""
+    """
+    Return the (sec, nanosec) of a drawn stamp.
+
+    (sec, nanosec) of a drawn stamp: ('step', d) is d periods after ``base``
+    (default: the fake clock's now).
+    """
     if isinstance(stamp, tuple) and stamp[0] == 'step':
         ns = (NOW[0] if base is None else base) + stamp[1] * H_NS
         return divmod(ns, 1_000_000_000)
@@ -109,9 +115,13 @@ def _vec_msg(stamp, v):
 
 
 class WireProbe:
-    """A node on its own executor that keeps every torque and status message the
+    """
+    Keep every torque and status message the controller publishes.
+
+    A node on its own executor that keeps every torque and status message the
     controller publishes; :meth:`sync` spins it until it has ``torques`` and
-    ``statuses`` of them."""
+    ``statuses`` of them.
+    """
 
     def __init__(self, ros, ctx):
         self.torques, self.statuses = [], []
@@ -134,9 +144,13 @@ class WireProbe:
 
 
 def _published(ctl):
-    """(torques, statuses) the controller has published: a torque per update, per
+    """
+    Return the (torques, statuses) the controller has published.
+
+    (torques, statuses) the controller has published: a torque per update, per
     repeated sample (the same torque again) and per watchdog zero; a status with each
-    update and each watchdog zero (someone subscribes)."""
+    update and each watchdog zero (someone subscribes).
+    """
     c = ctl.counters
     return (c['updates'] + c['repeated'] + c['watchdog_zero'],
             c['updates'] + c['watchdog_zero'])
@@ -252,7 +266,7 @@ def test_controller_publishes_only_finite_bounded_torques(ros, mode, lockstep):
     record('fuzz_controller', 'hypothesis: %d examples x <= 40 events per (mode, '
            'lockstep): arbitrary floats (NaN, Inf, 1e308, subnormal), quaternions, '
            'stamps (negative, nanosec >= 1e9), node clock jumps, the watchdog, repeated '
-           'samples, torque_limit changes, fed through the live controller\'s '
+           "samples, torque_limit changes, fed through the live controller's "
            'subscription and timer callbacks; torques and status read off the wire'
            % EXAMPLES,
            'every published torque finite and within the limit in force; status valid '
@@ -262,10 +276,14 @@ def test_controller_publishes_only_finite_bounded_torques(ros, mode, lockstep):
 
 @pytest.mark.parametrize('lockstep', [True, False])
 def test_plant_applies_only_finite_bounded_torques(ros, lockstep):
-    """The plant's cmd/torque callback (and, in real time, its step timer) fed arbitrary
+    """
+    The plant applies only finite torques within its limit, whatever it is fed.
+
+    The plant's cmd/torque callback (and, in real time, its step timer) fed arbitrary
     torques and stamps: what it applies (its trajectory) is finite and within its
     limit, its state stays finite. duration 1e9 s: the plant keeps its history in real
-    time too."""
+    time too.
+    """
     ctx = ros.context()
     plant = Plant(context=ctx, parameter_overrides=[
         Parameter('lockstep', value=lockstep), Parameter('torque_limit', value=50.0),

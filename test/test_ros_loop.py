@@ -1,25 +1,28 @@
-"""The closed loop in one process (all four nodes on one executor, as ``sim`` runs them):
+"""
+The closed loop of the four nodes in one process.
+
+The closed loop in one process (all four nodes on one executor, as ``sim`` runs them):
 lockstep equals the headless sampled simulation, timing semantics, real-time mode
 (behaviour only; the timing figures are bench/bench_realtime.py's), missing nodes,
-namespaces."""
+namespaces.
+"""
 from pathlib import Path
 
-import numpy as np
-import pytest
-import yaml
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-
 from attitude_ftc.nodes import qos
-from attitude_ftc.nodes.conversions import stamp_ns
 from attitude_ftc.nodes.controller import Controller
+from attitude_ftc.nodes.conversions import stamp_ns
 from attitude_ftc.nodes.estimator import Estimator
 from attitude_ftc.nodes.plant import Plant
 from attitude_ftc.nodes.sim import NODE_CLASSES
 from attitude_ftc.scenarios import SCENARIOS
 from attitude_ftc.simulate import simulate
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+import yaml
 
 pytestmark = pytest.mark.ros
 
@@ -27,8 +30,12 @@ CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
 
 def run_loop(ros, scenario, *args):
-    """All four nodes of ``scenario``'s params file on one executor, until the plant's
-    duration; returns the nodes (plant, estimator, controller, reference)."""
+    """
+    Run all four nodes of ``scenario``'s params file on one executor.
+
+    All four nodes of ``scenario``'s params file on one executor, until the plant's
+    duration; returns the nodes (plant, estimator, controller, reference).
+    """
     path = str(CONFIG / (scenario + '.yaml'))
     ctx = ros.context(['--ros-args', '--params-file', path] + list(args))
     ex = ros.executor(ctx)
@@ -44,7 +51,7 @@ def record_stamps(node, msg_type, topic, into):
 
 
 def rel_err(a, b):
-    """max |a - b| / max |b| over a whole signal."""
+    """Return max |a - b| / max |b| over a whole signal."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     assert a.shape == b.shape, (a.shape, b.shape)
     return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
@@ -79,15 +86,19 @@ def test_lockstep_equals_headless_sampled_simulation(ros, scenario):
 
 
 def _runs(seq):
-    """The values of ``seq`` with consecutive repeats collapsed."""
+    """Return the values of ``seq`` with consecutive repeats collapsed."""
     return [x for i, x in enumerate(seq) if i == 0 or x != seq[i - 1]]
 
 
 def test_lockstep_timing_semantics(ros):
-    """One estimate per truth sample with the truth stamp; the torque computed from the
+    """
+    Lockstep timing: every message is answered with the stamp of its sample.
+
+    One estimate per truth sample with the truth stamp; the torque computed from the
     estimate stamped t_i carries t_i and is what the plant holds over [t_i, t_i + h). A
     state published again after a torque_timeout (a stall of the loop) gets the same
-    estimate and the same torque again: every message is accounted for."""
+    estimate and the same torque again: every message is accounted for.
+    """
     path = str(CONFIG / 'fig1_regulation.yaml')
     ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'duration:=0.5'])
     ex = ros.executor(ctx)
@@ -119,10 +130,13 @@ def test_lockstep_timing_semantics(ros):
 
 
 def test_missing_nodes_are_reported_not_a_hang(ros):
-    """No controller: the plant reports that it waits for the loop. A controller that
-    is there but does not answer (track mode without a reference node): counted
-    timeouts, the state is published again, and the estimator answers the repeated
-    sample with the same estimate (no second noise draw)."""
+    """
+    No controller: the plant reports that it waits for the loop.
+
+    A controller that is there but does not answer (track mode without a reference node): counted
+    timeouts, the state is published again, and the estimator answers the repeated sample with the
+    same estimate (no second noise draw).
+    """
     ctx = ros.context(['--ros-args', '-p', 'use_sim_time:=true', '-p',
                        'torque_timeout:=0.05'])
     ex = ros.executor(ctx)
@@ -149,8 +163,12 @@ PATIENT = ['-p', 'controller:stale_timeout:=10.0']
 
 
 def test_realtime_mode(ros):
-    """Wall-clock timers: the plant steps on its timer with the latest torque, the
-    estimator publishes on its own, the controller answers each estimate."""
+    """
+    Real-time mode: the nodes run on wall-clock timers.
+
+    Wall-clock timers: the plant steps on its timer with the latest torque, the
+    estimator publishes on its own, the controller answers each estimate.
+    """
     path = str(CONFIG / 'fig1_regulation.yaml')
     ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'lockstep:=false',
                        '-p', 'use_sim_time:=false'] + PATIENT)
@@ -166,9 +184,13 @@ def test_realtime_mode(ros):
 
 
 def _realtime_loop(ros, plant_period=None, args=()):
-    """Plant, estimator, controller in real time on one executor, and a probe that
+    """
+    Start plant, estimator and controller in real time with a recording probe.
+
+    Plant, estimator, controller in real time on one executor, and a probe that
     records estimate/angular_velocity and cmd/torque as (stamp ns, vector) in
-    ``seen['est']``, ``seen['u']`` (the probe node: ``seen['probe']``)."""
+    ``seen['est']``, ``seen['u']`` (the probe node: ``seen['probe']``).
+    """
     path = str(CONFIG / 'fig1_regulation.yaml')
     ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'lockstep:=false',
                        '-p', 'use_sim_time:=false'] + list(args))
@@ -188,20 +210,28 @@ def _realtime_loop(ros, plant_period=None, args=()):
 
 
 def _repeat_seen(seen):
-    """Two consecutive estimates the probe received with the same content (the same
-    plant state sampled again) and different stamps."""
+    """
+    Return two consecutive estimates with the same content and different stamps.
+
+    Two consecutive estimates the probe received with the same content (the same
+    plant state sampled again) and different stamps.
+    """
     e = seen['est']
     return any(e[i][1] == e[i + 1][1] and e[i][0] != e[i + 1][0] for i in range(len(e) - 1))
 
 
 def test_realtime_estimator_is_the_sample_clock(ros):
-    """Real time with the plant stepping at 50 Hz and the estimator at 100 Hz: the
+    """
+    In real time the estimator is the sample clock.
+
+    Real time with the plant stepping at 50 Hz and the estimator at 100 Hz: the
     estimator publishes on its own clock, each estimate stamped with its sample time
     (never a truth stamp) and carrying the newest plant state, which is older than the
     sample; a plant state sampled twice goes out twice, with two stamps (counted as
     truth_repeats). The controller answers the estimates: every torque carries an
     estimate's stamp. /diagnostics reports the timing figures (their values are
-    bench/bench_realtime.py's business)."""
+    bench/bench_realtime.py's business).
+    """
     ex, plant, est, ctl, seen = _realtime_loop(ros, plant_period=0.02, args=PATIENT)
     diag = {}
     seen['probe'].create_subscription(DiagnosticArray, '/diagnostics', lambda m: diag.update(
@@ -228,10 +258,14 @@ def test_realtime_estimator_is_the_sample_clock(ros):
 
 
 def test_realtime_sample_clock_aligns_to_the_truth_arrivals(ros):
-    """Plant and estimator both at 100 Hz: after the first truth arrivals the
+    """
+    In real time the sample clock aligns to the truth arrivals.
+
+    Plant and estimator both at 100 Hz: after the first truth arrivals the
     estimator restarts its sample clock half a period after one (counted as
     realigned) and goes on publishing one estimate per tick. (How close to h/2 the
-    phase then stays is measured by bench/bench_realtime.py.)"""
+    phase then stays is measured by bench/bench_realtime.py.)
+    """
     ex, plant, est, ctl, seen = _realtime_loop(ros)
     ros.spin_until(ex, lambda: est.counters['realigned'] >= 1, what='a realignment')
     n = len(seen['est'])
@@ -250,9 +284,13 @@ def test_realtime_sample_clock_aligns_to_the_truth_arrivals(ros):
     (9.9, 5.0, False),
 ])
 def test_sample_clock_phase_rule(since_ms, interval_ms, off):
-    """The rule the estimator realigns by (after ALIGN_AFTER such ticks in a row): a
+    """
+    The estimator realigns its sample clock by the phase rule.
+
+    The rule the estimator realigns by (after ALIGN_AFTER such ticks in a row): a
     tick is off phase when the newest truth arrived less than h/4 or more than 3h/4
-    before it, unless the plant steps faster than 4/3 of the sample rate."""
+    before it, unless the plant steps faster than 4/3 of the sample rate.
+    """
     from attitude_ftc.nodes.estimator import off_phase
     ms = 1_000_000
     assert off_phase(round(since_ms * ms), round(interval_ms * ms), 10 * ms) is off
@@ -264,11 +302,15 @@ def test_sample_clock_phase_rule(since_ms, interval_ms, off):
     (0, 0, 0),                                # (a restarted timer: never negative)
 ])
 def test_skipped_periods_from_the_timers_next_call(periods, error_us, skipped):
-    """rcl moves a timer's next call time on by whole periods, past every period the
+    """
+    Skipped periods follow from the timer's next call time.
+
+    rcl moves a timer's next call time on by whole periods, past every period the
     callback was too late for: the next call times after two ticks ``periods`` periods
     apart mean ``periods - 1`` skipped periods. The estimator reads the next call time
     as the clock now + the time until it, read a few microseconds apart: rounding to
-    whole periods absorbs that."""
+    whole periods absorbs that.
+    """
     from attitude_ftc.nodes.estimator import skipped_periods
     p = 10_000_000
     prev = 1_000 * p
@@ -276,10 +318,14 @@ def test_skipped_periods_from_the_timers_next_call(periods, error_us, skipped):
 
 
 def test_estimator_counts_skipped_periods_not_late_ticks(ros):
-    """Real-time estimator on a sim-time clock the test moves (the rcl timer follows
+    """
+    The estimator counts skipped periods, not late ticks.
+
+    Real-time estimator on a sim-time clock the test moves (the rcl timer follows
     it): a tick that comes late but runs is not a missed tick, whole periods the clock
     jumped past are (missed_ticks), counted from the timer's own next call time. No
-    truth arrives, so every tick is an idle tick."""
+    truth arrives, so every tick is an idle tick.
+    """
     from rosgraph_msgs.msg import Clock as ClockMsg
     from attitude_ftc.nodes.conversions import ns_to_stamp
     ctx = ros.context()
@@ -315,9 +361,13 @@ def test_estimator_counts_skipped_periods_not_late_ticks(ros):
 
 
 def test_timing_records_join_by_stamp(ros, tmp_path):
-    """timing_record_path: each node writes (stamp, CLOCK_MONOTONIC) of its event at
+    """
+    The nodes' timing records join by stamp in causal order.
+
+    timing_record_path: each node writes (stamp, CLOCK_MONOTONIC) of its event at
     close(); joined by stamp, every torque follows the estimate it answers and precedes
-    its acceptance by the plant (what bench_realtime measures across processes)."""
+    its acceptance by the plant (what bench_realtime measures across processes).
+    """
     paths = {n: tmp_path / (n + '.npz') for n in ('plant', 'estimator', 'controller')}
     args = ['-p', 'plant:timing_record_path:=%s' % paths['plant'],
             '-p', 'estimator:timing_record_path:=%s' % paths['estimator'],
@@ -339,9 +389,13 @@ def test_timing_records_join_by_stamp(ros, tmp_path):
 
 
 def test_realtime_dead_plant_makes_the_controller_stale(ros):
-    """Real time: when the plant stops (removed from the executor), the estimator stops
+    """
+    In real time a dead plant makes the controller stale.
+
+    Real time: when the plant stops (removed from the executor), the estimator stops
     publishing after truth_timeout instead of re-sampling the last state forever, so
-    the controller's stale watchdog publishes zero torque."""
+    the controller's stale watchdog publishes zero torque.
+    """
     ex, plant, est, ctl, seen = _realtime_loop(ros)
     ros.spin_until(ex, lambda: ctl.counters['updates'] >= 30, what='30 torques')
     ex.remove_node(plant)
@@ -356,8 +410,12 @@ def test_realtime_dead_plant_makes_the_controller_stale(ros):
 
 
 def test_realtime_plant_running_forever_keeps_no_history(ros, tmp_path):
-    """duration 0 and no record_path in real time: no trajectory kept (bounded memory);
-    setting record_path at run time starts the history at the current state."""
+    """
+    In real time a plant running forever keeps no history.
+
+    duration 0 and no record_path in real time: no trajectory kept (bounded memory);
+    setting record_path at run time starts the history at the current state.
+    """
     ctx = ros.context(['--ros-args', '-p', 'lockstep:=false', '-p', 'duration:=0.0'])
     ex = ros.executor(ctx)
     plant = ros.add(ex, Plant(context=ctx))
@@ -372,8 +430,12 @@ def test_realtime_plant_running_forever_keeps_no_history(ros, tmp_path):
 
 
 def test_namespace_moves_the_whole_loop(ros, tmp_path):
-    """Relative topic names: `-r __ns:=/sat1` moves every loop topic (the params file
-    then names the nodes /sat1/plant, ... as `ros2 param dump` would)."""
+    """
+    A namespace moves the whole loop.
+
+    Relative topic names: `-r __ns:=/sat1` moves every loop topic (the params file
+    then names the nodes /sat1/plant, ... as `ros2 param dump` would).
+    """
     data = yaml.safe_load((CONFIG / 'fig1_regulation.yaml').read_text())
     path = tmp_path / 'sat1.yaml'
     path.write_text(yaml.safe_dump({'/sat1' + k: v for k, v in data.items()}))
@@ -393,12 +455,17 @@ def test_namespace_moves_the_whole_loop(ros, tmp_path):
 
 
 def test_estimator_backend_hook(ros):
-    """register_backend: a new mode with its own parameter plugs into the estimator
-    node (the hook the MEKF mode uses)."""
+    """
+    The estimator's backend hook takes a new mode with its own parameter.
+
+    register_backend: a new mode with its own parameter plugs into the estimator
+    node (the hook the MEKF mode uses).
+    """
     from attitude_ftc.nodes import estimator as est_mod
     from attitude_ftc.nodes.params import Spec
 
     class Biased:
+
         def __init__(self, v):
             self.bias = v['test_rate_bias']
             self.times = []
@@ -438,8 +505,12 @@ def test_estimator_backend_hook(ros):
 
 
 def test_switch_to_track_mode_on_a_running_lockstep_loop(ros):
-    """The controller keeps the references it receives in any mode, so switching
-    regulate -> track mid-run finds the reference of the current stamp (no timeout)."""
+    """
+    Switching to track mode on a running lockstep loop finds the current reference.
+
+    The controller keeps the references it receives in any mode, so switching
+    regulate -> track mid-run finds the reference of the current stamp (no timeout).
+    """
     path = str(CONFIG / 'fig3_tracking.yaml')
     ctx = ros.context(['--ros-args', '--params-file', path])
     ex = ros.executor(ctx)

@@ -1,26 +1,31 @@
-"""The estimator node's ``mekf`` mode: star tracker + gyro + MEKF in the ROS loop. The
-filter's figures are read where a user reads them: /diagnostics (``filter_*``)."""
-import numpy as np
-import pytest
-from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
-from rclpy.parameter import Parameter
+"""
+The estimator node's ``mekf`` mode: star tracker + gyro + MEKF in the ROS loop.
 
+The filter's figures are read where a user reads them: /diagnostics (``filter_*``).
+"""
 from attitude_ftc.estimators import MekfEstimator
 from attitude_ftc.nodes import qos
 from attitude_ftc.nodes.estimator import Estimator
 from attitude_ftc.nodes.sim import NODE_CLASSES
-from attitude_ftc.simulate import simulate
 from attitude_ftc.sensors import StarTrackerConfig
-
+from attitude_ftc.simulate import simulate
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
 from test_ros_loop import CONFIG
 
 pytestmark = pytest.mark.ros
 
 
 def diagnostics_of(ros, executor, ctx, name):
-    """A probe on ``ctx`` collecting the /diagnostics values of node ``name``, newest
-    last (each report a dict of strings)."""
+    """
+    Return a probe collecting the /diagnostics values of node ``name``.
+
+    A probe on ``ctx`` collecting the /diagnostics values of node ``name``, newest
+    last (each report a dict of strings).
+    """
     reports = []
     probe = ros.add(executor, Node('diagnostics_probe', context=ctx))
     probe.create_subscription(DiagnosticArray, '/diagnostics', lambda m: reports.extend(
@@ -73,8 +78,12 @@ def test_mekf_parameters_are_validated(ros, param_client):
 
 
 def test_mekf_diagnostics_keep_the_timer_figures(ros):
-    """Real time, mekf mode: /diagnostics carries the filter's status AND the timer's
-    period jitter (the filter's keys once replaced the timer's)."""
+    """
+    The mekf mode's diagnostics keep the timer's figures.
+
+    Real time, mekf mode: /diagnostics carries the filter's status AND the timer's
+    period jitter (the filter's keys once replaced the timer's).
+    """
     ctx = ros.context()
     ex = ros.executor(ctx)
     reports = diagnostics_of(ros, ex, ctx, '/estimator')

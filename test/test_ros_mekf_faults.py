@@ -1,24 +1,30 @@
-"""The estimator node's ``mekf`` mode under a saturating gyro: the fault settings as
-parameters (with descriptors), the filter's rejections per cause in /diagnostics."""
-import math
+"""
+The estimator node's ``mekf`` mode under a saturating gyro.
 
-import numpy as np
-import pytest
+The estimator node's ``mekf`` mode under a saturating gyro: the fault settings as
+parameters (with descriptors), the filter's rejections per cause in /diagnostics.
+"""
+import math
 
 from attitude_ftc.estimators import MekfEstimator
 from attitude_ftc.mekf import MekfConfig
 from attitude_ftc.sensors import GyroConfig
 from attitude_ftc.simulate import simulate
-
+import numpy as np
+import pytest
 from test_ros_loop import CONFIG, run_loop
 
 pytestmark = pytest.mark.ros
 
 
 def test_saturating_gyro_in_lockstep_equals_headless_and_is_reported(ros):
-    """A 20 deg/s gyro range in the Fig. 4 loop (which reaches 27 deg/s): the ROS loop
+    """
+    A saturating gyro in lockstep equals the headless loop and is reported.
+
+    A 20 deg/s gyro range in the Fig. 4 loop (which reaches 27 deg/s): the ROS loop
     equals the headless loop with the same sensors bit for bit, and /diagnostics counts
-    the saturated readings (the same count as the headless filter's)."""
+    the saturated readings (the same count as the headless filter's).
+    """
     plant, est, ctl, ref = run_loop(ros, 'fig4_noise_fft', '-p', 'estimator:mode:=mekf',
                                     '-p', 'estimator:seed:=2',
                                     '-p', 'estimator:mekf_gyro_range_deg_s:=20.0')

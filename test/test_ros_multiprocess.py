@@ -1,20 +1,23 @@
-"""Separate processes of the INSTALLED executables (colcon build, the environment its
+"""
+The installed executables as separate processes close the loop in lockstep.
+
+Separate processes of the INSTALLED executables (colcon build, the environment its
 setup script gives) join one graph and close the loop in lockstep:
 
     <install>/lib/attitude_ftc/<exe> --ros-args --params-file config/<scenario>.yaml
 
 The plant writes its trajectory (record_path) when it reaches the scenario's duration;
-it is compared with the headless core simulation of the same scenario."""
+it is compared with the headless core simulation of the same scenario.
+"""
 import math
-import time
 from pathlib import Path
-
-import numpy as np
-import pytest
+import time
 
 from attitude_ftc import mrp
 from attitude_ftc.scenarios import SCENARIOS
 from attitude_ftc.simulate import simulate
+import numpy as np
+import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -22,8 +25,12 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def run_processes(procs, config, nodes, record, extra=()):
-    """Start ``nodes`` as separate processes, the plant last (any order works: the loop
-    topics are transient-local), and wait for the plant's record."""
+    """
+    Start ``nodes`` as separate processes and wait for the plant's record.
+
+    Start ``nodes`` as separate processes, the plant last (any order works: the loop
+    topics are transient-local), and wait for the plant's record.
+    """
     args = ['--ros-args', '--params-file', procs.install.config(config)]
     started = {}
     for exe in nodes:
@@ -36,11 +43,11 @@ def run_processes(procs, config, nodes, record, extra=()):
         assert time.monotonic() < deadline, 'no record after 300 s\n' + procs.logs()
         time.sleep(0.1)
     rc = {exe: procs.stop(p) for exe, p in started.items()}
-    assert rc == {exe: 0 for exe in started}, procs.logs()   # quiet exit on SIGINT
+    assert rc == dict.fromkeys(started, 0), procs.logs()   # quiet exit on SIGINT
     assert 'Traceback' not in procs.logs()
     data = np.load(record)
-    return {k: data[k] for k in data.files}, {exe: procs.log(p) for exe, p in
-                                             started.items()}
+    return {k: data[k] for k in data.files}, {exe: procs.log(p)
+                                              for exe, p in started.items()}
 
 
 def check_against_headless(rec, scenario):
@@ -88,8 +95,12 @@ def test_separate_processes_track_from_the_papers_initial_state(ros_processes, t
 
 
 def test_sim_executable_runs_the_scenario_and_exits(ros_processes, tmp_path):
-    """`sim --ros-args --params-file` runs all four nodes on one executor in one process
-    and exits by itself (status 0) when the plant reaches the scenario's duration."""
+    """
+    The sim executable runs the scenario and exits by itself.
+
+    `sim --ros-args --params-file` runs all four nodes on one executor in one process
+    and exits by itself (status 0) when the plant reaches the scenario's duration.
+    """
     record = str(tmp_path / 'record.npz')
     p = ros_processes.start('sim', '--ros-args', '--params-file',
                             ros_processes.install.config('fig3_tracking'),

@@ -1,20 +1,22 @@
-"""Every parameter of every node refuses wrong types, NaN, +-Inf and out-of-range values
+"""
+Every parameter of every node refuses bad values with a reason.
+
+Every parameter of every node refuses wrong types, NaN, +-Inf and out-of-range values
 with a reason: at start-up (overrides and params files, in process for all of them,
 through the installed executables for NaN / Inf of each) and at run time through the
 rcl_interfaces parameter services (nothing changes); a rejected atomic multi-parameter
-set changes nothing on any node."""
+set changes nothing on any node.
+"""
 import math
-
-import pytest
-import yaml
-from rcl_interfaces.msg import ParameterType
-from rclpy.parameter import Parameter
 
 from attitude_ftc.nodes import controller, estimator, plant, reference
 from attitude_ftc.nodes.params import StartupError
 from attitude_ftc.nodes.sim import NODE_CLASSES
-
 from fault_matrix import record
+import pytest
+from rcl_interfaces.msg import ParameterType
+from rclpy.parameter import Parameter
+import yaml
 
 pytestmark = pytest.mark.ros
 
@@ -82,8 +84,12 @@ class _Probing:
 
 @pytest.mark.parametrize('node', list(SPECS))
 def test_startup_refuses_every_bad_value(ros, node):
-    """Start-up: each bad value as a parameter override (what a params file or -p gives
-    the node) raises StartupError with a reason naming the parameter."""
+    """
+    At start-up every bad value is refused, naming the parameter.
+
+    Start-up: each bad value as a parameter override (what a params file or -p gives
+    the node) raises StartupError with a reason naming the parameter.
+    """
     ctx = ros.context()
     cls = type('Probe' + node, (_Probing, CLASSES[node]), {})
     n = 0
@@ -100,8 +106,12 @@ def test_startup_refuses_every_bad_value(ros, node):
 
 @pytest.mark.parametrize('node', list(SPECS))
 def test_runtime_refuses_every_bad_value_and_changes_nothing(ros, param_client, node):
-    """Run time, through /<node>/set_parameters: every bad value is refused with a
-    reason; get_parameters and the node's own values are unchanged afterwards."""
+    """
+    At run time every bad value is refused and changes nothing.
+
+    Run time, through /<node>/set_parameters: every bad value is refused with a
+    reason; get_parameters and the node's own values are unchanged afterwards.
+    """
     ctx = ros.context()
     ex = ros.executor(ctx)
     target = ros.add(ex, CLASSES[node](context=ctx))
@@ -141,15 +151,19 @@ ATOMIC = {
     'plant': {'disturbance': [1.0, 1.0, 1.0], 'substeps': 4, 'torque_limit': math.nan},
     'estimator': {'rate_noise_std': 0.002, 'seed': 5, 'attitude_noise_std': -1.0},
     'controller': {'t_f': 20.0, 'k': 2.0, 'torque_limit': 10.0, 'kappa': math.inf},
-    'reference': {'hold': False, 'omega_d0': [0.1, 0.1, 0.1], 'sigma_d0': [0.0, math.nan,
-                                                                          0.0]},
+    'reference': {'hold': False, 'omega_d0': [0.1, 0.1, 0.1],
+                  'sigma_d0': [0.0, math.nan, 0.0]},
 }
 
 
 @pytest.mark.parametrize('node', list(SPECS))
 def test_rejected_atomic_set_changes_nothing(ros, param_client, node):
-    """set_parameters_atomically with good values and one bad one: refused with the bad
-    one's reason, no value changes, the node applies nothing (same core objects)."""
+    """
+    A rejected atomic set changes nothing.
+
+    set_parameters_atomically with good values and one bad one: refused with the bad
+    one's reason, no value changes, the node applies nothing (same core objects).
+    """
     ctx = ros.context()
     ex = ros.executor(ctx)
     target = ros.add(ex, CLASSES[node](context=ctx))
@@ -197,9 +211,13 @@ def _run(install, exe, *args):
     ('sim', {'/controller': {'kappa': '.nan'}}, 'kappa'),
 ], ids=lambda v: v if isinstance(v, str) else '')
 def test_nan_inf_params_file_exits_with_a_clear_message(ros_install, tmp_path, exe,
-                                                         content, word):
-    """The installed executables: a params file with NaN / Inf exits with status 2 and
-    one line naming the parameter, no traceback."""
+                                                        content, word):
+    """
+    A params file with NaN / Inf exits with a clear one-line message.
+
+    The installed executables: a params file with NaN / Inf exits with status 2 and
+    one line naming the parameter, no traceback.
+    """
     (node, params), = content.items()
     text = '%s:\n  ros__parameters:\n%s' % (node, ''.join(
         '    %s: %s\n' % kv for kv in params.items()))

@@ -1,21 +1,24 @@
-"""Parameters through the rcl_interfaces services that ``ros2 param`` uses
+"""
+Parameters through the rcl_interfaces services that ``ros2 param`` uses.
+
+Parameters through the rcl_interfaces services that ``ros2 param`` uses
 (/<node>/describe_parameters, get_parameters, set_parameters, set_parameters_atomically,
 list_parameters): descriptors, validation, all-or-nothing atomic sets, re-arming,
-use_sim_time and the dump / load round trip."""
+use_sim_time and the dump / load round trip.
+"""
 import json
 import math
-
-import pytest
-import yaml
-from rcl_interfaces.msg import ParameterType
-from std_msgs.msg import String
-from std_srvs.srv import Trigger
 
 from attitude_ftc.nodes.controller import Controller
 from attitude_ftc.nodes.estimator import Estimator
 from attitude_ftc.nodes.plant import Plant
 from attitude_ftc.nodes.reference import Reference
 from attitude_ftc.nodes.sim import NODE_CLASSES
+import pytest
+from rcl_interfaces.msg import ParameterType
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+import yaml
 
 pytestmark = pytest.mark.ros
 
@@ -26,7 +29,7 @@ CONTROLLER_PARAMS = ('t_f', 'lambda', 'k', 'kappa', 'inertia', 'mode', 'mu_cap',
 
 @pytest.fixture
 def controller(ros, param_client):
-    """A lone controller node and a parameter client on one executor."""
+    """Start a lone controller node and a parameter client on one executor."""
     ctx = ros.context()
     ex = ros.executor(ctx)
     node = ros.add(ex, Controller(context=ctx))
@@ -114,8 +117,12 @@ def test_invalid_values_are_rejected_with_a_reason(controller):
 
 
 def test_valid_set_applies_and_rearms(ros, param_client):
-    """On a running lockstep loop: a valid t_f change is applied and the maneuver
-    restarts (t = 0, mu = 1) at the first estimate after it, from the current state."""
+    """
+    A valid set is applied and re-arms the maneuver.
+
+    On a running lockstep loop: a valid t_f change is applied and the maneuver
+    restarts (t = 0, mu = 1) at the first estimate after it, from the current state.
+    """
     ctx = ros.context(['--ros-args', '-p', 'use_sim_time:=true'])
     ex = ros.executor(ctx)
     plant, _, ctl, _ = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
@@ -208,8 +215,12 @@ def test_other_nodes_validate(ros, param_client):
 
 @pytest.mark.parametrize('cls', NODE_CLASSES, ids=lambda c: c.__name__)
 def test_dump_load_round_trip(ros, param_client, tmp_path, cls):
-    """Values read back through the parameter services, written as `ros2 param dump`
-    writes them, load into a fresh node unchanged (non-default values included)."""
+    """
+    Dumped parameters load into a fresh node unchanged.
+
+    Values read back through the parameter services, written as `ros2 param dump`
+    writes them, load into a fresh node unchanged (non-default values included).
+    """
     name = '/' + cls.__name__.lower()
     overrides = {
         '/controller': ['t_f:=25.0', 'kappa:=0.9', 'mode:=track', 'fft_window:=128'],

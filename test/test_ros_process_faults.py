@@ -1,4 +1,7 @@
-"""Process faults: the installed executables as separate processes, one of them
+"""
+Process faults: an installed executable SIGKILLed mid-maneuver and started again.
+
+Process faults: the installed executables as separate processes, one of them
 SIGKILLed mid-maneuver and started again.
 
 Every wait is for a condition (the plant's states advancing past the kill, the
@@ -15,25 +18,24 @@ sampled-data guard assumes none), stale_timeout 0.3 s, torque_timeout 0.2 s.
   re-arm and converge.
 Lockstep: the plant holds time while the controller is gone (counting timeouts, the
 state published again each torque_timeout); a new controller picks up the held sample
-and the loop goes on, the trajectory up to the kill being the headless one."""
+and the loop goes on, the trajectory up to the kill being the headless one.
+"""
 import json
 import os
+from pathlib import Path
 import signal
 import time
-from pathlib import Path
-
-import numpy as np
-import pytest
-from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
-from rclpy.node import Node
-from std_msgs.msg import String
 
 from attitude_ftc.nodes import qos
 from attitude_ftc.nodes.conversions import stamp_ns
 from attitude_ftc.scenarios import SCENARIOS
 from attitude_ftc.simulate import simulate
-
 from fault_matrix import record, worst
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+import numpy as np
+import pytest
+from rclpy.node import Node
+from std_msgs.msg import String
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -73,9 +75,13 @@ def _shm_in_use():
 
 @pytest.fixture(autouse=True)
 def no_dds_leftovers(ros_processes):
-    """A SIGKILLed process cannot remove its Fast DDS shared-memory segments: after the
+    """
+    Remove the Fast DDS shared-memory segments SIGKILLed processes leave behind.
+
+    A SIGKILLed process cannot remove its Fast DDS shared-memory segments: after the
     test (all its processes stopped) remove the ones created during it that no live
-    process uses; a node process of this test left running fails the test."""
+    process uses; a node process of this test left running fails the test.
+    """
     before = _shm_names()
     yield
     ros_processes.stop_all()
@@ -90,8 +96,12 @@ def no_dds_leftovers(ros_processes):
 
 
 class Probe(Node):
-    """The test's view of the loop: truth stamps, torques and controller status, each
-    with the (monotonic) time the probe received it."""
+    """
+    Record the test's view of the loop.
+
+    The test's view of the loop: truth stamps, torques and controller status, each
+    with the (monotonic) time the probe received it.
+    """
 
     def __init__(self, context):
         super().__init__('fault_probe', context=context)
@@ -114,8 +124,12 @@ class Probe(Node):
 
 
 def _spin(ros, ex, procs, done, what, timeout=120.0):
-    """Spin the probe until done(); fail naming ``what`` never happened, with the
-    processes' logs (a guard against hangs, not a timing check)."""
+    """
+    Spin the probe until done(), or fail naming ``what`` never happened.
+
+    Spin the probe until done(); fail naming ``what`` never happened, with the
+    processes' logs (a guard against hangs, not a timing check).
+    """
     deadline = time.monotonic() + timeout
     while not done():
         assert time.monotonic() < deadline, 'gave up waiting for %s after %.0f s\n%s' % (
@@ -144,9 +158,13 @@ def _start_loop(ros, procs, tmp_path, extra):
 
 
 def _finish(procs, started, record_path):
-    """Stop the processes (quietly: status 0 on SIGINT); the plant's record, with its
+    """
+    Stop the processes and return the plant's record.
+
+    Stop the processes (quietly: status 0 on SIGINT); the plant's record, with its
     timing record (when it accepted each torque) as ``accepted``: stamp ns -> time of
-    acceptance on the system clock (ns)."""
+    acceptance on the system clock (ns).
+    """
     rc = {n: procs.stop(p) for n, p in started.items() if p.poll() is None}
     assert all(v == 0 for v in rc.values()), (rc, procs.logs())
     data = np.load(record_path)
@@ -161,18 +179,26 @@ def _finish(procs, started, record_path):
 
 
 def _system_minus_monotonic_ns():
-    """CLOCK_REALTIME - CLOCK_MONOTONIC now (the smallest of a few reads: a read
-    interrupted between the two clocks only makes the difference look larger)."""
+    """
+    Return CLOCK_REALTIME - CLOCK_MONOTONIC now.
+
+    CLOCK_REALTIME - CLOCK_MONOTONIC now (the smallest of a few reads: a read
+    interrupted between the two clocks only makes the difference look larger).
+    """
     return min(time.time_ns() - time.monotonic_ns() for _ in range(20))
 
 
 def _zero_torque_window(rec, last_old_ns, first_new_ns, margin_s=0.05):
-    """The plant's decision rule in real time: at each tick it applies the last torque
+    """
+    Return the ticks that must apply zero torque (a mask) and the applied |u|.
+
+    The plant's decision rule in real time: at each tick it applies the last torque
     it accepted, or zero once that one is older than torque_timeout. So a tick more than
     torque_timeout after it accepted the last command of the old loop (``last_old_ns``)
     and before it accepted the first command of the new one (``first_new_ns``) must
     apply zero. Returns (mask over rec['u'], the applied |u|): u[i] is what the tick
-    that produced state i + 1 decided, at time t[i + 1]."""
+    that produced state i + 1 decided, at time t[i + 1].
+    """
     t = rec['t']
     u = np.linalg.norm(rec['u'], axis=1)
     t_tick = t[1:len(u) + 1]
@@ -191,18 +217,26 @@ def _maneuver_time(probe, armed_after=None):
 
 
 def _kill_mid_maneuver(ros, ex, procs, probe, started, name):
-    """SIGKILL ``name`` once the maneuver has run 1 s; returns the kill time on the
-    system clock, the time base of the real-time stamps (ns)."""
+    """
+    SIGKILL ``name`` once the maneuver has run 1 s.
+
+    SIGKILL ``name`` once the maneuver has run 1 s; returns the kill time on the
+    system clock, the time base of the real-time stamps (ns).
+    """
     _spin(ros, ex, procs, lambda: _maneuver_time(probe) >= 1.0, 'maneuver time 1 s')
     _kill(started.pop(name))
     return time.time_ns()
 
 
 def _converged(ros, ex, procs, probe, kill_ns, tol=1e-7):
-    """Wait until the loop has converged again under a controller armed after the kill:
+    """
+    Wait until the loop has converged again under a controller armed after the kill.
+
+    Wait until the loop has converged again under a controller armed after the kill:
     its status shows |sigma| and |omega| (of the estimate it acted on) below ``tol``.
     How long that takes is not checked: it depends on the machine (on a loaded one the
-    real-time loop has more delay)."""
+    real-time loop has more delay).
+    """
     def done():
         st = probe.last_status()
         return (_maneuver_time(probe, kill_ns / 1e9) >= 0.0 and not st['stale'] and
@@ -213,9 +247,13 @@ def _converged(ros, ex, procs, probe, kill_ns, tol=1e-7):
 
 
 def test_sigkill_controller_realtime(ros, ros_processes, tmp_path):
-    """Controller killed mid-maneuver: the plant keeps stepping and, once the last
+    """
+    A SIGKILLed controller in real time: zero torque, then a new one converges.
+
+    Controller killed mid-maneuver: the plant keeps stepping and, once the last
     torque is torque_timeout old, applies zero; no torque is published until a new
-    controller is started, which arms from the current state and converges."""
+    controller is started, which arms from the current state and converges.
+    """
     ex, probe, started, args, record_path = _start_loop(ros, ros_processes, tmp_path,
                                                         REALTIME)
     kill_ns = _kill_mid_maneuver(ros, ex, ros_processes, probe, started, 'controller')
@@ -261,9 +299,13 @@ def test_sigkill_controller_realtime(ros, ros_processes, tmp_path):
 
 
 def test_sigkill_estimator_realtime(ros, ros_processes, tmp_path):
-    """Estimator killed mid-maneuver: the controller reports STALE and publishes a zero
+    """
+    A SIGKILLed estimator in real time: STALE, zero torque, then re-arm and converge.
+
+    Estimator killed mid-maneuver: the controller reports STALE and publishes a zero
     torque, the plant keeps stepping with zero torque; a new estimator makes the
-    controller re-arm from the current state and converge."""
+    controller re-arm from the current state and converge.
+    """
     ex, probe, started, args, record_path = _start_loop(ros, ros_processes, tmp_path,
                                                         REALTIME)
     kill_ns = _kill_mid_maneuver(ros, ex, ros_processes, probe, started, 'estimator')
@@ -275,7 +317,7 @@ def test_sigkill_estimator_realtime(ros, ros_processes, tmp_path):
     # deliveries are not ordered, so wait for the torque too
     _spin(ros, ex, ros_processes, lambda: any(
         w > killed_at and u == (0.0, 0.0, 0.0) for w, ns, u in probe.torques),
-          'the watchdog\'s zero torque')
+          "the watchdog's zero torque")
     stale_ns = time.time_ns()
     _spin(ros, ex, ros_processes, lambda: probe.newest_truth() >= stale_ns + 500_000_000,
           'plant states 0.5 s past the STALE report')
@@ -312,11 +354,15 @@ def test_sigkill_estimator_realtime(ros, ros_processes, tmp_path):
 
 
 def test_sigkill_controller_lockstep_holds_time(ros, ros_processes, tmp_path,
-                                               param_client):
-    """Lockstep: with the controller gone the plant holds time, counts timeouts and
+                                                param_client):
+    """
+    A SIGKILLed controller in lockstep: the plant holds time until a new one answers.
+
+    Lockstep: with the controller gone the plant holds time, counts timeouts and
     publishes the state again; a new controller answers the held sample, re-arms there
     (t = 0 from the current state) and the maneuver converges within t_f of it (the
-    plant's duration is moved to t_f + 1 s after the held time)."""
+    plant's duration is moved to t_f + 1 s after the held time).
+    """
     ex, probe, started, args, record_path = _start_loop(
         ros, ros_processes, tmp_path, ['-p', 'duration:=0.0', '-p', 'torque_timeout:=0.2'])
     _spin(ros, ex, ros_processes, lambda: probe.newest_truth() >= 5e9, 'sim time 5 s')
@@ -324,8 +370,12 @@ def test_sigkill_controller_lockstep_holds_time(ros, ros_processes, tmp_path,
     n_kill = len(probe.truth)
 
     def republished(times):
-        """The newest state received ``times`` times since the kill (published, then
-        published again after each torque_timeout)."""
+        """
+        Return whether the newest state was received ``times`` times since the kill.
+
+        The newest state received ``times`` times since the kill (published, then
+        published again after each torque_timeout).
+        """
         after = [ns for w, ns in probe.truth[n_kill:]]
         return len(after) >= times and after.count(after[-1]) >= times
 
