@@ -169,6 +169,21 @@ class ControlOutput:
         v = lyapunov_t(self.gains, self.delta_sigma, self.delta_omega, self.mu)
         return v if ok is True else np.where(ok, v, np.nan)
 
+    @property
+    def u_norm(self):
+        """|u| (N m) of the torque on the wire."""
+        return sqrt(dot(self.u, self.u))
+
+    @property
+    def delta_sigma_norm(self):
+        """|delta sigma|, the attitude error (MRP) the law acted on (0 if not evaluated)."""
+        return sqrt(dot(self.delta_sigma, self.delta_sigma))
+
+    @property
+    def delta_omega_norm(self):
+        """|delta omega| (rad/s), the rate error the law acted on (0 if not evaluated)."""
+        return sqrt(dot(self.delta_omega, self.delta_omega))
+
 
 _ZERO = (0.0, 0.0, 0.0)
 

@@ -16,12 +16,23 @@ reference is used with each estimate, and an estimate older than stale_timeout (
 clock) is not acted on. In both modes a watchdog publishes zero torque once if no
 estimate arrived for stale_timeout (node clock) and reports it in the status.
 
+Plottable signals: one typed topic per quantity of a control update under ``~/``
+(``mu``, ``mu_dot``, ``t_go``, ``lyapunov``, ``attitude_error_norm``, ``rate_error_norm``,
+``torque_norm`` as std_msgs/Float64; ``saturated``, ``mu_capped`` as std_msgs/Bool;
+``attitude_error``, ``rate_error`` as geometry_msgs/Vector3Stamped with the estimate's
+stamp; ``cap_reason`` on change), each published only while it has a subscriber
+(:mod:`attitude_ftc.nodes.signals`, docs/ROS_signals.md).
+
 Status: ``~/status`` (std_msgs/String, one JSON object per control update; keys in
 README.md) and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz wall time), which
 also carries the controller's own timing over the last 6000 updates: ``latency_*``
 (the estimate complete -> its torque published, steady clock) and, in real time,
 ``sample_to_torque_*`` (the estimate's stamp, i.e. the estimator's sample time -> the
-torque published, node clock), p50 / p99 / max in ms.
+torque published, node clock), p50 / p99 / max in ms. The JSON status stays beside
+the signals: it is the one message that carries a whole update together with the
+node's state (counters, input checks, stale flag, watchdog, caps, hand-over), which the
+status recorder and the tests read by stamp; the plot tools cannot read it, hence the
+typed signals. It is only serialised while someone subscribes.
 """
 import json
 import math
@@ -42,6 +53,7 @@ from .entry import run
 from .input_guard import InputGuard
 from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
                      lockstep_spec, timing_record_spec)
+from .signals import ControllerSignals
 from .sync import REFERENCE_TOPICS, STATE_TOPICS
 
 _D = DEFAULTS['controller']
@@ -135,10 +147,6 @@ def _json_safe(v):
     return v
 
 
-def _norm(v):
-    return math.sqrt(sum(float(x) * float(x) for x in v))
-
-
 class Controller(Node):
     """kwargs go to rclpy.node.Node (context, parameter_overrides, cli_args, ...)."""
 
@@ -176,6 +184,7 @@ class Controller(Node):
 
         self._pub_u = self.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
         self._pub_status = self.create_publisher(String, '~/status', qos.MONITOR)
+        self.signals = ControllerSignals(self)
         # every input message is checked first (NaN/Inf, quaternion norm, stamps)
         self.guard = InputGuard(self, self._h, self._lockstep)
         self.guard.subscribe_synced('estimate', STATE_TOPICS, self._on_estimate, qos.LOOP)
@@ -294,6 +303,7 @@ class Controller(Node):
             self.armed_at = ns_to_sec(ns)
             self.counters['rearms'] += 1
             self._sat_n = self._upd_n = 0
+            self.signals.armed()
             self.get_logger().info('maneuver armed at t=%.3f s (%s)' % (
                 self.armed_at, self._arm_pending))
             self._arm_pending = None
@@ -314,6 +324,7 @@ class Controller(Node):
             self._latency.add(time.monotonic_ns() - self._rx_mono)
             if not self._lockstep:
                 self._sample_age.add(self.get_clock().now().nanoseconds - ns)
+        self.signals.publish(ns, out)
         self._publish_status(ns_to_sec(ns), out)
 
     def status(self, t=None, out=None):
@@ -334,10 +345,10 @@ class Controller(Node):
                 'mu': float(out.mu), 'mu_dot': float(out.mu_dot), 't_go': float(out.t_go),
                 'V': float(out.V), 'mu_capped': bool(out.mu_capped),
                 'cap_reason': out.cap_reason, 'mu_limit': float(out.mu_limit),
-                'u': [float(x) for x in out.u], 'u_norm': _norm(out.u),
+                'u': [float(x) for x in out.u], 'u_norm': out.u_norm,
                 'saturated': bool(out.saturated), 'valid': bool(out.valid),
-                'delta_sigma_norm': _norm(out.delta_sigma),
-                'delta_omega_norm': _norm(out.delta_omega),
+                'delta_sigma_norm': out.delta_sigma_norm,
+                'delta_omega_norm': out.delta_omega_norm,
             })
         core = self._ctrl.status()
         d['fft_time'] = core['fft_time']
