@@ -52,7 +52,7 @@ from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodica
 from .entry import run
 from .input_guard import InputGuard
 from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
-                     lockstep_spec, timing_record_spec)
+                     lockstep_spec, node_options, timing_record_spec)
 from .signals import ControllerSignals
 from .sync import REFERENCE_TOPICS, STATE_TOPICS
 
@@ -151,7 +151,7 @@ class Controller(Node):
     """kwargs go to rclpy.node.Node (context, parameter_overrides, cli_args, ...)."""
 
     def __init__(self, **kwargs):
-        super().__init__('controller', **kwargs)
+        super().__init__('controller', **node_options(kwargs))
         self._params = ParamGlue(self, SPECS, make_config, self._apply)
         v = self._params.values
         self.config = make_config(v)

@@ -54,7 +54,8 @@ from .defaults import DEFAULTS
 from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodically
 from .entry import run
 from .input_guard import InputGuard
-from .params import INF, ParamGlue, Spec, lockstep_spec, timing_record_spec
+from .params import (INF, ParamGlue, Spec, lockstep_spec, node_options,
+                     timing_record_spec)
 from .sync import STATE_TOPICS
 
 _D = DEFAULTS['estimator']
@@ -204,7 +205,7 @@ class Estimator(Node):
     """kwargs go to rclpy.node.Node (context, parameter_overrides, cli_args, ...)."""
 
     def __init__(self, **kwargs):
-        super().__init__('estimator', **kwargs)
+        super().__init__('estimator', **node_options(kwargs))
         specs = _specs()
         self._params = ParamGlue(self, specs, self._build, self._apply,
                                  extra_constraints={'mode': 'one of: ' + ', '.join(BACKENDS)})

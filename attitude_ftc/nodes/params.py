@@ -14,12 +14,23 @@ checks the start-up values, and installs the two callbacks:
   does not own (``use_sim_time``, ...) are never rejected here.
 * ``add_post_set_parameters_callback``: the node's ``apply(values, changed)``.
 
+Unknown parameters: an override (params file entry for the node, ``/**`` wildcard
+entry, ``-p name:=value``) that no node of the package declares is reported at start-up
+as one warning line per name, with the closest declared name of this node, e.g.
+``unknown parameter 'kapa' (did you mean 'kappa'?) in the params file or -p arguments;
+ignored``. A name another node of the package declares is not reported: wildcard
+sections and ``-p`` apply to every node, so ``duration`` (the plant's) reaching the
+controller that way is no typo (the cost: such a name misplaced in the controller's own
+section is not reported either). The nodes are created with :func:`node_options`.
+
 Type mismatches (a string for a double, an integer for a double) and range violations
 are rejected by rclpy itself before the callback, with its standard reasons
 ("Wrong parameter type, expected 'Type.DOUBLE' ...", "Parameter kappa out of range ...").
 """
-import math
 from dataclasses import dataclass
+import difflib
+import functools
+import math
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
@@ -27,6 +38,73 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.parameter import Parameter
 
 INF = math.inf
+
+# Parameters rclpy itself declares on every node: overrides of them are never unknown.
+RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+# rclpy declares qos_overrides.<topic>.<entity>.<policy> for entities created with
+# QoSOverridingOptions, after ParamGlue: left to it.
+QOS_OVERRIDES_PREFIX = 'qos_overrides.'
+
+
+def node_options(kwargs):
+    """
+    Return the rclpy Node keyword arguments of a package node.
+
+    ``kwargs`` plus ``automatically_declare_parameters_from_overrides=True``, which
+    :class:`ParamGlue` relies on to see the node's overrides (see :func:`take_overrides`).
+    """
+    return dict({'automatically_declare_parameters_from_overrides': True}, **kwargs)
+
+
+def take_overrides(node):
+    """
+    Return {name: value} of the node's parameter overrides and undeclare them again.
+
+    Why this route: rclpy has no public accessor for a node's overrides
+    (``Node._parameter_overrides`` is private, a Context keeps no argv), and reading the
+    ``--params-file`` paths again with ``rclpy.parameter.parameter_dict_from_yaml_file``
+    would need the arguments and would duplicate rcl's matching of node names,
+    namespaces, remappings and wildcards. A node created with
+    ``automatically_declare_parameters_from_overrides=True`` (:func:`node_options`) has
+    every override declared by rclpy with rcl's own matching (params files, ``/**``,
+    ``-p``, the ``parameter_overrides`` argument), readable through public API. They are
+    read here and undeclared, so that the Specs declare them again with their
+    descriptors (the override still applies) and an unknown one does not stay
+    declared. rclpy's own parameters (``use_sim_time``, ...) stay as they are.
+    """
+    found = {}
+    for name in node.list_parameters([], 0).names:
+        if name in RCLPY_PARAMETERS:
+            continue
+        found[name] = node.get_parameter(name).value
+        node.undeclare_parameter(name)
+    return found
+
+
+@functools.lru_cache(maxsize=1)
+def package_parameter_names():
+    """Return the names of all parameters the nodes of the package declare."""
+    # imported here: the node modules import this one
+    from . import controller, estimator, plant, reference
+    specs = controller.SPECS + plant.SPECS + reference.SPECS + estimator._specs()
+    return frozenset(s.name for s in specs)
+
+
+def report_unknown(node, overrides, own_names):
+    """
+    Warn once per override that no node of the package declares; return their names.
+
+    The hint is the closest of ``own_names`` (difflib), if any is close.
+    """
+    known = set(own_names) | set(RCLPY_PARAMETERS) | package_parameter_names()
+    unknown = sorted(n for n in overrides
+                     if n not in known and not n.startswith(QOS_OVERRIDES_PREFIX))
+    for name in unknown:
+        close = difflib.get_close_matches(name, sorted(own_names), n=1)
+        hint = " (did you mean '%s'?)" % close[0] if close else ''
+        node.get_logger().warning("unknown parameter '%s'%s in the params file or -p "
+                                  'arguments; ignored' % (name, hint))
+    return unknown
 
 
 class StartupError(Exception):
@@ -140,12 +218,13 @@ class ParamGlue:
         self._build = build
         self._apply = apply
         extra = extra_constraints or {}
+        overrides = take_overrides(node)
+        self.unknown = report_unknown(node, overrides, self.specs)
         for s in specs:
             try:
                 node.declare_parameter(s.name, s.default, s.descriptor(extra.get(s.name, '')))
             except InvalidParameterTypeException:   # e.g. `t_f: 30` for a double
-                value = node._parameter_overrides[s.name].value \
-                    if s.name in getattr(node, '_parameter_overrides', {}) else '?'
+                value = overrides.get(s.name, '?')
                 hint = ''
                 if s.type == ParameterType.PARAMETER_DOUBLE and isinstance(value, int):
                     hint = '; write %r' % float(value)

@@ -43,7 +43,7 @@ from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodica
 from .entry import run
 from .input_guard import InputGuard, reader_qos
 from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
-                     lockstep_spec, timing_record_spec)
+                     lockstep_spec, node_options, timing_record_spec)
 
 _D = DEFAULTS['plant']
 
@@ -94,7 +94,7 @@ class Plant(Node):
     cli_args, namespace, ...)."""
 
     def __init__(self, **kwargs):
-        super().__init__('plant', **kwargs)
+        super().__init__('plant', **node_options(kwargs))
         self._params = ParamGlue(self, SPECS, _build, self._apply)
         v = self._params.values
         self._body = RigidBody(v['inertia'])

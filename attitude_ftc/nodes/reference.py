@@ -27,7 +27,8 @@ from .defaults import DEFAULTS
 from .diagnostics import OK, WARN, publish_periodically
 from .entry import run
 from .input_guard import InputGuard, reader_qos
-from .params import ParamGlue, Spec, control_period_spec, inertia_spec, lockstep_spec
+from .params import (ParamGlue, Spec, control_period_spec, inertia_spec, lockstep_spec,
+                     node_options)
 
 _D = DEFAULTS['reference']
 
@@ -60,7 +61,7 @@ class Reference(Node):
     """kwargs go to rclpy.node.Node (context, parameter_overrides, cli_args, ...)."""
 
     def __init__(self, **kwargs):
-        super().__init__('reference', **kwargs)
+        super().__init__('reference', **node_options(kwargs))
         self._params = ParamGlue(self, SPECS, _build, self._apply)
         v = self._params.values
         self._ref = _build(v)
