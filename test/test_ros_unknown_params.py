@@ -56,14 +56,22 @@ def test_misspelt_entry_warns_once_with_the_closest_name(ros, capfd, tmp_path):
 
 
 def test_other_nodes_sections_do_not_warn_the_controller(ros, capfd, tmp_path):
-    """A /plant section (plant parameters) and a clean /controller section: no warning."""
+    """
+    A /plant section and a /controller section of known names: no warning.
+
+    rclpy's own parameters (use_sim_time, a qos_overrides entry, which rclpy reads when
+    an entity asks for it) are known too and stay declared.
+    """
+    qos_name = 'qos_overrides./controller/mu.publisher.depth'
     path = write_params(tmp_path, {
         '/plant': {'duration': 5.0, 'torque_timeout': 0.5, 'substeps': 1},
-        '/controller': {'kappa': 0.9, 'use_sim_time': True}})
+        '/controller': {'kappa': 0.9, 'use_sim_time': True,
+                        'qos_overrides': {'/controller/mu': {'publisher': {'depth': 5}}}}})
     (ctl,), lines = start(ros, capfd, ['--params-file', path], Controller)
     assert unknown_lines(lines) == [], lines
     assert ctl.get_parameter('kappa').value == 0.9
     assert ctl.get_parameter('use_sim_time').value is True
+    assert ctl.get_parameter(qos_name).value == 5
 
 
 def test_wildcard_section(ros, capfd, tmp_path):

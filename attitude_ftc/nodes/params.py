@@ -41,8 +41,8 @@ INF = math.inf
 
 # Parameters rclpy itself declares on every node: overrides of them are never unknown.
 RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
-# rclpy declares qos_overrides.<topic>.<entity>.<policy> for entities created with
-# QoSOverridingOptions, after ParamGlue: left to it.
+# qos_overrides.<topic>.<entity>.<policy>: rclpy reads these (declared already or not)
+# when an entity is created with QoSOverridingOptions; they are left declared for it.
 QOS_OVERRIDES_PREFIX = 'qos_overrides.'
 
 
@@ -70,11 +70,13 @@ def take_overrides(node):
     ``-p``, the ``parameter_overrides`` argument), readable through public API. They are
     read here and undeclared, so that the Specs declare them again with their
     descriptors (the override still applies) and an unknown one does not stay
-    declared. rclpy's own parameters (``use_sim_time``, ...) stay as they are.
+    declared. rclpy's own parameters (``use_sim_time``, ..., ``qos_overrides.*``) stay
+    as they are. A side effect: the node's first /parameter_events message lists the
+    overrides as new parameters, an unknown one included (no event for undeclaring).
     """
     found = {}
     for name in node.list_parameters([], 0).names:
-        if name in RCLPY_PARAMETERS:
+        if name in RCLPY_PARAMETERS or name.startswith(QOS_OVERRIDES_PREFIX):
             continue
         found[name] = node.get_parameter(name).value
         node.undeclare_parameter(name)
@@ -97,8 +99,7 @@ def report_unknown(node, overrides, own_names):
     The hint is the closest of ``own_names`` (difflib), if any is close.
     """
     known = set(own_names) | set(RCLPY_PARAMETERS) | package_parameter_names()
-    unknown = sorted(n for n in overrides
-                     if n not in known and not n.startswith(QOS_OVERRIDES_PREFIX))
+    unknown = sorted(n for n in overrides if n not in known)
     for name in unknown:
         close = difflib.get_close_matches(name, sorted(own_names), n=1)
         hint = " (did you mean '%s'?)" % close[0] if close else ''
