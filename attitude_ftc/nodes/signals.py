@@ -28,16 +28,17 @@ to nobody would not help a tool that subscribes later: the topics are volatile (
 ``ros2 topic echo`` and ``ros2 bag record`` ask for), and the samples before the match
 never reach it. With no subscriber an update costs one attribute test.
 
-QoS: RELIABLE, VOLATILE, KEEP_LAST 10 (rclpy's default), except ``cap_reason``: it is
-sent on change only, so it is TRANSIENT_LOCAL depth 1 and sent whether or not anyone
-listens, so that a tool subscribing later still gets the current reason (a volatile
-subscriber is compatible with it).
+QoS: the monitoring profile (qos.MONITOR: RELIABLE, VOLATILE, KEEP_LAST 10, rclpy's
+default), except ``cap_reason``: it is sent on change only, so it is TRANSIENT_LOCAL
+depth 1 and sent whether or not anyone listens, so that a tool subscribing later still
+gets the current reason (a volatile subscriber is compatible with it).
 """
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool, Float64, String
 
+from . import qos
 from .conversions import ns_to_stamp, vec_to_msg
 
 # topic (under ~/) -> ControlOutput attribute, per message type
@@ -48,9 +49,6 @@ FLAGS = (('saturated', 'saturated'), ('mu_capped', 'mu_capped'))
 VECTORS = (('attitude_error', 'delta_sigma'), ('rate_error', 'delta_omega'))
 TOPICS = tuple(t for t, _ in SCALARS + FLAGS + VECTORS) + ('cap_reason',)
 
-SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
 ON_CHANGE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -71,7 +69,7 @@ class ControllerSignals:
             for topic, attr in rows:
                 i = len(self._pubs)
                 pub = node.create_publisher(
-                    msg_type, '~/' + topic, SIGNAL_QOS,
+                    msg_type, '~/' + topic, qos.MONITOR,
                     event_callbacks=PublisherEventCallbacks(
                         matched=lambda info, i=i: self._on_matched(i, info.current_count)))
                 self._pubs.append((pub, kind, attr))
