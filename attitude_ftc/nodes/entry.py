@@ -63,8 +63,8 @@ def _fail(prog, what, exc):
 
 
 def run(factories, args=None, prog=None, until=None):
-    """Create ``factories`` (callables returning nodes) in one process and spin them on
-    one executor. ``until(nodes)`` may return a Future: the process then exits when it
+    """Create ``factories`` (callables returning nodes, or None for none) in one process
+    and spin them on one executor. ``until(nodes)`` may return a Future: the process then exits when it
     completes (e.g. the plant's ``done`` in ``sim``). Returns the exit status."""
     prog = prog or os.path.basename(sys.argv[0] or 'attitude_ftc')
     try:
@@ -76,7 +76,9 @@ def run(factories, args=None, prog=None, until=None):
     status = 0
     try:
         for factory in factories:
-            nodes.append(factory())
+            node = factory()
+            if node is not None:        # a factory may decline (e.g. sim's reference)
+                nodes.append(node)
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)

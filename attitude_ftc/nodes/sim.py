@@ -5,8 +5,16 @@
 Node names, topics and parameters are those of the separate executables (a params file
 with /plant, /estimator, /controller, /reference sections configures all four). With a
 plant ``duration`` > 0 the process exits once the plant has reached it.
+
+The reference node is started only when the controller's ``mode`` is ``track`` at
+start-up: no other law reads the reference, and its three messages and its /clock
+deliveries would cost every lockstep step (the reference/* topics then do not exist).
+Without it the controller refuses a later change of ``mode`` to ``track`` (run ``sim``
+with ``mode: track``, or a separate ``reference`` node).
 """
 import sys
+
+from rcl_interfaces.msg import SetParametersResult
 
 from .controller import Controller
 from .entry import run
@@ -29,8 +37,40 @@ def _until_done(nodes):
     return plant.done if plant._params.values['duration'] > 0.0 else None
 
 
+def _no_track(params):
+    """On-set check of the controller in a ``sim`` without a reference node."""
+    for p in params:
+        if p.name == 'mode' and p.value == 'track':
+            return SetParametersResult(
+                successful=False, reason='mode track needs the reference node, which this '
+                'sim did not start (its controller mode was not track at start-up)')
+    return SetParametersResult(successful=True)
+
+
+def factories():
+    """Plant, estimator, controller, and the reference only for a tracking controller."""
+    made = []
+
+    def keep(cls):
+        def factory():
+            made.append(cls())
+            return made[-1]
+        return factory
+
+    def reference():
+        controller = made[2]
+        if controller.config.mode == 'track':
+            return Reference()
+        controller.add_on_set_parameters_callback(_no_track)
+        controller.get_logger().info('mode %s: the reference node is not started'
+                                     % controller.config.mode)
+        return None
+
+    return [keep(Plant), keep(Estimator), keep(Controller), reference]
+
+
 def main(args=None):
-    return run(NODE_CLASSES, args, until=_until_done)
+    return run(factories(), args, until=_until_done)
 
 
 if __name__ == '__main__':
