@@ -63,9 +63,13 @@ def _fail(prog, what, exc):
 
 
 def run(factories, args=None, prog=None, until=None):
-    """Create ``factories`` (callables returning nodes, or None for none) in one process
-    and spin them on one executor. ``until(nodes)`` may return a Future: the process then exits when it
-    completes (e.g. the plant's ``done`` in ``sim``). Returns the exit status."""
+    """
+    Create ``factories`` in one process and spin the nodes on one executor.
+
+    ``factories`` are callables returning a node, or None for none. ``until(nodes)`` may
+    return a Future: the process then exits when it completes (e.g. the plant's ``done``
+    in ``sim``). Returns the exit status.
+    """
     prog = prog or os.path.basename(sys.argv[0] or 'attitude_ftc')
     try:
         rclpy.init(args=args)
