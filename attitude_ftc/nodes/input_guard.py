@@ -136,11 +136,16 @@ class InputGuard:
         if stamp.nanosec >= NS_PER_S:
             return None, 'bad_stamp'
         ns = stamp_ns(stamp)
-        now = self._clock_ns()
-        if now is not None and (self._newest_ns is None or now > self._newest_ns):
-            self._newest_ns = now
-        if self._newest_ns is not None and ns > self._newest_ns + self.tolerance_ns:
-            return ns, 'future_stamp'
+        # The node's clock is read only when the newest time known so far does not
+        # already clear the stamp (it never decreases, so a stamp within the tolerance of
+        # it is not in the future): in lockstep every other sample, not per message.
+        newest = self._newest_ns
+        if newest is None or ns > newest + self.tolerance_ns:
+            now = self._clock_ns()
+            if now is not None and (newest is None or now > newest):
+                self._newest_ns = newest = now
+            if newest is not None and ns > newest + self.tolerance_ns:
+                return ns, 'future_stamp'
         last = self._last_ns.get(topic)
         if last is not None:
             if ns < last:
@@ -153,25 +158,36 @@ class InputGuard:
         """'new' or 'duplicate' if ``msg`` (QuaternionStamped or Vector3Stamped) may be
         used, '' if it is rejected. A quaternion within the tolerance is normalised in
         place."""
+        return self.check_ns(topic, msg)[0]
+
+    def check_ns(self, topic, msg):
+        """
+        Check ``msg`` as :meth:`check` does; return (verdict, stamp in integer ns).
+
+        The stamp is None for an invalid one (``bad_stamp``).
+        """
         ns, verdict = self._stamp(topic, msg.header.stamp)
         if verdict and verdict != 'duplicate':
             self._count(topic, verdict, 't=%.9f s' % (ns / NS_PER_S) if ns is not None
                         else '')
-            return ''
+            return '', ns
+        isfinite = math.isfinite
         if isinstance(msg, QuaternionStamped):
             q = msg.quaternion
             v = (q.x, q.y, q.z, q.w)
+            finite = isfinite(v[0]) and isfinite(v[1]) and isfinite(v[2]) and isfinite(v[3])
         else:
             q = msg.vector
             v = (q.x, q.y, q.z)
-        if not all(math.isfinite(c) for c in v):
+            finite = isfinite(v[0]) and isfinite(v[1]) and isfinite(v[2])
+        if not finite:
             self._count(topic, 'non_finite', repr(v))
-            return ''
+            return '', ns
         if len(v) == 4:
             n2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3]
             if not abs(n2 - 1.0) <= QUAT_REJECT_TOL:
                 self._count(topic, 'bad_quaternion', '|q| = %.6g' % math.sqrt(n2))
-                return ''
+                return '', ns
             if abs(n2 - 1.0) > QUAT_COUNT_TOL:
                 n = math.sqrt(n2)
                 q.x, q.y, q.z, q.w = v[0] / n, v[1] / n, v[2] / n, v[3] / n
@@ -179,7 +195,7 @@ class InputGuard:
         if verdict == 'duplicate':
             self._count(topic, 'duplicate', 't=%.9f s' % (ns / NS_PER_S))
         self._last_ns[topic] = ns
-        return verdict or 'new'
+        return verdict or 'new', ns
 
     def check_stamp(self, topic, stamp):
         """Stamp rules only (e.g. /clock): (ok, ns, duplicate)."""
@@ -201,9 +217,10 @@ class InputGuard:
         for i, (msg_type, name) in enumerate(topics):
             topic = prefix + '/' + name
 
-            def on_msg(m, i=i, topic=topic):
-                if self.check(topic, m):
-                    sync.put(i, stamp_ns(m.header.stamp), m)
+            def on_msg(m, i=i, topic=topic, check=self.check_ns, put=sync.put):
+                verdict, ns = check(topic, m)
+                if verdict:
+                    put(i, ns, m)
 
             self.node.create_subscription(msg_type, topic, on_msg, reader_qos(qos_profile))
         return sync

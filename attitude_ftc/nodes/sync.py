@@ -26,10 +26,16 @@ class StampSync:
                 del self._pending[min(self._pending)]
             parts = self._pending[ns] = [None] * self.n
         parts[index] = value
-        if all(p is not None for p in parts):
-            for old in [s for s in self._pending if s <= ns]:
-                del self._pending[old]
-            self.callback(ns, parts)
+        for p in parts:
+            if p is None:
+                return
+        pending = self._pending
+        if len(pending) == 1:           # the usual case: only this stamp is pending
+            pending.clear()
+        else:
+            for old in [s for s in pending if s <= ns]:
+                del pending[old]
+        self.callback(ns, parts)
 
     def clear(self):
         self._pending.clear()
