@@ -46,7 +46,7 @@ from std_srvs.srv import Trigger
 from ..control import MODES, MU_CAPS, ControllerConfig, FiniteTimeController, saturate_t
 from . import qos
 from .conversions import (grid_seconds, msg_to_vec, ns_to_sec, ns_to_stamp, period_ns,
-                          quat_msg_to_sigma, vec_to_msg)
+                          quat_msg_to_sigma, set_stamp, vec_to_msg)
 from .defaults import DEFAULTS
 from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodically
 from .entry import run
@@ -183,6 +183,8 @@ class Controller(Node):
         self.timing = TimingRecord(v['timing_record_path'])
 
         self._pub_u = self.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
+        self._torque_msg = Vector3Stamped()
+        self._torque_msg.header.frame_id = 'body'
         self._pub_status = self.create_publisher(String, '~/status', qos.MONITOR)
         self.signals = ControllerSignals(self)
         # every input message is checked first (NaN/Inf, quaternion norm, stamps)
@@ -291,10 +293,12 @@ class Controller(Node):
     # -- control ------------------------------------------------------------------------
     def _compute(self, ns, sigma, omega, ref):
         self._last_ns = ns
-        for old in [s for s in self._ref_by_ns if s < ns]:
-            del self._ref_by_ns[old]
-        for old in [s for s in self._est_pending if s <= ns]:
-            del self._est_pending[old]
+        if self._ref_by_ns:
+            for old in [s for s in self._ref_by_ns if s < ns]:
+                del self._ref_by_ns[old]
+        if self._est_pending:
+            for old in [s for s in self._est_pending if s <= ns]:
+                del self._est_pending[old]
         if self._arm_pending:
             # The core's maneuver time is t - t0; it is given the time since arming,
             # from integer ns (precise even with wall-clock stamps), and armed at 0.
@@ -309,9 +313,8 @@ class Controller(Node):
             self._arm_pending = None
         t = grid_seconds(ns - self._armed_ns, self._h_ns, self._h)
         out = self._ctrl.update_t(t, sigma, omega, ref)
-        msg = Vector3Stamped()
-        msg.header.stamp = ns_to_stamp(ns)
-        msg.header.frame_id = 'body'
+        msg = self._torque_msg          # filled in place: publish serialises it at once
+        set_stamp(msg.header.stamp, ns)
         vec_to_msg(out.u, msg.vector)
         self._last_torque = msg
         self.last_output = out

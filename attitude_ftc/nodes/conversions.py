@@ -25,6 +25,12 @@ def ns_to_stamp(ns):
     return msg
 
 
+def set_stamp(msg, ns):
+    """Set a builtin_interfaces/Time in place to integer nanoseconds; return it."""
+    msg.sec, msg.nanosec = divmod(int(ns), NS_PER_S)
+    return msg
+
+
 def ns_to_sec(ns):
     """Integer nanoseconds -> float seconds (the time the core is given)."""
     return ns / NS_PER_S
@@ -75,6 +81,6 @@ def vec_to_msg(v, msg):
 def msg_to_vec(msg):
     """(x, y, z) floats of a geometry_msgs/Vector3; ValueError if any is not finite."""
     v = (msg.x, msg.y, msg.z)
-    if not all(math.isfinite(c) for c in v):
+    if not (math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])):
         raise ValueError('vector must be finite, got %r' % (v,))
     return v

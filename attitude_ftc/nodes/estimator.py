@@ -48,8 +48,8 @@ from ..estimators import MekfEstimator, PaperNoiseEstimator
 from ..mekf import MekfConfig
 from ..sensors import GyroConfig, StarTrackerConfig
 from . import qos
-from .conversions import (grid_seconds, msg_to_vec, ns_to_stamp, period_ns,
-                          quat_msg_to_sigma, sigma_to_quat_msg, vec_to_msg)
+from .conversions import (grid_seconds, msg_to_vec, period_ns, quat_msg_to_sigma,
+                          set_stamp, sigma_to_quat_msg, vec_to_msg)
 from .defaults import DEFAULTS
 from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodically
 from .entry import run
@@ -220,6 +220,7 @@ class Estimator(Node):
                          'missed_ticks': 0, 'realigned': 0}
         self._last_ns = None            # stamp of the last estimate
         self._cache = None              # (att, rate) messages of the last estimate
+        self._msgs = (QuaternionStamped(), Vector3Stamped())
         # real time: newest truth (stamp ns, parts, monotonic arrival ns), the truth stamp
         # sampled by the last tick, the timer's last tick (monotonic ns), and statistics
         self._latest = None
@@ -345,13 +346,6 @@ class Estimator(Node):
                 self.counters['out_of_order'] += 1
                 return
         att_in, rate_in = parts
-        stamp = ns_to_stamp(ns)
-        att = QuaternionStamped()
-        att.header.stamp = stamp
-        att.header.frame_id = att_in.header.frame_id
-        rate = Vector3Stamped()
-        rate.header.stamp = stamp
-        rate.header.frame_id = rate_in.header.frame_id
         try:
             sigma = quat_msg_to_sigma(att_in.quaternion)
             omega = msg_to_vec(rate_in.vector)
@@ -362,6 +356,13 @@ class Estimator(Node):
             self._t0_ns = ns
         t = grid_seconds(ns - self._t0_ns, self._h_ns, self._h)
         s_est, w_est = self._backend.estimate_t(t, sigma, omega)
+        # the published pair is filled in place (publish serialises it at once); it is
+        # also the cache a repeated truth stamp is answered with
+        att, rate = self._msgs
+        set_stamp(att.header.stamp, ns)
+        att.header.frame_id = att_in.header.frame_id
+        set_stamp(rate.header.stamp, ns)
+        rate.header.frame_id = rate_in.header.frame_id
         sigma_to_quat_msg(s_est, att.quaternion)
         vec_to_msg(w_est, rate.vector)
         self._last_ns = ns

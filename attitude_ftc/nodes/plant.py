@@ -36,8 +36,7 @@ from ..control import saturate_t
 from ..dynamics import RigidBody
 from ..quaternion import wire_t
 from . import qos
-from .conversions import (msg_to_vec, ns_to_stamp, period_ns, sigma_to_quat_msg, stamp_ns,
-                          vec_to_msg)
+from .conversions import period_ns, set_stamp, sigma_to_quat_msg, vec_to_msg
 from .defaults import DEFAULTS
 from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodically
 from .entry import run
@@ -130,6 +129,13 @@ class Plant(Node):
                                                qos.LOOP)
         self._pub_clock = (self.create_publisher(ClockMsg, '/clock', qos.CLOCK)
                            if self._lockstep else None)
+        # the published messages, filled in place for every state (publish serialises
+        # them at once; no allocation per step)
+        self._clock_msg = ClockMsg()
+        self._att_msg = QuaternionStamped()
+        self._att_msg.header.frame_id = 'inertial'
+        self._rate_msg = Vector3Stamped()
+        self._rate_msg.header.frame_id = 'body'
         self._sub_torque = self.create_subscription(Vector3Stamped, 'cmd/torque',
                                                     self._on_torque, reader_qos(qos.LOOP))
         # cmd/torque is checked first (NaN/Inf, stamps): lockstep, no torque newer than
@@ -177,24 +183,24 @@ class Plant(Node):
     def _on_torque(self, msg):
         if self.done.done():
             return
-        verdict = self.guard.check('cmd/torque', msg)
+        verdict, ns = self.guard.check_ns('cmd/torque', msg)
         if not verdict:             # rejected (counted, throttled warning): last good u
             self.counters['bad_torques'] += 1
             return
-        u = msg_to_vec(msg.vector)
+        v = msg.vector              # finite: the guard checked it
+        u = (v.x, v.y, v.z)
         if not self._lockstep:
             if verdict == 'duplicate':  # the same command again: not a fresh one
                 return
-            self.timing.add(stamp_ns(msg.header.stamp))
-            self._torque_age.add(self.get_clock().now().nanoseconds -
-                                 stamp_ns(msg.header.stamp))
+            self.timing.add(ns)
+            self._torque_age.add(self.get_clock().now().nanoseconds - ns)
             self._u = u
             self._u_rx = time.monotonic()
             return
-        if stamp_ns(msg.header.stamp) != self.now_ns:
+        if ns != self._state_ns:
             self.counters['stale_torques'] += 1
             return
-        self.timing.add(self.now_ns)
+        self.timing.add(ns)
         self._step(u)
 
     def _on_tick(self):
@@ -243,19 +249,16 @@ class Plant(Node):
             self._finish()
 
     def _publish_state(self):
-        ns = self.now_ns
-        stamp = ns_to_stamp(ns)
+        ns = self._state_ns
         if self._pub_clock is not None:
-            c = ClockMsg()
-            c.clock = stamp
+            c = self._clock_msg
+            set_stamp(c.clock, ns)
             self._pub_clock.publish(c)
-        att = QuaternionStamped()
-        att.header.stamp = stamp
-        att.header.frame_id = 'inertial'
+        att = self._att_msg
+        set_stamp(att.header.stamp, ns)
         sigma_to_quat_msg(self.sigma, att.quaternion)
-        rate = Vector3Stamped()
-        rate.header.stamp = stamp
-        rate.header.frame_id = 'body'
+        rate = self._rate_msg
+        set_stamp(rate.header.stamp, ns)
         vec_to_msg(self.omega, rate.vector)
         if self._keep_history and len(self._history) == self.k - self._k0:
             self._history.append((ns, self.sigma, self.omega))
