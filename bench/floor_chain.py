@@ -9,7 +9,8 @@ and estimate/angular_velocity; the controller pairs those and publishes cmd/torq
 QoS (the package's loop profiles and reader queues), ``use_sim_time`` on every node as
 in the package's params files (each node's time source takes /clock), rclpy's
 EventsExecutor from attitude_ftc.nodes.entry.make_executor. The messages carry zeros
-and the step's stamp: nothing is computed, converted or checked.
+and the step's stamp: nothing is computed, converted or checked, and every node fills
+its published messages in place (no allocation per step), as the package's nodes do.
 
 In one process: :func:`make_nodes` (the bench puts them on one executor). Separate
 processes: ``python bench/floor_chain.py {plant,estimator,controller} [--steps N]
@@ -22,7 +23,6 @@ import sys
 import time
 
 import benchlib  # noqa: F401  (puts the repository on sys.path)
-from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -31,18 +31,12 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from attitude_ftc.nodes import qos
+from attitude_ftc.nodes import qos  # noqa: I100 (after benchlib: the repository path)
 from attitude_ftc.nodes.input_guard import reader_qos
 
 H_NS = 10_000_000
 NS_PER_S = 1_000_000_000
 SIM_TIME = [Parameter('use_sim_time', value=True)]
-
-
-def _stamp(ns):
-    t = TimeMsg()
-    t.sec, t.nanosec = divmod(ns, NS_PER_S)
-    return t
 
 
 class FloorPlant(Node):
@@ -55,6 +49,8 @@ class FloorPlant(Node):
         self._ns = 0
         self.done = Future()
         self.mono = []                  # CLOCK_MONOTONIC ns of every accepted torque
+        self._clock, self._att, self._rate = ClockMsg(), QuaternionStamped(), Vector3Stamped()
+        self._att.quaternion.w = 1.0
         self._pub_clock = self.create_publisher(ClockMsg, '/clock', qos.CLOCK)
         self._pub_att = self.create_publisher(QuaternionStamped, 'truth/attitude', qos.LOOP)
         self._pub_rate = self.create_publisher(Vector3Stamped, 'truth/angular_velocity',
@@ -73,17 +69,12 @@ class FloorPlant(Node):
 
     def _publish(self):
         self._last_pub = time.monotonic()
-        stamp = _stamp(self._ns)
-        c = ClockMsg()
-        c.clock = stamp
-        self._pub_clock.publish(c)
-        att = QuaternionStamped()
-        att.header.stamp = stamp
-        att.quaternion.w = 1.0
-        self._pub_att.publish(att)
-        rate = Vector3Stamped()
-        rate.header.stamp = stamp
-        self._pub_rate.publish(rate)
+        sec, nanosec = divmod(self._ns, NS_PER_S)
+        for stamp in (self._clock.clock, self._att.header.stamp, self._rate.header.stamp):
+            stamp.sec, stamp.nanosec = sec, nanosec
+        self._pub_clock.publish(self._clock)
+        self._pub_att.publish(self._att)
+        self._pub_rate.publish(self._rate)
 
     def _on_torque(self, msg):
         s = msg.header.stamp
@@ -124,15 +115,14 @@ class FloorEstimator(_Pair):
                                               qos.LOOP)
         self._pub_rate = self.create_publisher(Vector3Stamped, 'estimate/angular_velocity',
                                                qos.LOOP)
+        self._att, self._rate = QuaternionStamped(), Vector3Stamped()
+        self._att.quaternion.w = 1.0
 
     def on_pair(self, stamp):
-        att = QuaternionStamped()
-        att.header.stamp = stamp
-        att.quaternion.w = 1.0
-        rate = Vector3Stamped()
-        rate.header.stamp = stamp
-        self._pub_att.publish(att)
-        self._pub_rate.publish(rate)
+        self._att.header.stamp = stamp
+        self._rate.header.stamp = stamp
+        self._pub_att.publish(self._att)
+        self._pub_rate.publish(self._rate)
 
 
 class FloorController(_Pair):
@@ -141,11 +131,11 @@ class FloorController(_Pair):
     def __init__(self, **kwargs):
         super().__init__('floor_controller', 'estimate', **kwargs)
         self._pub_u = self.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
+        self._u = Vector3Stamped()
 
     def on_pair(self, stamp):
-        u = Vector3Stamped()
-        u.header.stamp = stamp
-        self._pub_u.publish(u)
+        self._u.header.stamp = stamp
+        self._pub_u.publish(self._u)
 
 
 def make_nodes(steps, **kwargs):

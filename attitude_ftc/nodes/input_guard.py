@@ -80,11 +80,8 @@ class FirstWinsSync(StampSync):
 
     __slots__ = ()
 
-    def put(self, index, ns, value):
-        parts = self._pending.get(ns)
-        if parts is not None and parts[index] is not None:
-            return
-        StampSync.put(self, index, ns, value)
+    def __init__(self, n, callback, keep=8):
+        StampSync.__init__(self, n, callback, keep, first_wins=True)
 
 
 class InputGuard:
@@ -216,14 +213,50 @@ class InputGuard:
         sync = FirstWinsSync(len(topics), callback)
         for i, (msg_type, name) in enumerate(topics):
             topic = prefix + '/' + name
-
-            def on_msg(m, i=i, topic=topic, check=self.check_ns, put=sync.put):
-                verdict, ns = check(topic, m)
-                if verdict:
-                    put(i, ns, m)
-
+            on_msg = self._synced_callback(topic, i, sync.put, msg_type is QuaternionStamped)
             self.node.create_subscription(msg_type, topic, on_msg, reader_qos(qos_profile))
         return sync
+
+    def _synced_callback(self, topic, index, put, quaternion):
+        """
+        Subscription callback of one synced topic: check the message, then ``put`` it.
+
+        The usual message (valid stamp, newer than the last one of the topic and within
+        the tolerance of the newest time already known, finite, |q|^2 within
+        QUAT_COUNT_TOL of 1) passes a short test with the same outcome as :meth:`check_ns`
+        (no counter, no clock read, no normalisation: only the topic's last stamp moves
+        on); every other message goes through :meth:`check_ns`, which applies all rules.
+        """
+        last_ns = self._last_ns
+        check = self.check_ns
+
+        def on_msg(m):
+            stamp = m.header.stamp
+            nanosec = stamp.nanosec
+            ns = stamp.sec * NS_PER_S + nanosec
+            newest = self._newest_ns
+            last = last_ns.get(topic)
+            if nanosec < NS_PER_S and newest is not None and last is not None and \
+                    last < ns <= newest + self.tolerance_ns:
+                if quaternion:
+                    q = m.quaternion
+                    x, y, z, w = q.x, q.y, q.z, q.w
+                    # NaN and Inf fail this test too
+                    clean = abs(x * x + y * y + z * z + w * w - 1.0) <= QUAT_COUNT_TOL
+                else:
+                    v = m.vector
+                    # 0 for finite components; NaN for NaN, Inf (and a sum that
+                    # overflows, which check_ns then accepts)
+                    clean = (v.x + v.y + v.z) * 0.0 == 0.0
+                if clean:
+                    last_ns[topic] = ns
+                    put(index, ns, m)
+                    return
+            verdict, ns = check(topic, m)
+            if verdict:
+                put(index, ns, m)
+
+        return on_msg
 
     # -- reporting ----------------------------------------------------------------------
     @property

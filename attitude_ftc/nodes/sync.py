@@ -9,19 +9,25 @@ REFERENCE_TOPICS = STATE_TOPICS + ((Vector3Stamped, 'angular_acceleration'),)
 class StampSync:
     """Collects ``n`` parts per stamp (integer ns); calls ``callback(ns, parts)`` once all
     parts of a stamp are in. Parts of older stamps are dropped when a newer stamp
-    completes, and at most ``keep`` incomplete stamps are buffered."""
+    completes, and at most ``keep`` incomplete stamps are buffered. With ``first_wins``
+    the first message of a part at a stamp is kept (a second one is ignored), else the
+    newest."""
 
-    __slots__ = ('n', 'callback', 'keep', '_pending')
+    __slots__ = ('n', 'callback', 'keep', '_pending', 'first_wins')
 
-    def __init__(self, n, callback, keep=8):
+    def __init__(self, n, callback, keep=8, first_wins=False):
         self.n = n
         self.callback = callback
         self.keep = keep
+        self.first_wins = first_wins
         self._pending = {}
 
     def put(self, index, ns, value):
         parts = self._pending.get(ns)
-        if parts is None:
+        if parts is not None:
+            if self.first_wins and parts[index] is not None:
+                return
+        else:
             if len(self._pending) >= self.keep:
                 del self._pending[min(self._pending)]
             parts = self._pending[ns] = [None] * self.n
