@@ -162,47 +162,24 @@ def profile_inproc(duration, executor):
             100.0 * row[2] / total, row[2] / steps * 1e6, Path(path).name, line, name))
 
 
-def decompose(step_s):
+def decompose(step_s, floor_s):
     """
     Split one in-process lockstep step (median wall) into its parts.
 
-    The parts: the core's arithmetic, building the six messages the nodes publish, and the
-    rest (rclpy executor, publish/take, rmw/DDS).
+    The parts: the floor (the same messages on the same executor, measured in the same
+    run), the core's arithmetic (the headless loop per step) and the rest, the node glue
+    (input checks, conversions, pairing by stamp, filling messages, counters, status).
     """
     import timeit
-    from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
-    from rosgraph_msgs.msg import Clock as ClockMsg
 
     from attitude_ftc import scenarios as S
-    from attitude_ftc.nodes.conversions import ns_to_stamp, sigma_to_quat_msg, vec_to_msg
     from attitude_ftc.simulate import simulate_sampled
     scn = S.get('fig1_regulation')
     w = min(timeit.repeat(lambda: simulate_sampled(scn), number=1, repeat=5))
     core = w / 3001
-    s, v = (0.1, 0.2, 0.3), (0.01, 0.02, 0.03)
-
-    def messages():
-        c = ClockMsg()
-        c.clock = ns_to_stamp(12340000000)
-        for _ in range(2):                          # truth and estimate
-            a = QuaternionStamped()
-            a.header.stamp = ns_to_stamp(12340000000)
-            a.header.frame_id = 'inertial'
-            sigma_to_quat_msg(s, a.quaternion)
-            r = Vector3Stamped()
-            r.header.stamp = ns_to_stamp(12340000000)
-            r.header.frame_id = 'body'
-            vec_to_msg(v, r.vector)
-        u = Vector3Stamped()
-        u.header.stamp = ns_to_stamp(12340000000)
-        u.header.frame_id = 'body'
-        vec_to_msg(v, u.vector)
-    msgs = min(timeit.repeat(messages, number=2000, repeat=5)) / 2000
-    rest = step_s - core - msgs
-    print('         one step (%.0f us wall) = core arithmetic %.0f us (headless loop) + '
-          'building the 6 published messages %.0f us + the rest %.0f us (rclpy executor, '
-          'publish/take, rmw/DDS, received-message objects; 8 deliveries incl. /clock to 3 '
-          'nodes)' % (step_s * 1e6, core * 1e6, msgs * 1e6, rest * 1e6))
+    print('  one step %.0f us wall = floor %.0f us (messaging) + core arithmetic %.0f us '
+          '(headless loop) + node glue %.0f us' % (
+              step_s * 1e6, floor_s * 1e6, core * 1e6, (step_s - floor_s - core) * 1e6))
 
 
 # ---------------------------------------------------------------------------------
@@ -504,7 +481,7 @@ def run_executor(a, ex, modes, wd, install):
         _pairs('loop', rows['loop_in'], rows['floor_in'])
         print('  whole run incl. discovery: %.3f ms wall per step (cpu %.3f ms)' % (
             np.median(rows['wall_in']) / steps * 1e3, np.median(rows['cpu_in']) / steps * 1e3))
-        decompose(H / np.median(rows['loop_in']))
+        decompose(H / np.median(rows['loop_in']), H / np.median(rows['floor_in']))
     if 'sim' in modes:
         print(' `sim` with config/%s.yaml, "maneuver armed" to "duration reached", against '
               'the in-process floor:' % SIM_CONFIG)
