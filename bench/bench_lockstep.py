@@ -387,8 +387,8 @@ def sim_run(executor, workdir, install=None):
                     r't=(\d+\.\d+) s', text)
     if res.returncode != 0 or arm is None or end is None:
         raise RuntimeError('sim failed (exit %s):\n%s' % (res.returncode, text[-3000:]))
-    return (float(end.group(2)) - float(arm.group(2))) / (float(end.group(1))
-                                                         - float(arm.group(1)))
+    sim_s = float(end.group(2)) - float(arm.group(2))
+    return sim_s / (float(end.group(1)) - float(arm.group(1)))
 
 
 def _pairs(label, loop, floor):
