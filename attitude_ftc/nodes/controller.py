@@ -241,6 +241,7 @@ class Controller(Node):
     def _on_estimate(self, ns, parts):
         self._rx_mono = time.monotonic_ns()
         self._last_rx = self.get_clock().now().nanoseconds
+        self.guard.note_clock(self._last_rx)     # the guard then needs no reading of its own
         if self._stale:                 # data is back: a new maneuver from the current state
             self._stale = False
             self._arm_pending = 'estimates resumed after a stale period'

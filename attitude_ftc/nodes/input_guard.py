@@ -151,6 +151,11 @@ class InputGuard:
                 return ns, 'duplicate'
         return ns, ''
 
+    def note_clock(self, now_ns):
+        """Take a reading of the node's clock the node made itself (0: no clock yet)."""
+        if now_ns and (self._newest_ns is None or now_ns > self._newest_ns):
+            self._newest_ns = now_ns
+
     def check(self, topic, msg):
         """'new' or 'duplicate' if ``msg`` (QuaternionStamped or Vector3Stamped) may be
         used, '' if it is rejected. A quaternion within the tolerance is normalised in
