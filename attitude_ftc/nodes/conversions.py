@@ -25,9 +25,12 @@ def ns_to_stamp(ns):
     return msg
 
 
-def set_stamp(msg, ns):
-    """Set a builtin_interfaces/Time in place to integer nanoseconds; return it."""
-    msg.sec, msg.nanosec = divmod(int(ns), NS_PER_S)
+def set_stamp(msg, ns, *more):
+    """Set builtin_interfaces/Time messages in place to integer nanoseconds."""
+    sec, nanosec = divmod(int(ns), NS_PER_S)
+    msg.sec, msg.nanosec = sec, nanosec
+    for m in more:
+        m.sec, m.nanosec = sec, nanosec
     return msg
 
 

@@ -359,9 +359,8 @@ class Estimator(Node):
         # the published pair is filled in place (publish serialises it at once); it is
         # also the cache a repeated truth stamp is answered with
         att, rate = self._msgs
-        set_stamp(att.header.stamp, ns)
+        set_stamp(att.header.stamp, ns, rate.header.stamp)
         att.header.frame_id = att_in.header.frame_id
-        set_stamp(rate.header.stamp, ns)
         rate.header.frame_id = rate_in.header.frame_id
         sigma_to_quat_msg(s_est, att.quaternion)
         vec_to_msg(w_est, rate.vector)

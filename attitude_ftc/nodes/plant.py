@@ -250,15 +250,11 @@ class Plant(Node):
 
     def _publish_state(self):
         ns = self._state_ns
+        att, rate = self._att_msg, self._rate_msg
+        set_stamp(att.header.stamp, ns, rate.header.stamp, self._clock_msg.clock)
         if self._pub_clock is not None:
-            c = self._clock_msg
-            set_stamp(c.clock, ns)
-            self._pub_clock.publish(c)
-        att = self._att_msg
-        set_stamp(att.header.stamp, ns)
+            self._pub_clock.publish(self._clock_msg)
         sigma_to_quat_msg(self.sigma, att.quaternion)
-        rate = self._rate_msg
-        set_stamp(rate.header.stamp, ns)
         vec_to_msg(self.omega, rate.vector)
         if self._keep_history and len(self._history) == self.k - self._k0:
             self._history.append((ns, self.sigma, self.omega))
