@@ -168,7 +168,32 @@ class InputGuard:
 
         The stamp is None for an invalid one (``bad_stamp``).
         """
-        ns, verdict = self._stamp(topic, msg.header.stamp)
+        # The usual message (valid stamp, newer than the last one of the topic and within
+        # the tolerance of the newest time already known, finite, |q|^2 within
+        # QUAT_COUNT_TOL of 1) passes this short test with the outcome of the rules
+        # below (no counter, no clock reading, no normalisation: only the topic's last
+        # stamp moves on); every other message goes through all the rules.
+        stamp = msg.header.stamp
+        nanosec = stamp.nanosec
+        ns = stamp.sec * NS_PER_S + nanosec
+        newest = self._newest_ns
+        last = self._last_ns.get(topic)
+        if nanosec < NS_PER_S and newest is not None and last is not None and \
+                last < ns <= newest + self.tolerance_ns:
+            if isinstance(msg, QuaternionStamped):
+                q = msg.quaternion
+                x, y, z, w = q.x, q.y, q.z, q.w
+                # NaN and Inf fail this test too
+                clean = abs(x * x + y * y + z * z + w * w - 1.0) <= QUAT_COUNT_TOL
+            else:
+                v = msg.vector
+                # 0 for finite components; NaN for NaN, Inf (and for a sum that
+                # overflows, which the rules below then accept)
+                clean = (v.x + v.y + v.z) * 0.0 == 0.0
+            if clean:
+                self._last_ns[topic] = ns
+                return 'new', ns
+        ns, verdict = self._stamp(topic, stamp)
         if verdict and verdict != 'duplicate':
             self._count(topic, verdict, 't=%.9f s' % (ns / NS_PER_S) if ns is not None
                         else '')
@@ -218,45 +243,15 @@ class InputGuard:
         sync = FirstWinsSync(len(topics), callback)
         for i, (msg_type, name) in enumerate(topics):
             topic = prefix + '/' + name
-            on_msg = self._synced_callback(topic, i, sync.put, msg_type is QuaternionStamped)
+            on_msg = self._synced_callback(topic, i, sync.put)
             self.node.create_subscription(msg_type, topic, on_msg, reader_qos(qos_profile))
         return sync
 
-    def _synced_callback(self, topic, index, put, quaternion):
-        """
-        Subscription callback of one synced topic: check the message, then ``put`` it.
-
-        The usual message (valid stamp, newer than the last one of the topic and within
-        the tolerance of the newest time already known, finite, |q|^2 within
-        QUAT_COUNT_TOL of 1) passes a short test with the same outcome as :meth:`check_ns`
-        (no counter, no clock read, no normalisation: only the topic's last stamp moves
-        on); every other message goes through :meth:`check_ns`, which applies all rules.
-        """
-        last_ns = self._last_ns
+    def _synced_callback(self, topic, index, put):
+        """Subscription callback of one synced topic: check the message, then ``put`` it."""
         check = self.check_ns
 
         def on_msg(m):
-            stamp = m.header.stamp
-            nanosec = stamp.nanosec
-            ns = stamp.sec * NS_PER_S + nanosec
-            newest = self._newest_ns
-            last = last_ns.get(topic)
-            if nanosec < NS_PER_S and newest is not None and last is not None and \
-                    last < ns <= newest + self.tolerance_ns:
-                if quaternion:
-                    q = m.quaternion
-                    x, y, z, w = q.x, q.y, q.z, q.w
-                    # NaN and Inf fail this test too
-                    clean = abs(x * x + y * y + z * z + w * w - 1.0) <= QUAT_COUNT_TOL
-                else:
-                    v = m.vector
-                    # 0 for finite components; NaN for NaN, Inf (and a sum that
-                    # overflows, which check_ns then accepts)
-                    clean = (v.x + v.y + v.z) * 0.0 == 0.0
-                if clean:
-                    last_ns[topic] = ns
-                    put(index, ns, m)
-                    return
             verdict, ns = check(topic, m)
             if verdict:
                 put(index, ns, m)

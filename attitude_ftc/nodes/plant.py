@@ -243,6 +243,7 @@ class Plant(Node):
             self._h if h is None else h, v['substeps'])
         self.k += 1
         self._state_ns = self._state_ns + self._h_ns if state_ns is None else state_ns
+        self.guard.note_clock(self._state_ns)   # the newest time its stamp rule compares with
         self.counters['steps'] = self.k
         self._publish_state()
         if self._done_reached():
