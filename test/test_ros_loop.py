@@ -72,7 +72,8 @@ def test_lockstep_equals_headless_sampled_simulation(ros, scenario):
     n = plant.k
     assert ctl.counters['updates'] == n and est.counters['estimates'] >= n
     # a torque_timeout (a stall of 0.5 s, e.g. at start-up on a loaded machine) makes the
-    # plant publish the state again; its answer then comes twice, the second is stale
+    # plant publish the state again; its answer then comes twice, the second is a repeat
+    # (repeated_torques), never stale
     assert plant.counters['stale_torques'] <= plant.counters['torque_timeouts']
     if scenario == 'fig3_tracking':
         assert ref.counters['published'] >= n
@@ -86,7 +87,8 @@ def _runs(seq):
 def test_lockstep_timing_semantics(ros):
     """One estimate per truth sample with the truth stamp; the torque computed from the
     estimate stamped t_i carries t_i and is what the plant holds over [t_i, t_i + h). A
-    state published again after a torque_timeout (a stall of the loop) gets the same
+    state published again after a torque_timeout (a stall of the loop) or by the
+    start-up repeater (to subscriptions matched after it went out) gets the same
     estimate and the same torque again: every message is accounted for."""
     path = str(CONFIG / 'fig1_regulation.yaml')
     ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'duration:=0.5'])
@@ -103,9 +105,12 @@ def test_lockstep_timing_semantics(ros):
     ros.wait(ex, plant.done)
     ros.spin_until(ex, lambda: (
         est.counters['estimates'] == plant.k + 1 and ctl.counters['updates'] == plant.k and
-        len(seen['truth']) == plant.k + 1 + plant.counters['republished'] and
-        len(seen['estimate']) == est.counters['estimates'] + est.counters['repeated'] and
-        len(seen['torque']) == ctl.counters['updates'] + ctl.counters['repeated']),
+        len(seen['truth']) == (plant.k + 1 + plant.counters['republished'] +
+                               plant.startup.repeats[0]) and
+        len(seen['estimate']) == (est.counters['estimates'] + est.counters['repeated'] +
+                                  est.startup.repeats[0]) and
+        len(seen['torque']) == (ctl.counters['updates'] + ctl.counters['repeated'] +
+                                ctl.startup.repeats[0])),
         what='every state, estimate and torque published')
     h_ns = 10_000_000
     assert _runs(seen['truth']) == [i * h_ns for i in range(plant.k + 1)]

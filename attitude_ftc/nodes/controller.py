@@ -11,7 +11,9 @@ It re-arms (t = 0 at the next estimate, from the current state) on ``~/start``
 
 lockstep = true: one torque per estimate, immediately; in 'track' mode the controller
 waits until the reference of the same stamp has arrived too. A repeated estimate stamp
-gets the same torque again, older stamps are ignored. lockstep = false: the newest
+gets the same torque again, older stamps are ignored; the first torque also goes out
+again to subscriptions matched after it was published, until the next estimate
+(``startup_repeats``, see :mod:`.startup`). lockstep = false: the newest
 reference is used with each estimate, and an estimate older than stale_timeout (node
 clock) is not acted on. In both modes a watchdog publishes zero torque once if no
 estimate arrived for stale_timeout (node clock) and reports it in the status.
@@ -42,6 +44,7 @@ from .entry import run
 from .input_guard import InputGuard
 from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
                      lockstep_spec, timing_record_spec)
+from .startup import StartupRepeater
 from .sync import REFERENCE_TOPICS, STATE_TOPICS
 
 _D = DEFAULTS['controller']
@@ -157,7 +160,7 @@ class Controller(Node):
         self.last_output = None
         self.counters = {'updates': 0, 'repeated': 0, 'out_of_order': 0, 'stale': 0,
                          'bad_input': 0, 'rearms': 0, 'no_reference': 0,
-                         'watchdog_zero': 0}
+                         'watchdog_zero': 0, 'startup_repeats': 0}
         self._last_ns = None
         self._last_torque = None
         self._last_rx = None            # node-clock ns of the last estimate
@@ -174,13 +177,17 @@ class Controller(Node):
         self._sample_age = RollingStats()
         self.timing = TimingRecord(v['timing_record_path'])
 
-        self._pub_u = self.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
+        # lockstep: the first torque goes out again to plants matched after it
+        self.startup = StartupRepeater(self, self._send_last, self._lockstep)
+        self._pub_u = self.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP,
+                                            event_callbacks=self.startup.callbacks())
         self._pub_status = self.create_publisher(String, '~/status', qos.MONITOR)
         # every input message is checked first (NaN/Inf, quaternion norm, stamps)
         self.guard = InputGuard(self, self._h, self._lockstep)
-        self.guard.subscribe_synced('estimate', STATE_TOPICS, self._on_estimate, qos.LOOP)
+        self.guard.subscribe_synced('estimate', STATE_TOPICS, self._on_estimate,
+                                    qos.reader(self._lockstep, sensor=True))
         self.guard.subscribe_synced('reference', REFERENCE_TOPICS, self._on_reference,
-                                    qos.LOOP)
+                                    qos.reader(self._lockstep))
         self.create_service(Trigger, '~/start', self._on_start)
         self.create_timer(0.05, self._watchdog)
         publish_periodically(self, self._diagnostics)
@@ -279,6 +286,11 @@ class Controller(Node):
         vec_to_msg(u, out.vector)
         return out
 
+    def _send_last(self, key):
+        """Start-up: the first torque again (see :mod:`.startup`)."""
+        self.counters['startup_repeats'] += 1
+        self._pub_u.publish(self._within_limit(self._last_torque))
+
     # -- control ------------------------------------------------------------------------
     def _compute(self, ns, sigma, omega, ref):
         self._last_ns = ns
@@ -310,6 +322,8 @@ class Controller(Node):
         self._sat_n += bool(out.saturated)
         self._pub_u.publish(msg)
         self.timing.add(ns)
+        if self.startup.active:
+            self.startup.sample()
         if self._rx_mono is not None:
             self._latency.add(time.monotonic_ns() - self._rx_mono)
             if not self._lockstep:

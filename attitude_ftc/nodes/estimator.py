@@ -20,7 +20,8 @@ exactly that interface.
 
 lockstep = true: exactly one estimate per truth sample, immediately, stamped with the
 truth stamp (a repeated truth stamp gets the same estimate again, older stamps are
-ignored).
+ignored). The first estimate also goes out again to subscriptions matched after it was
+published, until the next truth sample (``startup_repeats``, see :mod:`.startup`).
 
 lockstep = false (real time): the node is the sensor's sample clock. A timer at rate_hz
 samples the plant's output, i.e. the newest truth sample (held between plant steps),
@@ -55,6 +56,7 @@ from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodica
 from .entry import run
 from .input_guard import InputGuard
 from .params import INF, ParamGlue, Spec, lockstep_spec, timing_record_spec
+from .startup import StartupRepeater
 from .sync import STATE_TOPICS
 
 _D = DEFAULTS['estimator']
@@ -216,7 +218,7 @@ class Estimator(Node):
         self._t0_ns = None
         self.counters = {'estimates': 0, 'repeated': 0, 'out_of_order': 0, 'bad_truth': 0,
                          'idle_ticks': 0, 'truth_repeats': 0, 'truth_timeouts': 0,
-                         'missed_ticks': 0, 'realigned': 0}
+                         'missed_ticks': 0, 'realigned': 0, 'startup_repeats': 0}
         self._last_ns = None            # stamp of the last estimate
         self._cache = None              # (att, rate) messages of the last estimate
         # real time: newest truth (stamp ns, parts, monotonic arrival ns), the truth stamp
@@ -230,13 +232,18 @@ class Estimator(Node):
         self._tick_jitter = RollingStats()
         self._truth_age = RollingStats()
         self.timing = TimingRecord(v['timing_record_path'])
+        # lockstep: the first estimate goes out again to controllers matched after it
+        self.startup = StartupRepeater(self, self._send_cache, self._lockstep)
         self._pub_att = self.create_publisher(QuaternionStamped, 'estimate/attitude',
-                                              qos.LOOP)
+                                              qos.LOOP,
+                                              event_callbacks=self.startup.callbacks())
         self._pub_rate = self.create_publisher(Vector3Stamped, 'estimate/angular_velocity',
-                                               qos.LOOP)
+                                               qos.LOOP,
+                                               event_callbacks=self.startup.callbacks())
         # every truth message is checked first (NaN/Inf, quaternion norm, stamps)
         self.guard = InputGuard(self, self._h, self._lockstep)
-        self.guard.subscribe_synced('truth', STATE_TOPICS, self._on_truth, qos.LOOP)
+        self.guard.subscribe_synced('truth', STATE_TOPICS, self._on_truth,
+                                    qos.reader(self._lockstep, sensor=True))
         self._truth_timeout_ns = int(v['truth_timeout'] * 1e9)
         self._misaligned = 0
         self._align_pending = False
@@ -369,6 +376,16 @@ class Estimator(Node):
         self._pub_att.publish(att)
         self._pub_rate.publish(rate)
         self.timing.add(ns)
+        if self.startup.active:
+            self.startup.sample()
+
+    def _send_cache(self, key):
+        """Start-up: the first estimate again on publisher ``key`` (0 attitude, 1 rate;
+        None both), see :mod:`.startup`."""
+        self.counters['startup_repeats'] += 1
+        for i, pub in enumerate((self._pub_att, self._pub_rate)):
+            if key is None or key == i:
+                pub.publish(self._cache[i])
 
     def _timer_figures(self):
         """Real time: |period - 1/rate_hz| of the timer (timer_jitter_*) and the age of

@@ -8,7 +8,11 @@ lockstep = true (sim time): the plant owns time. It publishes /clock and the ini
 state at t = 0; then, each time cmd/torque stamped with the current state time t_i
 arrives, it holds that torque over [t_i, t_i + h) (zero-order hold, ``substeps`` RK4
 steps), publishes /clock = t_i + h and the new state. A torque with any other stamp is
-counted (``stale_torques``) and ignored. If no matching torque arrives within
+counted (``stale_torques``) and ignored, the torque already applied arriving again
+(an answer to a repeated state) as ``repeated_torques``. Until the first torque arrives,
+the initial state goes out again to every subscription matched after it was published
+and on a bounded retry timer (``startup_repeats``, see :mod:`.startup`): the loop's
+subscriptions are volatile. If no matching torque arrives within
 ``torque_timeout`` seconds of wall time, the plant counts a timeout, logs a warning and
 publishes the current state again (all nodes de-duplicate by stamp); while no estimator
 subscribes or no controller publishes yet it counts and logs that it is waiting
@@ -44,6 +48,7 @@ from .entry import run
 from .input_guard import InputGuard, reader_qos
 from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
                      lockstep_spec, timing_record_spec)
+from .startup import StartupRepeater
 
 _D = DEFAULTS['plant']
 
@@ -112,7 +117,8 @@ class Plant(Node):
         self.done = Future()
         self.counters = {'steps': 0, 'torque_timeouts': 0, 'stale_torques': 0,
                          'bad_torques': 0, 'republished': 0, 'unconnected': 0,
-                         'late_ticks': 0, 'saturated': 0}
+                         'late_ticks': 0, 'saturated': 0, 'repeated_torques': 0,
+                         'startup_repeats': 0}
         self._history = []              # (ns, sigma, omega) per state; u per step
         self._u_history = []
         # A real-time plant that runs forever (duration 0) without a record_path keeps no
@@ -125,13 +131,20 @@ class Plant(Node):
         self._u_rx = None               # monotonic time of the last torque (real time)
         self._last_pub = None           # monotonic time of the last state publication
 
-        self._pub_att = self.create_publisher(QuaternionStamped, 'truth/attitude', qos.LOOP)
+        # lockstep: the pending state goes out again until the first torque answers it
+        self.startup = StartupRepeater(self, self._send_state, self._lockstep, retry=True)
+        self._state_msgs = ()           # (clock, attitude, rate) messages of the state
+        self._pub_att = self.create_publisher(QuaternionStamped, 'truth/attitude', qos.LOOP,
+                                              event_callbacks=self.startup.callbacks())
         self._pub_rate = self.create_publisher(Vector3Stamped, 'truth/angular_velocity',
-                                               qos.LOOP)
-        self._pub_clock = (self.create_publisher(ClockMsg, '/clock', qos.CLOCK)
+                                               qos.LOOP,
+                                               event_callbacks=self.startup.callbacks())
+        self._pub_clock = (self.create_publisher(ClockMsg, '/clock', qos.CLOCK,
+                                                 event_callbacks=self.startup.callbacks())
                            if self._lockstep else None)
         self._sub_torque = self.create_subscription(Vector3Stamped, 'cmd/torque',
-                                                    self._on_torque, reader_qos(qos.LOOP))
+                                                    self._on_torque,
+                                                    reader_qos(qos.reader(self._lockstep)))
         # cmd/torque is checked first (NaN/Inf, stamps): lockstep, no torque newer than
         # the state; real time, at most one period + 0.1 s newer than the wall clock
         self.guard = (InputGuard(self, self._h, True, tolerance_ns=0,
@@ -142,6 +155,7 @@ class Plant(Node):
             self.create_timer(min(0.05, v['torque_timeout'] / 4.0), self._watchdog,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
             self._publish_state()
+            self.startup.sample()
         else:
             self.create_timer(self._h, self._on_tick)
 
@@ -191,6 +205,9 @@ class Plant(Node):
             self._u = u
             self._u_rx = time.monotonic()
             return
+        if verdict == 'duplicate':      # the torque already applied, again
+            self.counters['repeated_torques'] += 1
+            return
         if stamp_ns(msg.header.stamp) != self.now_ns:
             self.counters['stale_torques'] += 1
             return
@@ -239,12 +256,15 @@ class Plant(Node):
         self._state_ns = self._state_ns + self._h_ns if state_ns is None else state_ns
         self.counters['steps'] = self.k
         self._publish_state()
+        if self.startup.active:        # the first torque has answered: start-up is over
+            self.startup.stop()
         if self._done_reached():
             self._finish()
 
     def _publish_state(self):
         ns = self.now_ns
         stamp = ns_to_stamp(ns)
+        c = None
         if self._pub_clock is not None:
             c = ClockMsg()
             c.clock = stamp
@@ -262,11 +282,24 @@ class Plant(Node):
         self._pub_att.publish(att)
         self._pub_rate.publish(rate)
         self._last_pub = time.monotonic()
+        self._state_msgs = (c, att, rate)
+
+    def _send_state(self, key):
+        """Start-up: the pending state (and its /clock) again, as it was published, on
+        publisher ``key`` (0 attitude, 1 rate, 2 /clock) or (None) on all three."""
+        self.counters['startup_repeats'] += 1
+        c, att, rate = self._state_msgs
+        if key in (None, 2) and c is not None:
+            self._pub_clock.publish(c)
+        if key in (None, 0):
+            self._pub_att.publish(att)
+        if key in (None, 1):
+            self._pub_rate.publish(rate)
 
     def _watchdog(self):
         """Lockstep: no torque for the current state within torque_timeout. While the
         loop is not connected yet (no truth subscriber or no cmd/torque publisher) the
-        plant just waits (counted as ``unconnected``: transient-local delivery hands the
+        plant just waits (counted as ``unconnected``: the start-up repeater hands the
         state to whoever joins); otherwise it counts a timeout, warns and publishes the
         state again."""
         if self.done.done() or self._last_pub is None:

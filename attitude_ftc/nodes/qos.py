@@ -1,27 +1,77 @@
-"""QoS profiles of the loop (documented in README.md).
+"""
+QoS profiles of the loop (the table of every topic is in docs/ROS.md, section QoS).
 
-Loop topics (truth/*, estimate/*, reference/*, cmd/torque) and /clock are RELIABLE,
-KEEP_LAST with a small depth and TRANSIENT_LOCAL durability: in lockstep every topic
-carries at most one new sample per control period and the next one is only published
-after the loop has closed, so depth 1 loses nothing; transient-local lets a node that
-joins late (separate processes start in any order) still receive the sample the loop
-is waiting on, so start-up needs no timeout. Subscribers that ask for VOLATILE
-(e.g. ``ros2 topic echo`` by default, rclpy's own /clock subscription) stay compatible.
+Subscriptions never ask for TRANSIENT_LOCAL: a subscription that does refuses every
+VOLATILE publisher (rclpy's default QoS, ``ros2 topic pub``), so a node of the loop
+could not be replaced by one written the usual way. Every loop input (truth/*,
+estimate/*, reference/*, cmd/torque, the reference's /clock) is VOLATILE and accepts
+publishers with rclpy's default QoS (RELIABLE, VOLATILE, depth 10):
+
+* lockstep: RELIABLE (:data:`INPUT`): the loop waits on every sample;
+* real time: the sensor-type inputs, truth/* (the estimator samples the newest plant
+  state) and estimate/* (the controller acts on the newest estimate), are BEST_EFFORT
+  (:data:`SENSOR_INPUT`): a sample is worth something only until the next one a period
+  later, so a retransmitted one would arrive stale; a BEST_EFFORT subscription accepts
+  RELIABLE and BEST_EFFORT publishers. The command and set-point inputs (cmd/torque,
+  reference/*) stay RELIABLE.
+
+Publishers (:data:`LOOP`) are RELIABLE and TRANSIENT_LOCAL with a history of
+:data:`LOOP_HISTORY` samples: compatible with ``ros2 topic echo`` and ``ros2 bag
+record`` whatever they ask for (a TRANSIENT_LOCAL writer serves VOLATILE and
+TRANSIENT_LOCAL readers), and a late TRANSIENT_LOCAL reader such as a bag recorder still
+gets the start of a run. /clock (:data:`CLOCK`) keeps one sample: a late reader gets the
+current time only.
+
+With VOLATILE subscriptions a sample published before a subscription is matched never
+reaches it (separate processes start in any order); lockstep start-up is covered by
+:class:`~.startup.StartupRepeater`, not by durability.
 
 Monitoring topics (status, /diagnostics) are reliable volatile with a deeper queue.
 """
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-LOOP_DEPTH = 1
+LOOP_HISTORY = 100
+# Reader queue of a loop input (input_guard.reader_qos keeps at least its INPUT_DEPTH).
+INPUT_DEPTH = 16
 
 LOOP = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=LOOP_DEPTH,
+    depth=LOOP_HISTORY,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
-CLOCK = LOOP
+CLOCK = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+INPUT = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=INPUT_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+SENSOR_INPUT = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=INPUT_DEPTH,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+
+def reader(lockstep, sensor=False):
+    """
+    Return the subscription QoS of a loop input.
+
+    :data:`SENSOR_INPUT` for a sensor-type input (truth/*, estimate/*) in real time,
+    :data:`INPUT` otherwise.
+    """
+    return SENSOR_INPUT if sensor and not lockstep else INPUT
+
 
 MONITOR = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

@@ -14,7 +14,9 @@ Reference time is the time since the first tick: in lockstep the first /clock sa
 (t = 0 of the plant), in real time the first timer tick.
 
 lockstep = true: one reference per /clock tick (a repeated tick gets the same messages
-again). lockstep = false: a timer every control period on the node clock.
+again; the first reference also goes out again to subscriptions matched after it was
+published, until the next tick: ``startup_repeats``, see :mod:`.startup`).
+lockstep = false: a timer every control period on the node clock.
 """
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.node import Node
@@ -28,6 +30,7 @@ from .diagnostics import OK, WARN, publish_periodically
 from .entry import run
 from .input_guard import InputGuard, reader_qos
 from .params import ParamGlue, Spec, control_period_spec, inertia_spec, lockstep_spec
+from .startup import StartupRepeater
 
 _D = DEFAULTS['reference']
 
@@ -67,19 +70,25 @@ class Reference(Node):
         self._lockstep = v['lockstep']
         self._epoch = None
         self._last = None               # (ns, messages)
-        self.counters = {'published': 0, 'repeated': 0, 'out_of_order': 0}
+        self.counters = {'published': 0, 'repeated': 0, 'out_of_order': 0,
+                         'startup_repeats': 0}
+        # lockstep: the first reference goes out again to controllers matched after it
+        self.startup = StartupRepeater(self, self._send_last, self._lockstep)
         self._pub_att = self.create_publisher(QuaternionStamped, 'reference/attitude',
-                                              qos.LOOP)
+                                              qos.LOOP,
+                                              event_callbacks=self.startup.callbacks())
         self._pub_rate = self.create_publisher(Vector3Stamped, 'reference/angular_velocity',
-                                               qos.LOOP)
+                                               qos.LOOP,
+                                               event_callbacks=self.startup.callbacks())
         self._pub_acc = self.create_publisher(Vector3Stamped,
-                                              'reference/angular_acceleration', qos.LOOP)
+                                              'reference/angular_acceleration', qos.LOOP,
+                                              event_callbacks=self.startup.callbacks())
         # /clock stamps are checked first (invalid nanosec, older than the last one)
         self.guard = InputGuard(self, v['control_period'], self._lockstep,
                                 clock_ns=lambda: None)
         if self._lockstep:
             self.create_subscription(ClockMsg, '/clock', self._on_clock,
-                                     reader_qos(qos.CLOCK))
+                                     reader_qos(qos.reader(self._lockstep)))
         else:
             self.create_timer(v['control_period'],
                               lambda: self._tick(self.get_clock().now().nanoseconds))
@@ -132,6 +141,19 @@ class Reference(Node):
         self._pub_att.publish(att)
         self._pub_rate.publish(rate)
         self._pub_acc.publish(acc)
+        if self.startup.active:
+            self.startup.sample()
+
+    def _send_last(self, key):
+        """Start-up: the first reference again on publisher ``key`` (0 attitude, 1 rate,
+        2 acceleration; None all three), see :mod:`.startup`."""
+        if self._last is None:          # restarted by a parameter change meanwhile
+            return
+        self.counters['startup_repeats'] += 1
+        for i, (pub, m) in enumerate(zip((self._pub_att, self._pub_rate, self._pub_acc),
+                                         self._last[1])):
+            if key is None or key == i:
+                pub.publish(m)
 
     def _diagnostics(self):
         inputs, recent = self.guard.diagnostic_values()
