@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rclpy.node import Node
 
 from attitude_ftc import mrp
 from attitude_ftc.scenarios import SCENARIOS
@@ -21,19 +22,24 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 REPO = Path(__file__).resolve().parents[1]
 
 
-def run_processes(procs, config, nodes, record, extra=()):
-    """Start ``nodes`` as separate processes, the plant last (any order works: the loop
-    topics are transient-local), and wait for the plant's record."""
+def run_processes(procs, config, nodes, record, extra=(), started_up=None, timeout=300.0):
+    """Start ``nodes`` as separate processes in that order (any order works: the
+    start-up repeater hands a lockstep sample to subscriptions that join late), and wait
+    for the plant's record. ``started_up(exe, process)``, if given, is called after each
+    start (e.g. to wait until the node is in the graph)."""
     args = ['--ros-args', '--params-file', procs.install.config(config)]
     started = {}
     for exe in nodes:
         more = ['-p', 'record_path:=%s' % record] if exe == 'plant' else []
         started[exe] = procs.start(exe, *(args + more + list(extra)))
-    deadline = time.monotonic() + 300.0
+        if started_up is not None:
+            started_up(exe, started[exe])
+    deadline = time.monotonic() + timeout
     while not Path(record).exists():
         for p in started.values():
             assert p.poll() is None, procs.logs()
-        assert time.monotonic() < deadline, 'no record after 300 s\n' + procs.logs()
+        assert time.monotonic() < deadline, 'no record after %.0f s (the lockstep loop ' \
+            'never reached its duration)\n%s' % (timeout, procs.logs())
         time.sleep(0.1)
     rc = {exe: procs.stop(p) for exe, p in started.items()}
     assert rc == {exe: 0 for exe in started}, procs.logs()   # quiet exit on SIGINT
@@ -102,3 +108,47 @@ def test_sim_executable_runs_the_scenario_and_exits(ros_processes, tmp_path):
     assert p.returncode == 0, log
     assert 'Traceback' not in log
     check_against_headless(dict(np.load(record)), 'fig3_tracking')
+
+
+# what each executable publishes: in the graph once the process is up
+PUBLISHES = {'plant': '/truth/attitude', 'estimator': '/estimate/attitude',
+             'controller': '/cmd/torque', 'reference': '/reference/attitude'}
+
+
+@pytest.mark.parametrize('order', [('plant', 'controller', 'estimator'),
+                                   ('estimator', 'controller', 'plant')],
+                         ids=['plant_first', 'plant_last'])
+def test_lockstep_start_up_in_the_worst_orders(ros, ros_processes, tmp_path, order):
+    """Each process started only once the one before is in the graph. Plant first,
+    estimator last: the initial state went out before any estimator subscribed (the
+    loop's subscriptions are volatile). Plant last: its state goes out while the
+    estimator's and controller's endpoints are still being matched. Either way the
+    lockstep loop runs to its duration, bit for bit the headless run."""
+    ctx = ros.context()
+    ex = ros.executor(ctx)
+    probe = ros.add(ex, Node('order_probe', context=ctx))
+
+    def in_graph(exe, proc):
+        deadline = time.monotonic() + 120.0
+        while not any(i.node_name == exe for i in
+                      probe.get_publishers_info_by_topic(PUBLISHES[exe])):
+            assert proc.poll() is None, ros_processes.logs()
+            assert time.monotonic() < deadline, '%s never appeared in the graph\n%s' % (
+                exe, ros_processes.logs())
+            ex.spin_once(timeout_sec=0.05)
+
+    record = str(tmp_path / 'record.npz')
+    rec, logs = run_processes(ros_processes, 'fig1_regulation', list(order), record,
+                              extra=['-p', 'duration:=2.0'], started_up=in_graph,
+                              timeout=120.0)
+    res = simulate(SCENARIOS['fig1_regulation'], sampled=True)
+    n = len(rec['t'])
+    assert n == 201
+    np.testing.assert_allclose(rec['t'], res.t[:n], rtol=0.0, atol=1e-12)
+    for key in ('sigma', 'omega'):
+        err = np.max(np.abs(rec[key] - getattr(res, key)[:n]))
+        assert err <= 1e-9 * np.max(np.abs(getattr(res, key)[:n])), (key, err)
+    assert int(rec['stale_torques']) <= int(rec['torque_timeouts'])
+    assert 'maneuver armed at t=0.000' in logs['controller']
+    if order[0] == 'plant':     # the initial state had to go out again
+        assert int(rec['startup_repeats']) >= 1

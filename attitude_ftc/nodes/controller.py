@@ -179,8 +179,7 @@ class Controller(Node):
 
         # lockstep: the first torque goes out again to plants matched after it
         self.startup = StartupRepeater(self, self._send_last, self._lockstep)
-        self._pub_u = self.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP,
-                                            event_callbacks=self.startup.callbacks())
+        self._pub_u = self.startup.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
         self._pub_status = self.create_publisher(String, '~/status', qos.MONITOR)
         # every input message is checked first (NaN/Inf, quaternion norm, stamps)
         self.guard = InputGuard(self, self._h, self._lockstep)
@@ -287,7 +286,7 @@ class Controller(Node):
         return out
 
     def _send_last(self, key):
-        """Start-up: the first torque again (see :mod:`.startup`)."""
+        """Publish the first torque again (start-up, see :mod:`.startup`)."""
         self.counters['startup_repeats'] += 1
         self._pub_u.publish(self._within_limit(self._last_torque))
 

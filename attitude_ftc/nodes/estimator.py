@@ -234,12 +234,9 @@ class Estimator(Node):
         self.timing = TimingRecord(v['timing_record_path'])
         # lockstep: the first estimate goes out again to controllers matched after it
         self.startup = StartupRepeater(self, self._send_cache, self._lockstep)
-        self._pub_att = self.create_publisher(QuaternionStamped, 'estimate/attitude',
-                                              qos.LOOP,
-                                              event_callbacks=self.startup.callbacks())
-        self._pub_rate = self.create_publisher(Vector3Stamped, 'estimate/angular_velocity',
-                                               qos.LOOP,
-                                               event_callbacks=self.startup.callbacks())
+        pub = self.startup.create_publisher
+        self._pub_att = pub(QuaternionStamped, 'estimate/attitude', qos.LOOP)
+        self._pub_rate = pub(Vector3Stamped, 'estimate/angular_velocity', qos.LOOP)
         # every truth message is checked first (NaN/Inf, quaternion norm, stamps)
         self.guard = InputGuard(self, self._h, self._lockstep)
         self.guard.subscribe_synced('truth', STATE_TOPICS, self._on_truth,
@@ -380,8 +377,7 @@ class Estimator(Node):
             self.startup.sample()
 
     def _send_cache(self, key):
-        """Start-up: the first estimate again on publisher ``key`` (0 attitude, 1 rate;
-        None both), see :mod:`.startup`."""
+        """Publish the first estimate again on publisher ``key`` (0, 1; None: both)."""
         self.counters['startup_repeats'] += 1
         for i, pub in enumerate((self._pub_att, self._pub_rate)):
             if key is None or key == i:

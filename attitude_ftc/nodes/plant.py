@@ -134,14 +134,10 @@ class Plant(Node):
         # lockstep: the pending state goes out again until the first torque answers it
         self.startup = StartupRepeater(self, self._send_state, self._lockstep, retry=True)
         self._state_msgs = ()           # (clock, attitude, rate) messages of the state
-        self._pub_att = self.create_publisher(QuaternionStamped, 'truth/attitude', qos.LOOP,
-                                              event_callbacks=self.startup.callbacks())
-        self._pub_rate = self.create_publisher(Vector3Stamped, 'truth/angular_velocity',
-                                               qos.LOOP,
-                                               event_callbacks=self.startup.callbacks())
-        self._pub_clock = (self.create_publisher(ClockMsg, '/clock', qos.CLOCK,
-                                                 event_callbacks=self.startup.callbacks())
-                           if self._lockstep else None)
+        pub = self.startup.create_publisher
+        self._pub_att = pub(QuaternionStamped, 'truth/attitude', qos.LOOP)
+        self._pub_rate = pub(Vector3Stamped, 'truth/angular_velocity', qos.LOOP)
+        self._pub_clock = pub(ClockMsg, '/clock', qos.CLOCK) if self._lockstep else None
         self._sub_torque = self.create_subscription(Vector3Stamped, 'cmd/torque',
                                                     self._on_torque,
                                                     reader_qos(qos.reader(self._lockstep)))
@@ -285,8 +281,11 @@ class Plant(Node):
         self._state_msgs = (c, att, rate)
 
     def _send_state(self, key):
-        """Start-up: the pending state (and its /clock) again, as it was published, on
-        publisher ``key`` (0 attitude, 1 rate, 2 /clock) or (None) on all three."""
+        """
+        Publish the pending state (and its /clock) again at start-up.
+
+        On publisher ``key`` (0 attitude, 1 rate, 2 /clock), or (None) on all three.
+        """
         self.counters['startup_repeats'] += 1
         c, att, rate = self._state_msgs
         if key in (None, 2) and c is not None:

@@ -74,15 +74,10 @@ class Reference(Node):
                          'startup_repeats': 0}
         # lockstep: the first reference goes out again to controllers matched after it
         self.startup = StartupRepeater(self, self._send_last, self._lockstep)
-        self._pub_att = self.create_publisher(QuaternionStamped, 'reference/attitude',
-                                              qos.LOOP,
-                                              event_callbacks=self.startup.callbacks())
-        self._pub_rate = self.create_publisher(Vector3Stamped, 'reference/angular_velocity',
-                                               qos.LOOP,
-                                               event_callbacks=self.startup.callbacks())
-        self._pub_acc = self.create_publisher(Vector3Stamped,
-                                              'reference/angular_acceleration', qos.LOOP,
-                                              event_callbacks=self.startup.callbacks())
+        pub = self.startup.create_publisher
+        self._pub_att = pub(QuaternionStamped, 'reference/attitude', qos.LOOP)
+        self._pub_rate = pub(Vector3Stamped, 'reference/angular_velocity', qos.LOOP)
+        self._pub_acc = pub(Vector3Stamped, 'reference/angular_acceleration', qos.LOOP)
         # /clock stamps are checked first (invalid nanosec, older than the last one)
         self.guard = InputGuard(self, v['control_period'], self._lockstep,
                                 clock_ns=lambda: None)
@@ -145,8 +140,7 @@ class Reference(Node):
             self.startup.sample()
 
     def _send_last(self, key):
-        """Start-up: the first reference again on publisher ``key`` (0 attitude, 1 rate,
-        2 acceleration; None all three), see :mod:`.startup`."""
+        """Publish the first reference again on publisher ``key`` (0-2; None: all)."""
         if self._last is None:          # restarted by a parameter change meanwhile
             return
         self.counters['startup_repeats'] += 1

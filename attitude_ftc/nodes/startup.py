@@ -11,8 +11,8 @@ A :class:`StartupRepeater` publishes a node's newest sample again (the node's
 sample:
 
 * on the topic of one of the node's publishers that matches a subscription after the
-  sample went out (the publisher's matched event: its ``total_count`` grew), so a
-  subscription matched before gets no second copy;
+  sample went out (the publisher's matched event: more subscriptions than it had
+  then), so a subscription matched before gets no second copy;
 * with ``retry`` (the plant, which owns time), on all its topics: on a steady-clock
   timer, 50 ms after the sample, then after 100, 200 and every 250 ms, whether or not a
   match was seen (a match may be seen late, or a sample may have been lost meanwhile).
@@ -34,9 +34,9 @@ class StartupRepeater:
     """
     Repeats ``resend(key)`` (the node publishing its newest sample again) at start-up.
 
-    ``key`` is the index of the publisher, in the order in which :meth:`callbacks` was
-    called for them (None: on every publisher). Until the node's second sample; a no-op
-    when ``enabled`` is false (real time).
+    ``key`` is the index of the publisher, in the order in which they were created with
+    :meth:`create_publisher` (None: on every publisher). Until the node's second
+    sample; a no-op when ``enabled`` is false (real time).
     """
 
     def __init__(self, node, resend, enabled=True, retry=False):
@@ -44,9 +44,9 @@ class StartupRepeater:
         self.resend = resend
         self.active = bool(enabled)
         self.repeats = []               # per publisher: times its sample went out again
+        self._pubs = []
         self._samples = 0
-        self._seen = {}                 # publisher key -> total_count of its last event
-        self._at_sample = {}            # the same when the sample went out
+        self._at_sample = []            # per publisher: subscriptions when the sample went out
         self._due = None                # monotonic time of the next retry
         self._delay = RETRY_FIRST_S
         self._timer = None
@@ -54,14 +54,18 @@ class StartupRepeater:
             self._timer = node.create_timer(RETRY_FIRST_S, self._on_timer,
                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def callbacks(self):
-        """Return ``event_callbacks`` for a loop publisher of the node (None if disabled)."""
+    def create_publisher(self, msg_type, topic, qos_profile):
+        """Create a loop publisher of the node, watched for new subscriptions if enabled."""
         if not self.active:
-            return None
-        key = len(self._seen)
-        self._seen[key] = 0
+            return self.node.create_publisher(msg_type, topic, qos_profile)
+        key = len(self._pubs)
+        pub = self.node.create_publisher(msg_type, topic, qos_profile,
+                                         event_callbacks=PublisherEventCallbacks(
+                                             matched=lambda info: self._on_matched(key, info)))
+        self._pubs.append(pub)
         self.repeats.append(0)
-        return PublisherEventCallbacks(matched=lambda info: self._on_matched(key, info))
+        self._at_sample.append(0)
+        return pub
 
     def sample(self):
         """
@@ -76,7 +80,7 @@ class StartupRepeater:
         if self._samples > 1:
             self.stop()
             return
-        self._at_sample = dict(self._seen)
+        self._at_sample = [p.get_subscription_count() for p in self._pubs]
         self._delay = RETRY_FIRST_S
         self._due = time.monotonic() + self._delay
 
@@ -89,9 +93,10 @@ class StartupRepeater:
             self._timer = None
 
     def _on_matched(self, key, info):
-        self._seen[key] = info.total_count
-        if self.active and self._samples and info.total_count > self._at_sample.get(key, 0):
-            self._at_sample[key] = info.total_count
+        # more subscriptions than when the sample went out: one joined since (one that
+        # left and another that joined between two events are the retry's business)
+        if self.active and self._samples and info.current_count > self._at_sample[key]:
+            self._at_sample[key] = info.current_count
             self.repeats[key] += 1
             self.resend(key)
 
