@@ -103,7 +103,7 @@ class RosSession:
 
     def dispose(self, ctx):
         """Tear down ``ctx`` with its executors and nodes now (e.g. a finished loop whose
-        transient-local samples must not reach the next loop of the same test)."""
+        nodes must not answer the samples of the next loop of the same test)."""
         import rclpy
         for ex in [e for e in self.executors if e.context is ctx]:
             ex.shutdown()

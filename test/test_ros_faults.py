@@ -287,9 +287,9 @@ def test_reference_rejects_bad_clock_stamps(ros):
 def _fig1_through_the_nodes(ros, *params):
     """Fig. 1 in lockstep, all four nodes on one executor, with ``-p`` overrides; returns
     (plant, controller, the controller's status messages). The loop is torn down before
-    returning: its transient-local samples (the final state at t = 30 s, /clock) would
-    otherwise reach the nodes of the next loop of the same test, whose estimator then
-    rejects the new t = 0 state as older (a race that hung this test once)."""
+    returning: its nodes would otherwise still be subscribed when the next loop of the
+    same test starts, and its samples (the final state at t = 30 s, /clock) could reach
+    that loop, whose estimator then rejects the new t = 0 state as older."""
     args = ['--ros-args', '--params-file', str(CONFIG / 'fig1_regulation.yaml')]
     for p in params:
         args += ['-p', p]

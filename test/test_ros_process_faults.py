@@ -229,7 +229,7 @@ def test_sigkill_controller_realtime(ros, ros_processes, tmp_path):
 
     # A torque's stamp is the sample time of the estimate it answers. The killed
     # controller answered only samples before the kill; the new one answers samples no
-    # older than stale_timeout when it receives them (from the estimator's history too),
+    # older than stale_timeout when it receives them,
     # so nobody published a torque stamped in between.
     quiet = [ns for w, ns, u in probe.torques if kill_ns < ns < restart_ns - STALE * 1e9]
     assert not quiet, quiet

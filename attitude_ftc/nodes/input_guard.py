@@ -58,8 +58,8 @@ INPUT_DEPTH = 16
 
 
 def reader_qos(profile):
-    """``profile`` with a reader queue of at least INPUT_DEPTH samples (the writers keep
-    theirs: transient-local late joiners still get just the newest sample)."""
+    """``profile`` with a reader queue of at least INPUT_DEPTH samples (the loop's
+    readers are volatile: see qos.py)."""
     return QoSProfile(history=profile.history, depth=max(profile.depth, INPUT_DEPTH),
                       reliability=profile.reliability, durability=profile.durability)
 
