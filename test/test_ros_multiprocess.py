@@ -23,10 +23,13 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def run_processes(procs, config, nodes, record, extra=(), started_up=None, timeout=300.0):
-    """Start ``nodes`` as separate processes in that order (any order works: the
-    start-up repeater hands a lockstep sample to subscriptions that join late), and wait
-    for the plant's record. ``started_up(exe, process)``, if given, is called after each
-    start (e.g. to wait until the node is in the graph)."""
+    """
+    Start ``nodes`` as separate processes in that order, and wait for the plant's record.
+
+    Any order works: the start-up repeater hands a lockstep sample to subscriptions
+    that join late. ``started_up(exe, process)``, if given, is called after each start
+    (e.g. to wait until the node is in the graph).
+    """
     args = ['--ros-args', '--params-file', procs.install.config(config)]
     started = {}
     for exe in nodes:
@@ -119,11 +122,14 @@ PUBLISHES = {'plant': '/truth/attitude', 'estimator': '/estimate/attitude',
                                    ('estimator', 'controller', 'plant')],
                          ids=['plant_first', 'plant_last'])
 def test_lockstep_start_up_in_the_worst_orders(ros, ros_processes, tmp_path, order):
-    """Each process started only once the one before is in the graph. Plant first,
-    estimator last: the initial state went out before any estimator subscribed (the
-    loop's subscriptions are volatile). Plant last: its state goes out while the
-    estimator's and controller's endpoints are still being matched. Either way the
-    lockstep loop runs to its duration, bit for bit the headless run."""
+    """
+    Start each process only once the one before is in the graph.
+
+    Plant first, estimator last: the initial state went out before any estimator
+    subscribed (the loop's subscriptions are volatile). Plant last: its state goes out
+    while the estimator's and controller's endpoints are still being matched. Either
+    way the lockstep loop runs to its duration, bit for bit the headless run.
+    """
     ctx = ros.context()
     ex = ros.executor(ctx)
     probe = ros.add(ex, Node('order_probe', context=ctx))
