@@ -112,15 +112,26 @@ def test_config_loads_into_sim_and_separate_nodes(ros, name):
 
 
 def test_every_parameter_is_documented():
-    from attitude_ftc.nodes import controller, estimator, plant, reference
-    doc = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
-    for node, specs in (('plant', plant.SPECS), ('estimator', estimator._specs()),
-                        ('controller', controller.SPECS), ('reference', reference.SPECS)):
-        section = doc.split('#### /%s' % node)[1].split('####')[0]
-        if node == 'estimator':      # the mekf mode's filter settings: docs/MEKF.md
-            section += (Path(__file__).resolve().parents[1] / 'docs' / 'MEKF.md').read_text()
-        for s in specs:
-            assert '`%s`' % s.name in section, (node, s.name)
+    """
+    Check every node executable and parameter is in docs/REFERENCE.md.
+
+    Every node executable of setup.py is in the generator's NODE_MODULES and every
+    parameter of each in its section (test_reference_doc.py checks that the file is the
+    generator's output).
+    """
+    import re
+
+    from attitude_ftc.nodes import reference_doc
+    root = Path(__file__).resolve().parents[1]
+    scripts = re.findall(r"'(\w+) = attitude_ftc\.nodes\.(\w+):main'",
+                         (root / 'setup.py').read_text())
+    listed = {(mod, exe) for mod, _, exe in reference_doc.NODE_MODULES}
+    assert {(mod, exe) for exe, mod in scripts if exe != 'sim'} <= listed
+    doc = (root / 'docs' / 'REFERENCE.md').read_text()
+    for mod, _, exe in reference_doc.NODE_MODULES:
+        section = doc.split('\n## /%s\n' % exe)[1].split('\n## /')[0]
+        for s in reference_doc.node_specs(reference_doc.node_module(mod)):
+            assert '| `%s` |' % s.name in section, (exe, s.name)
 
 
 def test_rolling_stats_nearest_rank_over_the_window():

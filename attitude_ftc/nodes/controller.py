@@ -150,6 +150,29 @@ def _json_safe(v):
     return v
 
 
+# Topics of the node (name as created, type, pub/sub, QoS profile in nodes/qos.py, when,
+# meaning); test_reference_doc.py checks them against the live node, docs/REFERENCE.md
+# is generated from them.
+TOPICS = (
+    ('estimate/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub', 'LOOP', '',
+     'estimated attitude of the body w.r.t. the inertial frame'),
+    ('estimate/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'LOOP', '',
+     'estimated body rate (rad/s)'),
+    ('reference/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub', 'LOOP', '',
+     'desired attitude (track mode)'),
+    ('reference/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'LOOP', '',
+     'desired rate (rad/s, desired frame; track mode)'),
+    ('reference/angular_acceleration', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'LOOP',
+     '', 'desired angular acceleration (rad/s^2, desired frame; track mode)'),
+    ('cmd/torque', 'geometry_msgs/msg/Vector3Stamped', 'pub', 'LOOP', '',
+     'control torque u (N m, body frame), stamped with its estimate'),
+    ('~/status', 'std_msgs/msg/String', 'pub', 'MONITOR', '',
+     'one JSON object per control update (mu, t_go, V, cap reason, counters)'),
+    ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'pub', 'MONITOR', '',
+     'level, message and counters, 1 Hz wall time'),
+)
+
+
 class Controller(Node):
     """kwargs go to rclpy.node.Node (context, parameter_overrides, cli_args, ...)."""
 

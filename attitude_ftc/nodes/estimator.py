@@ -203,6 +203,23 @@ def _specs():
     ] + [spec for _, extra in BACKENDS.values() for spec in extra]
 
 
+# Topics of the node (name as created, type, pub/sub, QoS profile in nodes/qos.py, when,
+# meaning); test_reference_doc.py checks them against the live node, docs/REFERENCE.md
+# is generated from them.
+TOPICS = (
+    ('truth/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub', 'LOOP', '',
+     "the plant's true attitude"),
+    ('truth/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'LOOP', '',
+     "the plant's true body rate (rad/s)"),
+    ('estimate/attitude', 'geometry_msgs/msg/QuaternionStamped', 'pub', 'LOOP', '',
+     'estimated attitude, stamped with the sample time'),
+    ('estimate/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'pub', 'LOOP', '',
+     'estimated body rate (rad/s, body frame)'),
+    ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'pub', 'MONITOR', '',
+     'level, message and counters, 1 Hz wall time'),
+)
+
+
 class Estimator(Node):
     """kwargs go to rclpy.node.Node (context, parameter_overrides, cli_args, ...)."""
 

@@ -1,0 +1,78 @@
+"""
+Keep docs/REFERENCE.md and the nodes' TOPICS tables from drifting.
+
+Every node, started in-process over real DDS, has exactly the publishers and
+subscriptions its table lists, and the file is what ``attitude_ftc.nodes.reference_doc``
+generates.
+"""
+import importlib
+import time
+from pathlib import Path
+
+import pytest
+
+from attitude_ftc.nodes import reference_doc
+
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parents[1]
+NAMESPACE = '/sat1'     # relative names must follow it
+
+
+def _graph(node):
+    name, ns = node.get_name(), node.get_namespace()
+    pubs = {(t, ty) for t, types in node.get_publisher_names_and_types_by_node(name, ns)
+            for ty in types if t not in reference_doc.INFRASTRUCTURE}
+    subs = {(t, ty) for t, types in node.get_subscriber_names_and_types_by_node(name, ns)
+            for ty in types}
+    return pubs, subs
+
+
+def _expected(node, topics, lockstep):
+    want = {'pub': set(), 'sub': set()}
+    for name, msg_type, direction, _, when, _ in topics:
+        assert when in ('', 'lockstep', 'real time'), (name, when)
+        if when == 'lockstep' and not lockstep or when == 'real time' and lockstep:
+            continue
+        want[direction].add((node.resolve_topic_name(name), msg_type))
+    return want['pub'], want['sub']
+
+
+@pytest.mark.parametrize('lockstep', [True, False], ids=['lockstep', 'realtime'])
+@pytest.mark.parametrize('mod_name,class_name,exe', reference_doc.NODE_MODULES)
+def test_live_topics_equal_the_table(ros, mod_name, class_name, exe, lockstep):
+    from rclpy.parameter import Parameter
+    module = importlib.import_module('attitude_ftc.nodes.' + mod_name)
+    ctx = ros.context()
+    ex = ros.executor(ctx)
+    overrides = [Parameter('lockstep', value=lockstep)] if any(
+        s.name == 'lockstep' for s in reference_doc.node_specs(module)) else []
+    node = ros.add(ex, getattr(module, class_name)(
+        context=ctx, namespace=NAMESPACE, parameter_overrides=overrides))
+    assert node.get_fully_qualified_name() == '%s/%s' % (NAMESPACE, exe)
+    want = _expected(node, module.TOPICS, lockstep)
+    deadline = time.monotonic() + 30.0
+    got = _graph(node)
+    while got != want and time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.05)
+        got = _graph(node)
+    assert got[0] == want[0], ('publishers of %s differ from %s.TOPICS: extra %s, missing %s'
+                               % (exe, mod_name, got[0] - want[0], want[0] - got[0]))
+    assert got[1] == want[1], ('subscriptions of %s differ from %s.TOPICS: extra %s, '
+                               'missing %s' % (exe, mod_name, got[1] - want[1],
+                                               want[1] - got[1]))
+
+
+def test_reference_doc_is_generated():
+    path = ROOT / 'docs' / 'REFERENCE.md'
+    assert path.read_text() == reference_doc.render(), (
+        'docs/REFERENCE.md is out of date; run: %s' % reference_doc.COMMAND)
+
+
+def test_reference_doc_check_command(tmp_path):
+    stale = tmp_path / 'REFERENCE.md'
+    stale.write_text('old\n')
+    assert reference_doc.main(['--check', str(stale)]) == 1
+    assert reference_doc.main(['--write', str(stale)]) == 0
+    assert reference_doc.main(['--check', str(stale)]) == 0
+    assert reference_doc.main(['--check', str(tmp_path / 'missing.md')]) == 2
