@@ -6,12 +6,11 @@ subscriptions its table lists, and the file is what ``attitude_ftc.nodes.referen
 generates.
 """
 import importlib
-import time
 from pathlib import Path
-
-import pytest
+import time
 
 from attitude_ftc.nodes import reference_doc
+import pytest
 
 pytestmark = pytest.mark.ros
 
