@@ -1,0 +1,62 @@
+"""
+The ``sim`` executable prints the demo's convergence summary when the plant is done.
+
+The installed ``sim`` runs Fig. 1 (lockstep) as a process; its summary (table rows,
+torque and residual line, mu cap, plant counters) must be the one the recorder's summary
+function gives for the headless core simulation of the same scenario and duration (the
+lockstep loop reproduces it bit for bit).
+"""
+import time
+
+from attitude_ftc.nodes.sim import format_summary
+from attitude_ftc.scenarios import SCENARIOS
+from attitude_ftc.simulate import simulate
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+def _run_sim(ros_processes, *extra):
+    p = ros_processes.start('sim', '--ros-args', '--params-file',
+                            ros_processes.install.config('fig1_regulation'), *extra)
+    deadline = time.monotonic() + 300.0
+    while p.poll() is None:
+        assert time.monotonic() < deadline, 'sim never exited:\n' + ros_processes.logs()
+        time.sleep(0.1)
+    log = ros_processes.log(p)
+    assert p.returncode == 0, log
+    assert 'Traceback' not in log
+    return log
+
+
+def _summary_lines(log):
+    lines = log.splitlines()
+    start = [i for i, line in enumerate(lines) if line.lstrip().startswith('t [s]')]
+    assert len(start) == 1, 'no summary table in the output of sim:\n' + log
+    return [line for line in lines[start[0]:] if not line.startswith('[')]
+
+
+@pytest.mark.parametrize('duration', [5.0, 30.0])
+def test_sim_prints_the_summary_of_the_headless_run(ros_processes, duration):
+    log = _run_sim(ros_processes, '-p', 'duration:=%r' % duration)
+    got = _summary_lines(log)
+    res = simulate(SCENARIOS['fig1_regulation'], sampled=True)
+    n = int(round(duration / 0.01))        # control period of fig1_regulation.yaml
+    rec = {'t': res.t[:n + 1], 'sigma': res.sigma[:n + 1], 'omega': res.omega[:n + 1],
+           'u': res.u[:n], 'steps': n}
+    statuses = {round(t * 1e9): {'mu': mu} for t, mu in zip(res.t[:n + 1], res.mu[:n + 1])}
+    want = format_summary(rec, statuses).splitlines()
+    rows = [line for line in got if not line.startswith(('mu capped', 'plant:'))]
+    assert rows == want[:-1], '\n'.join(got)
+    plant = [line for line in got if line.startswith('plant:')]
+    assert len(plant) == 1 and plant[0].startswith('plant: steps %d,' % n), got
+    capped = [line for line in got if line.startswith('mu capped')]
+    s = res.summary()
+    if duration < s['cap_time']:
+        assert capped == [], got
+    else:
+        # the guard caps mu at 26.90 s (README table, bench/paper_table.py)
+        assert s['cap_reason'] == 'guard' and abs(s['cap_time'] - 26.90) < 0.005
+        assert capped == ['mu capped at maneuver time %.2f s (guard), mu = %.4g' % (
+            s['cap_time'], res.mu[-1])], got
