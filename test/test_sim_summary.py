@@ -11,7 +11,6 @@ import time
 from attitude_ftc.nodes.sim import format_summary
 from attitude_ftc.scenarios import SCENARIOS
 from attitude_ftc.simulate import simulate
-import numpy as np
 import pytest
 
 pytestmark = pytest.mark.ros
