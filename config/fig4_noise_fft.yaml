@@ -3,7 +3,7 @@
 #   python -m attitude_ftc.nodes.defaults config
 # Load with:  ros2 run attitude_ftc sim --ros-args --params-file <this file>
 # or pass it to each of plant, estimator, controller, reference.
-# Lockstep sim time (plant publishes /clock); units in README.md.
+# Lockstep sim time (plant publishes /clock); units in docs/REFERENCE.md.
 /plant:
   ros__parameters:
     control_period: 0.01

@@ -147,7 +147,7 @@ def params_file_text(name):
               '#   python -m attitude_ftc.nodes.defaults config\n'
               '# Load with:  ros2 run attitude_ftc sim --ros-args --params-file <this file>\n'
               '# or pass it to each of plant, estimator, controller, reference.\n'
-              '# Lockstep sim time (plant publishes /clock); units in README.md.\n'
+              '# Lockstep sim time (plant publishes /clock); units in docs/REFERENCE.md.\n'
               % (title, scen))
     class Dumper(yaml.SafeDumper):
         pass
