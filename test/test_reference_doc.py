@@ -27,14 +27,38 @@ def _graph(node):
     return pubs, subs
 
 
-def _expected(node, topics, lockstep):
-    want = {'pub': set(), 'sub': set()}
-    for name, msg_type, direction, _, when, _ in topics:
+def _rows(node, topics, lockstep):
+    """(resolved name, type, direction, QoS profile) of the rows in effect."""
+    rows = []
+    for name, msg_type, direction, qos_field, when, _ in topics:
         assert when in ('', 'lockstep', 'real time'), (name, when)
+        assert direction in ('pub', 'sub'), (name, direction)
         if when == 'lockstep' and not lockstep or when == 'real time' and lockstep:
             continue
-        want[direction].add((node.resolve_topic_name(name), msg_type))
-    return want['pub'], want['sub']
+        profile = reference_doc.qos_profile(reference_doc.qos_name(qos_field, lockstep))
+        rows.append((node.resolve_topic_name(name), msg_type, direction, profile))
+    return rows
+
+
+def _expected(rows):
+    return ({(t, ty) for t, ty, d, _ in rows if d == 'pub'},
+            {(t, ty) for t, ty, d, _ in rows if d == 'sub'})
+
+
+def _check_qos(node, rows):
+    """Reliability and durability of the node's endpoints are the table's profiles."""
+    for topic, _, direction, profile in rows:
+        infos = (node.get_publishers_info_by_topic(topic) if direction == 'pub'
+                 else node.get_subscriptions_info_by_topic(topic))
+        mine = [i for i in infos if i.node_name == node.get_name()
+                and i.node_namespace == node.get_namespace()]
+        assert mine, (topic, direction)
+        for info in mine:
+            got = (info.qos_profile.reliability, info.qos_profile.durability)
+            assert got == (profile.reliability, profile.durability), (
+                '%s %s of %s: QoS %s, the table says %s' % (
+                    direction, topic, node.get_name(), got,
+                    (profile.reliability, profile.durability)))
 
 
 @pytest.mark.parametrize('lockstep', [True, False], ids=['lockstep', 'realtime'])
@@ -49,7 +73,8 @@ def test_live_topics_equal_the_table(ros, mod_name, class_name, exe, lockstep):
     node = ros.add(ex, getattr(module, class_name)(
         context=ctx, namespace=NAMESPACE, parameter_overrides=overrides))
     assert node.get_fully_qualified_name() == '%s/%s' % (NAMESPACE, exe)
-    want = _expected(node, module.TOPICS, lockstep)
+    rows = _rows(node, module.TOPICS, lockstep)
+    want = _expected(rows)
     deadline = time.monotonic() + 30.0
     got = _graph(node)
     while got != want and time.monotonic() < deadline:
@@ -60,6 +85,7 @@ def test_live_topics_equal_the_table(ros, mod_name, class_name, exe, lockstep):
     assert got[1] == want[1], ('subscriptions of %s differ from %s.TOPICS: extra %s, '
                                'missing %s' % (exe, mod_name, got[1] - want[1],
                                                want[1] - got[1]))
+    _check_qos(node, rows)
 
 
 def test_reference_doc_is_generated():

@@ -150,24 +150,46 @@ def _json_safe(v):
     return v
 
 
-# Topics of the node (name as created, type, pub/sub, QoS profile in nodes/qos.py, when,
-# meaning); test_reference_doc.py checks them against the live node, docs/REFERENCE.md
-# is generated from them.
+# Topics of the node (name as created, type, pub/sub, QoS profile in nodes/qos.py or
+# (lockstep, real time) profiles, when, meaning); test_reference_doc.py checks them
+# against the live node, docs/REFERENCE.md is generated from them.
 TOPICS = (
-    ('estimate/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub', 'LOOP', '',
+    ('estimate/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub', ('INPUT', 'SENSOR_INPUT'), '',
      'estimated attitude of the body w.r.t. the inertial frame'),
-    ('estimate/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'LOOP', '',
+    ('estimate/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub', ('INPUT', 'SENSOR_INPUT'), '',
      'estimated body rate (rad/s)'),
-    ('reference/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub', 'LOOP', '',
+    ('reference/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub', 'INPUT', '',
      'desired attitude (track mode)'),
-    ('reference/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'LOOP', '',
+    ('reference/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'INPUT', '',
      'desired rate (rad/s, desired frame; track mode)'),
-    ('reference/angular_acceleration', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'LOOP',
+    ('reference/angular_acceleration', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'INPUT',
      '', 'desired angular acceleration (rad/s^2, desired frame; track mode)'),
     ('cmd/torque', 'geometry_msgs/msg/Vector3Stamped', 'pub', 'LOOP', '',
      'control torque u (N m, body frame), stamped with its estimate'),
     ('~/status', 'std_msgs/msg/String', 'pub', 'MONITOR', '',
      'one JSON object per control update (mu, t_go, V, cap reason, counters)'),
+    # the plottable signals (nodes/signals.py), published while subscribed
+    ('~/mu', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '',
+     'gain schedule mu(t) (Eq. 10, capped per Eq. 52 / guard / FFT)'),
+    ('~/mu_dot', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '', 'd mu / dt (1/s)'),
+    ('~/t_go', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '',
+     't_f - maneuver time (s; negative after t_f)'),
+    ('~/lyapunov', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '', 'V of Eq. 31'),
+    ('~/attitude_error_norm', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '',
+     '|delta sigma| (MRP)'),
+    ('~/rate_error_norm', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '',
+     '|delta omega| (rad/s)'),
+    ('~/torque_norm', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '',
+     '|u| of the torque published (N m)'),
+    ('~/saturated', 'std_msgs/msg/Bool', 'pub', 'MONITOR', '',
+     '|u| was limited to torque_limit'),
+    ('~/mu_capped', 'std_msgs/msg/Bool', 'pub', 'MONITOR', '', 'mu has stopped growing'),
+    ('~/attitude_error', 'geometry_msgs/msg/Vector3Stamped', 'pub', 'MONITOR', '',
+     "delta sigma (MRP, body frame), the estimate's stamp"),
+    ('~/rate_error', 'geometry_msgs/msg/Vector3Stamped', 'pub', 'MONITOR', '',
+     "delta omega (rad/s, body frame), the estimate's stamp"),
+    ('~/cap_reason', 'std_msgs/msg/String', 'pub', 'signals.ON_CHANGE_QOS', '',
+     "why mu is capped: kappa, guard, fft ('' after a re-arm); on change only"),
     ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'pub', 'MONITOR', '',
      'level, message and counters, 1 Hz wall time'),
 )

@@ -203,13 +203,13 @@ def _specs():
     ] + [spec for _, extra in BACKENDS.values() for spec in extra]
 
 
-# Topics of the node (name as created, type, pub/sub, QoS profile in nodes/qos.py, when,
-# meaning); test_reference_doc.py checks them against the live node, docs/REFERENCE.md
-# is generated from them.
+# Topics of the node (name as created, type, pub/sub, QoS profile in nodes/qos.py or
+# (lockstep, real time) profiles, when, meaning); test_reference_doc.py checks them
+# against the live node, docs/REFERENCE.md is generated from them.
 TOPICS = (
-    ('truth/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub', 'LOOP', '',
+    ('truth/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub', ('INPUT', 'SENSOR_INPUT'), '',
      "the plant's true attitude"),
-    ('truth/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'LOOP', '',
+    ('truth/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub', ('INPUT', 'SENSOR_INPUT'), '',
      "the plant's true body rate (rad/s)"),
     ('estimate/attitude', 'geometry_msgs/msg/QuaternionStamped', 'pub', 'LOOP', '',
      'estimated attitude, stamped with the sample time'),

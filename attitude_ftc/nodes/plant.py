@@ -94,9 +94,9 @@ def _build(v):
     return v
 
 
-# Topics of the node (name as created, type, pub/sub, QoS profile in nodes/qos.py, when,
-# meaning); test_reference_doc.py checks them against the live node, docs/REFERENCE.md
-# is generated from them.
+# Topics of the node (name as created, type, pub/sub, QoS profile in nodes/qos.py or
+# (lockstep, real time) profiles, when, meaning); test_reference_doc.py checks them
+# against the live node, docs/REFERENCE.md is generated from them.
 TOPICS = (
     ('truth/attitude', 'geometry_msgs/msg/QuaternionStamped', 'pub', 'LOOP', '',
      'true attitude of the body w.r.t. the inertial frame (x, y, z, w), w >= 0'),
@@ -104,7 +104,7 @@ TOPICS = (
      'true body angular velocity (rad/s, body frame)'),
     ('/clock', 'rosgraph_msgs/msg/Clock', 'pub', 'CLOCK', 'lockstep',
      'sim time: the time of the state just published'),
-    ('cmd/torque', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'LOOP', '',
+    ('cmd/torque', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'INPUT', '',
      'control torque (N m, body frame) held over [stamp, stamp + h)'),
     ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'pub', 'MONITOR', '',
      'level, message and counters, 1 Hz wall time'),

@@ -60,9 +60,9 @@ def _build(v):
                                h=v['control_period'], substeps=v['substeps'])
 
 
-# Topics of the node (name as created, type, pub/sub, QoS profile in nodes/qos.py, when,
-# meaning); test_reference_doc.py checks them against the live node, docs/REFERENCE.md
-# is generated from them.
+# Topics of the node (name as created, type, pub/sub, QoS profile in nodes/qos.py or
+# (lockstep, real time) profiles, when, meaning); test_reference_doc.py checks them
+# against the live node, docs/REFERENCE.md is generated from them.
 TOPICS = (
     ('reference/attitude', 'geometry_msgs/msg/QuaternionStamped', 'pub', 'LOOP', '',
      'desired attitude of the desired frame w.r.t. the inertial frame'),
@@ -70,7 +70,7 @@ TOPICS = (
      'desired angular velocity (rad/s, desired frame)'),
     ('reference/angular_acceleration', 'geometry_msgs/msg/Vector3Stamped', 'pub', 'LOOP',
      '', 'desired angular acceleration (rad/s^2, desired frame)'),
-    ('/clock', 'rosgraph_msgs/msg/Clock', 'sub', 'CLOCK', 'lockstep',
+    ('/clock', 'rosgraph_msgs/msg/Clock', 'sub', 'INPUT', 'lockstep',
      'one reference per sim-time tick'),
     ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'pub', 'MONITOR', '',
      'level, message and counters, 1 Hz wall time'),

@@ -3,8 +3,8 @@ Render docs/REFERENCE.md from the nodes' own tables.
 
 Each node module in :data:`NODE_MODULES` lists its parameters as ``Spec`` rows
 (``SPECS``, or ``_specs()`` where backends add rows) and its topics as ``TOPICS``
-(name as created, message type, pub/sub, QoS profile name in ``nodes/qos.py``, when,
-meaning). The tests check the tables against live nodes and this file against
+(name as created, message type, pub/sub, QoS profile name in ``nodes/qos.py`` or a
+(lockstep, real time) pair of names, when, meaning). The tests check the tables against live nodes and this file against
 docs/REFERENCE.md, so neither can drift.
 
     python -m attitude_ftc.nodes.reference_doc --write docs/REFERENCE.md
@@ -80,13 +80,33 @@ def parameter_table(specs):
     return rows
 
 
+def qos_name(qos_field, lockstep):
+    """Return the profile name a TOPICS row's QoS field gives in lockstep or real time."""
+    if isinstance(qos_field, tuple):
+        return qos_field[0] if lockstep else qos_field[1]
+    return qos_field
+
+
+def qos_profile(name):
+    """Return the QoSProfile ``name`` names: ``LOOP`` (nodes/qos.py) or ``module.NAME``."""
+    module, _, attr = name.rpartition('.')
+    return getattr(node_module(module or 'qos'), attr)
+
+
+def _qos_cell(qos_field):
+    if isinstance(qos_field, tuple):
+        return '`%s` (lockstep), `%s` (real time)' % qos_field
+    return '`%s`' % qos_field
+
+
 def topic_table(topics):
     """Return the Markdown table of a TOPICS tuple."""
     rows = ['| topic | type | pub/sub | QoS | when | meaning |',
             '| --- | --- | --- | --- | --- | --- |']
-    for name, msg_type, direction, qos_name, when, meaning in topics:
-        rows.append('| `%s` | `%s` | %s | `%s` | %s | %s |' % (
-            name, msg_type, direction, qos_name, when or 'always', _cell(meaning)))
+    for name, msg_type, direction, qos_field, when, meaning in topics:
+        rows.append('| `%s` | `%s` | %s | %s | %s | %s |' % (
+            name, msg_type, direction, _qos_cell(qos_field), when or 'always',
+            _cell(meaning)))
     return rows
 
 
@@ -105,8 +125,8 @@ def render():
         '',
         'Topic names are as the node creates them: relative names follow the namespace '
         '(`--ros-args -r __ns:=/sat1`), `~/x` is `<node>/x`, `/clock` and `/diagnostics` '
-        'are absolute. QoS names the profile in `attitude_ftc/nodes/qos.py` (subscribers '
-        'of loop topics keep a deeper reader queue, `input_guard.reader_qos`). Every node '
+        'are absolute. QoS names the profile in `attitude_ftc/nodes/qos.py` (`module.NAME`: '
+        'in that module of `attitude_ftc/nodes`; why each: [ROS.md](ROS.md)). Every node '
         "also has rclpy's %s publishers and, with `use_sim_time: true`, rclpy's `/clock` "
         'subscription. Units are in each description; ranges are inclusive (the core '
         'rejects an open bound such as t_f = 0).' % ' and '.join(
