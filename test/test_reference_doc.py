@@ -28,7 +28,7 @@ def _graph(node):
 
 
 def _rows(node, topics, lockstep):
-    """(resolved name, type, direction, QoS profile) of the rows in effect."""
+    """Return (resolved name, type, direction, QoS profile) of the rows in effect."""
     rows = []
     for name, msg_type, direction, qos_field, when, _ in topics:
         assert when in ('', 'lockstep', 'real time'), (name, when)
@@ -46,7 +46,7 @@ def _expected(rows):
 
 
 def _check_qos(node, rows):
-    """Reliability and durability of the node's endpoints are the table's profiles."""
+    """Check the reliability and durability of the node's endpoints against the table."""
     for topic, _, direction, profile in rows:
         infos = (node.get_publishers_info_by_topic(topic) if direction == 'pub'
                  else node.get_subscriptions_info_by_topic(topic))

@@ -154,9 +154,11 @@ def _json_safe(v):
 # (lockstep, real time) profiles, when, meaning); test_reference_doc.py checks them
 # against the live node, docs/REFERENCE.md is generated from them.
 TOPICS = (
-    ('estimate/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub', ('INPUT', 'SENSOR_INPUT'), '',
+    ('estimate/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub',
+     ('INPUT', 'SENSOR_INPUT'), '',
      'estimated attitude of the body w.r.t. the inertial frame'),
-    ('estimate/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub', ('INPUT', 'SENSOR_INPUT'), '',
+    ('estimate/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub',
+     ('INPUT', 'SENSOR_INPUT'), '',
      'estimated body rate (rad/s)'),
     ('reference/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub', 'INPUT', '',
      'desired attitude (track mode)'),

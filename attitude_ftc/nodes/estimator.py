@@ -207,9 +207,11 @@ def _specs():
 # (lockstep, real time) profiles, when, meaning); test_reference_doc.py checks them
 # against the live node, docs/REFERENCE.md is generated from them.
 TOPICS = (
-    ('truth/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub', ('INPUT', 'SENSOR_INPUT'), '',
+    ('truth/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub',
+     ('INPUT', 'SENSOR_INPUT'), '',
      "the plant's true attitude"),
-    ('truth/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub', ('INPUT', 'SENSOR_INPUT'), '',
+    ('truth/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub',
+     ('INPUT', 'SENSOR_INPUT'), '',
      "the plant's true body rate (rad/s)"),
     ('estimate/attitude', 'geometry_msgs/msg/QuaternionStamped', 'pub', 'LOOP', '',
      'estimated attitude, stamped with the sample time'),

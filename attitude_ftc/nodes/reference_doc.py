@@ -4,8 +4,8 @@ Render docs/REFERENCE.md from the nodes' own tables.
 Each node module in :data:`NODE_MODULES` lists its parameters as ``Spec`` rows
 (``SPECS``, or ``_specs()`` where backends add rows) and its topics as ``TOPICS``
 (name as created, message type, pub/sub, QoS profile name in ``nodes/qos.py`` or a
-(lockstep, real time) pair of names, when, meaning). The tests check the tables against live nodes and this file against
-docs/REFERENCE.md, so neither can drift.
+(lockstep, real time) pair of names, when, meaning). The tests check the tables against
+live nodes and this file against docs/REFERENCE.md, so neither can drift.
 
     python -m attitude_ftc.nodes.reference_doc --write docs/REFERENCE.md
     python -m attitude_ftc.nodes.reference_doc --check docs/REFERENCE.md
