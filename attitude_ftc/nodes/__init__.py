@@ -1,6 +1,6 @@
 """rclpy glue: the four nodes of the closed loop and the one-process ``sim``.
 
-Thin wrappers over the ROS-free core in :mod:`attitude_ftc` (see README.md):
+Thin wrappers over the ROS-free core in :mod:`attitude_ftc` (docs/LOOP.md):
 
 * :mod:`.plant`      -- rigid body, owns time in lockstep (publishes /clock)
 * :mod:`.estimator`  -- star tracker / gyro measurement model at 100 Hz

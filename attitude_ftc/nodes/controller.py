@@ -26,7 +26,7 @@ stamp; ``cap_reason`` on change), each published only while it has a subscriber
 (:mod:`attitude_ftc.nodes.signals`, docs/ROS_signals.md).
 
 Status: ``~/status`` (std_msgs/String, one JSON object per control update; keys in
-README.md) and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz wall time), which
+docs/LOOP.md) and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz wall time), which
 also carries the controller's own timing over the last 6000 updates: ``latency_*``
 (the estimate complete -> its torque published, steady clock) and, in real time,
 ``sample_to_torque_*`` (the estimate's stamp, i.e. the estimator's sample time -> the

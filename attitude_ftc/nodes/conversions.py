@@ -1,6 +1,6 @@
 """Message <-> core conversions and stamp arithmetic.
 
-Frames and units (see README.md): attitudes are geometry_msgs/Quaternion (x, y, z, w)
+Frames and units (docs/REFERENCE.md): attitudes are geometry_msgs/Quaternion (x, y, z, w)
 of the body frame with respect to the inertial frame; angular velocities, angular
 accelerations and torques are body-frame components in rad/s, rad/s^2 and N m. Stamps
 are the time of the state a message carries, as integer nanoseconds.
