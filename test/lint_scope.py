@@ -1,8 +1,11 @@
 """
-The paths the linter tests (test_flake8.py, test_pep257.py) leave out for now.
+The paths the linter tests (test_flake8.py, test_pep257.py) leave out.
 
-This is the only such list: empty, both tests check the whole package exactly as the
-ones ``ros2 pkg create --build-type ament_python`` writes do.
+This is the only such list. ``GENERATED`` are the git-ignored folders that builds and
+runs write inside a checkout (``scripts/demo`` builds its colcon workspace under
+build/); ``PENDING`` are package paths still to be brought through the linters: empty,
+both tests check the whole package as the ones ``ros2 pkg create --build-type
+ament_python`` writes do.
 """
 from pathlib import Path
 
@@ -14,8 +17,10 @@ PENDING = (
 )
 
 
+# Written by builds and runs, never committed (.gitignore), never linted.
+GENERATED = ('build', 'install', 'log', 'out')
+
+
 def exclude_args():
-    """Return the linters' ``--exclude`` arguments for the pending paths."""
-    if not PENDING:
-        return []
-    return ['--exclude'] + [str(PACKAGE / p) for p in PENDING]
+    """Return the linters' ``--exclude`` arguments for the generated and pending paths."""
+    return ['--exclude'] + [str(PACKAGE / p) for p in GENERATED + PENDING]
