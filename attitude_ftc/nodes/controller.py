@@ -11,7 +11,9 @@ It re-arms (t = 0 at the next estimate, from the current state) on ``~/start``
 
 lockstep = true: one torque per estimate, immediately; in 'track' mode the controller
 waits until the reference of the same stamp has arrived too. A repeated estimate stamp
-gets the same torque again, older stamps are ignored. lockstep = false: the newest
+gets the same torque again, older stamps are ignored; the first torque also goes out
+again to subscriptions matched after it was published, until the next estimate
+(``startup_repeats``, see :mod:`.startup`). lockstep = false: the newest
 reference is used with each estimate, and an estimate older than stale_timeout (node
 clock) is not acted on. In both modes a watchdog publishes zero torque once if no
 estimate arrived for stale_timeout (node clock) and reports it in the status.
@@ -24,7 +26,7 @@ stamp; ``cap_reason`` on change), each published only while it has a subscriber
 (:mod:`attitude_ftc.nodes.signals`, docs/ROS_signals.md).
 
 Status: ``~/status`` (std_msgs/String, one JSON object per control update; keys in
-README.md) and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz wall time), which
+docs/LOOP.md) and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz wall time), which
 also carries the controller's own timing over the last 6000 updates: ``latency_*``
 (the estimate complete -> its torque published, steady clock) and, in real time,
 ``sample_to_torque_*`` (the estimate's stamp, i.e. the estimator's sample time -> the
@@ -54,6 +56,7 @@ from .input_guard import InputGuard
 from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
                      lockstep_spec, node_options, timing_record_spec)
 from .signals import ControllerSignals
+from .startup import StartupRepeater
 from .sync import REFERENCE_TOPICS, STATE_TOPICS
 
 _D = DEFAULTS['controller']
@@ -147,6 +150,53 @@ def _json_safe(v):
     return v
 
 
+# Topics of the node (name as created, type, pub/sub, QoS profile in nodes/qos.py or
+# (lockstep, real time) profiles, when, meaning); test_reference_doc.py checks them
+# against the live node, docs/REFERENCE.md is generated from them.
+TOPICS = (
+    ('estimate/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub',
+     ('INPUT', 'SENSOR_INPUT'), '',
+     'estimated attitude of the body w.r.t. the inertial frame'),
+    ('estimate/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub',
+     ('INPUT', 'SENSOR_INPUT'), '',
+     'estimated body rate (rad/s)'),
+    ('reference/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub', 'INPUT', '',
+     'desired attitude (track mode)'),
+    ('reference/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'INPUT', '',
+     'desired rate (rad/s, desired frame; track mode)'),
+    ('reference/angular_acceleration', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'INPUT',
+     '', 'desired angular acceleration (rad/s^2, desired frame; track mode)'),
+    ('cmd/torque', 'geometry_msgs/msg/Vector3Stamped', 'pub', 'LOOP', '',
+     'control torque u (N m, body frame), stamped with its estimate'),
+    ('~/status', 'std_msgs/msg/String', 'pub', 'MONITOR', '',
+     'one JSON object per control update (mu, t_go, V, cap reason, counters)'),
+    # the plottable signals (nodes/signals.py), published while subscribed
+    ('~/mu', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '',
+     'gain schedule mu(t) (Eq. 10, capped per Eq. 52 / guard / FFT)'),
+    ('~/mu_dot', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '', 'd mu / dt (1/s)'),
+    ('~/t_go', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '',
+     't_f - maneuver time (s; negative after t_f)'),
+    ('~/lyapunov', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '', 'V of Eq. 31'),
+    ('~/attitude_error_norm', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '',
+     '|delta sigma| (MRP)'),
+    ('~/rate_error_norm', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '',
+     '|delta omega| (rad/s)'),
+    ('~/torque_norm', 'std_msgs/msg/Float64', 'pub', 'MONITOR', '',
+     '|u| of the torque published (N m)'),
+    ('~/saturated', 'std_msgs/msg/Bool', 'pub', 'MONITOR', '',
+     '|u| was limited to torque_limit'),
+    ('~/mu_capped', 'std_msgs/msg/Bool', 'pub', 'MONITOR', '', 'mu has stopped growing'),
+    ('~/attitude_error', 'geometry_msgs/msg/Vector3Stamped', 'pub', 'MONITOR', '',
+     "delta sigma (MRP, body frame), the estimate's stamp"),
+    ('~/rate_error', 'geometry_msgs/msg/Vector3Stamped', 'pub', 'MONITOR', '',
+     "delta omega (rad/s, body frame), the estimate's stamp"),
+    ('~/cap_reason', 'std_msgs/msg/String', 'pub', 'signals.ON_CHANGE_QOS', '',
+     "why mu is capped: kappa, guard, fft ('' after a re-arm); on change only"),
+    ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'pub', 'MONITOR', '',
+     'level, message and counters, 1 Hz wall time'),
+)
+
+
 class Controller(Node):
     """kwargs go to rclpy.node.Node (context, parameter_overrides, cli_args, ...)."""
 
@@ -165,7 +215,7 @@ class Controller(Node):
         self.last_output = None
         self.counters = {'updates': 0, 'repeated': 0, 'out_of_order': 0, 'stale': 0,
                          'bad_input': 0, 'rearms': 0, 'no_reference': 0,
-                         'watchdog_zero': 0}
+                         'watchdog_zero': 0, 'startup_repeats': 0}
         self._last_ns = None
         self._last_torque = None
         self._last_rx = None            # node-clock ns of the last estimate
@@ -182,16 +232,19 @@ class Controller(Node):
         self._sample_age = RollingStats()
         self.timing = TimingRecord(v['timing_record_path'])
 
-        self._pub_u = self.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
+        # lockstep: the first torque goes out again to plants matched after it
+        self.startup = StartupRepeater(self, self._send_last, self._lockstep)
+        self._pub_u = self.startup.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
         self._torque_msg = Vector3Stamped()
         self._torque_msg.header.frame_id = 'body'
         self._pub_status = self.create_publisher(String, '~/status', qos.MONITOR)
         self.signals = ControllerSignals(self)
         # every input message is checked first (NaN/Inf, quaternion norm, stamps)
         self.guard = InputGuard(self, self._h, self._lockstep)
-        self.guard.subscribe_synced('estimate', STATE_TOPICS, self._on_estimate, qos.LOOP)
+        self.guard.subscribe_synced('estimate', STATE_TOPICS, self._on_estimate,
+                                    qos.reader(self._lockstep, sensor=True))
         self.guard.subscribe_synced('reference', REFERENCE_TOPICS, self._on_reference,
-                                    qos.LOOP)
+                                    qos.reader(self._lockstep))
         self.create_service(Trigger, '~/start', self._on_start)
         self.create_timer(0.05, self._watchdog)
         publish_periodically(self, self._diagnostics)
@@ -291,6 +344,11 @@ class Controller(Node):
         vec_to_msg(u, out.vector)
         return out
 
+    def _send_last(self, key):
+        """Publish the first torque again (start-up, see :mod:`.startup`)."""
+        self.counters['startup_repeats'] += 1
+        self._pub_u.publish(self._within_limit(self._last_torque))
+
     # -- control ------------------------------------------------------------------------
     def _compute(self, ns, sigma, omega, ref):
         self._last_ns = ns
@@ -324,6 +382,8 @@ class Controller(Node):
         self._sat_n += bool(out.saturated)
         self._pub_u.publish(msg)
         self.timing.add(ns)
+        if self.startup.active:
+            self.startup.sample()
         if self._rx_mono is not None:
             self._latency.add(time.monotonic_ns() - self._rx_mono)
             if not self._lockstep:

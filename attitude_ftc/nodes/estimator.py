@@ -20,7 +20,8 @@ exactly that interface.
 
 lockstep = true: exactly one estimate per truth sample, immediately, stamped with the
 truth stamp (a repeated truth stamp gets the same estimate again, older stamps are
-ignored).
+ignored). The first estimate also goes out again to subscriptions matched after it was
+published, until the next truth sample (``startup_repeats``, see :mod:`.startup`).
 
 lockstep = false (real time): the node is the sensor's sample clock. A timer at rate_hz
 samples the plant's output, i.e. the newest truth sample (held between plant steps),
@@ -56,6 +57,7 @@ from .entry import run
 from .input_guard import InputGuard
 from .params import (INF, ParamGlue, Spec, lockstep_spec, node_options,
                      timing_record_spec)
+from .startup import StartupRepeater
 from .sync import STATE_TOPICS
 
 _D = DEFAULTS['estimator']
@@ -201,6 +203,25 @@ def _specs():
     ] + [spec for _, extra in BACKENDS.values() for spec in extra]
 
 
+# Topics of the node (name as created, type, pub/sub, QoS profile in nodes/qos.py or
+# (lockstep, real time) profiles, when, meaning); test_reference_doc.py checks them
+# against the live node, docs/REFERENCE.md is generated from them.
+TOPICS = (
+    ('truth/attitude', 'geometry_msgs/msg/QuaternionStamped', 'sub',
+     ('INPUT', 'SENSOR_INPUT'), '',
+     "the plant's true attitude"),
+    ('truth/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'sub',
+     ('INPUT', 'SENSOR_INPUT'), '',
+     "the plant's true body rate (rad/s)"),
+    ('estimate/attitude', 'geometry_msgs/msg/QuaternionStamped', 'pub', 'LOOP', '',
+     'estimated attitude, stamped with the sample time'),
+    ('estimate/angular_velocity', 'geometry_msgs/msg/Vector3Stamped', 'pub', 'LOOP', '',
+     'estimated body rate (rad/s, body frame)'),
+    ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'pub', 'MONITOR', '',
+     'level, message and counters, 1 Hz wall time'),
+)
+
+
 class Estimator(Node):
     """kwargs go to rclpy.node.Node (context, parameter_overrides, cli_args, ...)."""
 
@@ -217,7 +238,7 @@ class Estimator(Node):
         self._t0_ns = None
         self.counters = {'estimates': 0, 'repeated': 0, 'out_of_order': 0, 'bad_truth': 0,
                          'idle_ticks': 0, 'truth_repeats': 0, 'truth_timeouts': 0,
-                         'missed_ticks': 0, 'realigned': 0}
+                         'missed_ticks': 0, 'realigned': 0, 'startup_repeats': 0}
         self._last_ns = None            # stamp of the last estimate
         self._cache = None              # (att, rate) messages of the last estimate
         self._msgs = (QuaternionStamped(), Vector3Stamped())
@@ -232,13 +253,15 @@ class Estimator(Node):
         self._tick_jitter = RollingStats()
         self._truth_age = RollingStats()
         self.timing = TimingRecord(v['timing_record_path'])
-        self._pub_att = self.create_publisher(QuaternionStamped, 'estimate/attitude',
-                                              qos.LOOP)
-        self._pub_rate = self.create_publisher(Vector3Stamped, 'estimate/angular_velocity',
-                                               qos.LOOP)
+        # lockstep: the first estimate goes out again to controllers matched after it
+        self.startup = StartupRepeater(self, self._send_cache, self._lockstep)
+        pub = self.startup.create_publisher
+        self._pub_att = pub(QuaternionStamped, 'estimate/attitude', qos.LOOP)
+        self._pub_rate = pub(Vector3Stamped, 'estimate/angular_velocity', qos.LOOP)
         # every truth message is checked first (NaN/Inf, quaternion norm, stamps)
         self.guard = InputGuard(self, self._h, self._lockstep)
-        self.guard.subscribe_synced('truth', STATE_TOPICS, self._on_truth, qos.LOOP)
+        self.guard.subscribe_synced('truth', STATE_TOPICS, self._on_truth,
+                                    qos.reader(self._lockstep, sensor=True))
         self._truth_timeout_ns = int(v['truth_timeout'] * 1e9)
         self._misaligned = 0
         self._align_pending = False
@@ -370,6 +393,15 @@ class Estimator(Node):
         self._pub_att.publish(att)
         self._pub_rate.publish(rate)
         self.timing.add(ns)
+        if self.startup.active:
+            self.startup.sample()
+
+    def _send_cache(self, key):
+        """Publish the first estimate again on publisher ``key`` (0, 1; None: both)."""
+        self.counters['startup_repeats'] += 1
+        for i, pub in enumerate((self._pub_att, self._pub_rate)):
+            if key is None or key == i:
+                pub.publish(self._cache[i])
 
     def _timer_figures(self):
         """Real time: |period - 1/rate_hz| of the timer (timer_jitter_*) and the age of
