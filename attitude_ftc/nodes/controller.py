@@ -237,6 +237,9 @@ class Controller(Node):
         self._pub_u = self.startup.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
         self._torque_msg = Vector3Stamped()
         self._torque_msg.header.frame_id = 'body'
+        # an in-process observer of every control update, called with (stamp ns,
+        # ControlOutput) after the torque is published (sim's summary), or None
+        self.update_hook = None
         self._pub_status = self.create_publisher(String, '~/status', qos.MONITOR)
         self.signals = ControllerSignals(self)
         # every input message is checked first (NaN/Inf, quaternion norm, stamps)
@@ -389,6 +392,8 @@ class Controller(Node):
             if not self._lockstep:
                 self._sample_age.add(self.get_clock().now().nanoseconds - ns)
         self.signals.publish(ns, out)
+        if self.update_hook is not None:
+            self.update_hook(ns, out)
         self._publish_status(ns_to_sec(ns), out)
 
     def status(self, t=None, out=None):

@@ -16,17 +16,15 @@ deliveries would cost every lockstep step (the reference/* topics then do not ex
 Without it the controller refuses a later change of ``mode`` to ``track`` (run ``sim``
 with ``mode: track``, or a separate ``reference`` node).
 """
-import json
 import sys
 import time
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
-from std_msgs.msg import String
 
-from . import qos
-from .controller import Controller
+from .controller import _json_safe, Controller
+from .conversions import ns_to_sec
 from .entry import run
 from .estimator import Estimator
 from .plant import Plant
@@ -38,9 +36,8 @@ NODE_CLASSES = (Plant, Estimator, Controller, Reference)
 # A run this long gets the demo's summary times (recorder.summary's defaults); a shorter
 # one the headless simulator's round times up to its end.
 DEMO_END = 29.99
-# Bounded waits (wall time) for the status subscription to match before the loop starts
-# and for the last status after the plant is done; a guard against hangs only.
-MATCH_TIMEOUT = 10.0
+# Bounded wait (wall time) for the update of the last state after the plant is done; a
+# guard against hangs only.
 DRAIN_TIMEOUT = 10.0
 REALTIME_DRAIN = 0.2
 
@@ -66,12 +63,16 @@ def format_summary(rec, statuses):
 
 class SummaryCollector:
     """
-    Collect the controller's status stream in ``sim``; print the summary when done.
+    Collect the controller's updates in ``sim``; print the summary when done.
 
-    The subscription lives on the controller node (``controller/status``, the recorder's
-    QoS); ``done`` completes once the plant has reached its duration and (lockstep) the
-    status of its final state is in (or after DRAIN_TIMEOUT s), after the summary is
-    printed.
+    In one process the collector takes each control update from the controller directly
+    (its ``update_hook``: the update's stamp and ControlOutput), not from the
+    ``controller/status`` stream, so the controller does not serialise a JSON status per
+    update for it; the statuses the summary reads are built from those outputs with the
+    controller's own ``status`` once the plant is done (the same dicts the stream
+    carries, for the fields taken from the update). ``done`` completes once the plant
+    has reached its duration and (lockstep) the update of its final state is in (or
+    after DRAIN_TIMEOUT s), after the summary is printed.
     """
 
     def __init__(self, plant, controller, out=None):
@@ -83,24 +84,17 @@ class SummaryCollector:
         self._out = out
         self._drain_deadline = None
         self._last_ns = None
-        controller.create_subscription(String, '~/status', self._on_status, qos.RECORD)
-        self._wait_for_match(controller.resolve_topic_name('~/status'))
+        self._updates = {}              # stamp (ns) -> ControlOutput of its update
+        controller.update_hook = self._on_update
         plant.create_timer(0.02, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def _wait_for_match(self, topic):
-        # the controller serialises its status only while someone subscribes: wait (DDS
-        # discovery within one process) until its publisher sees this subscription, so
-        # the first status (t = 0) is not skipped
-        pubs = [p for p in self.controller.publishers if p.topic_name == topic]
-        deadline = time.monotonic() + MATCH_TIMEOUT
-        while pubs and pubs[0].get_subscription_count() == 0 \
-                and time.monotonic() < deadline:
-            time.sleep(0.01)
+    def _on_update(self, ns, out):
+        self._updates[ns] = out
 
-    def _on_status(self, msg):
-        d = json.loads(msg.data)
-        if d.get('t') is not None:
-            self.statuses[round(d['t'] * 1e9)] = d
+    def _statuses(self):
+        c = self.controller
+        return {ns: _json_safe(c.status(ns_to_sec(ns), out))
+                for ns, out in sorted(self._updates.items())}
 
     def _poll(self):
         if self.done.done() or not self.plant.done.done():
@@ -115,12 +109,13 @@ class SummaryCollector:
             self._drain_deadline = now + (DRAIN_TIMEOUT if lockstep else REALTIME_DRAIN)
             self._last_ns = int(rec['t_ns'][-1]) if lockstep and n else None
         if now < self._drain_deadline and (self._last_ns is None
-                                           or self._last_ns not in self.statuses):
+                                           or self._last_ns not in self._updates):
             return
         if n == 0:
             self.text = 'sim: no torque was applied, no summary'
         else:
             rec.update(self.plant.counters)
+            self.statuses = self._statuses()
             self.text = format_summary(rec, self.statuses)
         print(self.text, file=self._out or sys.stdout, flush=True)
         self.done.set_result(True)
