@@ -7,8 +7,9 @@ Node names, topics and parameters are those of the separate executables (a param
 with /plant, /estimator, /controller, /reference sections configures all four). With a
 plant ``duration`` > 0 the process prints the demo's convergence summary (|sigma|,
 |omega|, |u| and mu at a few times, mean torque and residuals over the last 10 s, the mu
-cap, the plant's counters) from the plant's trajectory and the controller's status
-stream once the plant has reached it, and exits.
+cap, the plant's counters) from the plant's trajectory and the controller's updates
+(taken in the process, see :class:`SummaryCollector`) once the plant has reached it, and
+exits.
 
 The reference node is started only when the controller's ``mode`` is ``track`` at
 start-up: no other law reads the reference, and its three messages and its /clock
@@ -53,7 +54,7 @@ def create_nodes(**kwargs):
 
 
 def format_summary(rec, statuses):
-    """Return the demo's summary of a plant trajectory and the status stream."""
+    """Return the demo's summary of a plant trajectory and the controller's statuses."""
     end = float(rec['t'][-1])
     if end >= DEMO_END:
         return summary(rec, statuses)
