@@ -72,6 +72,7 @@ setup(
             'controller = attitude_ftc.nodes.controller:main',
             'reference = attitude_ftc.nodes.reference:main',
             'sim = attitude_ftc.nodes.sim:main',
+            'recorder = attitude_ftc.nodes.recorder:main',
         ],
     },
 )

@@ -27,6 +27,7 @@ import sys
 
 import numpy as np
 
+from . import bag as bag_mod
 from . import cli
 from . import scenarios as scen_mod
 from .constants import MACHINE_ZERO
@@ -257,6 +258,14 @@ class Result:
         return '\n'.join(lines)
 
 
+def scenario_estimator(scn, seed=None):
+    """Return the scenario's own noise model (seed: override), None if it is noise-free."""
+    if not scn.noisy:
+        return None
+    return PaperNoiseEstimator(scn.attitude_std, scn.rate_std,
+                               scn.seed if seed is None else seed)
+
+
 def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None):
     """
     One run of the sampled-data loop at h = scn.h (:func:`closed_loop`).
@@ -269,9 +278,8 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None
     """
     cfg = scn.controller.replace(control_period=scn.h, guard=guard)
     ctl = controller or FiniteTimeController(cfg)
-    if estimator is None and scn.noisy:
-        estimator = PaperNoiseEstimator(scn.attitude_std, scn.rate_std,
-                                        scn.seed if seed is None else seed)
+    if estimator is None:
+        estimator = scenario_estimator(scn, seed)
     n = int(round(scn.duration / scn.h))
     h = scn.h
     # The samples are appended to lists as they come and turned into arrays once at the
@@ -582,6 +590,10 @@ def build_parser():
                                       'within the duration (default: 0 to the end in round '
                                       'steps)')
     p.add_argument('--no-plot', action='store_true', help='summary only, no PNG')
+    p.add_argument('--bag', default=None, metavar='DIR',
+                   help='also write the run as a rosbag2 bag (MCAP) in the new folder DIR: '
+                        'the topics, types and stamps the ROS loop publishes in lockstep '
+                        '(one sampled run: not with --compare, --continuous, --both)')
     return p
 
 
@@ -603,6 +615,13 @@ def main(argv=None):
     end = min(s.duration for s in scns)
     if a.times and max(a.times) > end + 1e-9:
         p.error('--times %g is after the end of the run (t = %g s)' % (max(a.times), end))
+    if a.bag is not None:
+        if a.compare or a.continuous or a.both:
+            p.error('--bag writes one sampled run: not with --compare, --continuous or '
+                    '--both')
+        reason = bag_mod.check_path(a.bag)
+        if reason:
+            p.error('--bag: %s' % reason)
     if not a.no_plot:
         try:
             cli.output_dir(a.out)
@@ -622,10 +641,14 @@ def main(argv=None):
                       'sampled loop is run instead' % scn.name, file=sys.stderr)
                 sampled = True
         if sampled:
-            runs.append(simulate(scn, sampled=True, seed=a.seed, guard=not a.no_guard))
+            tap = bag_mod.EstimateTap(scenario_estimator(scn, a.seed)) if a.bag else None
+            runs.append(simulate(scn, sampled=True, seed=a.seed, guard=not a.no_guard,
+                                 estimator=tap))
     for r in runs:
         print(r.format_summary(a.times))
         print()
+    if a.bag is not None:
+        print(bag_mod.write_run(a.bag, runs[0], tap.samples, reference_of(scns[0])).summary())
     if not a.no_plot:
         path = plot(runs, os.path.join(a.out, '_vs_'.join(names) + '.png'))
         print('plot: %s' % path)

@@ -25,6 +25,10 @@ with the latest torque received held (zero torque, counted, if that torque is ol
 (p50 / p99 / max in ms over the last 6000 torques: arrival time - stamp, i.e. from the
 estimator's sample to the actuator). Running forever (duration 0) without a
 ``record_path``, it keeps no trajectory history (memory stays bounded).
+
+The ``plant`` process exits (status 0) once the plant has reached its duration, after
+its final state has been acknowledged by the reliable subscribers (at most 1 s): a
+launch file or a recorder sees the end of the run as the plant leaving the graph.
 """
 import os
 import time
@@ -32,6 +36,7 @@ import time
 import numpy as np
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -388,11 +393,20 @@ class Plant(Node):
         and the timing record."""
         if not self.done.done():
             self._write_record()
+        else:                       # the final state reaches the subscribers before exit
+            for pub in (self._pub_att, self._pub_rate, self._pub_clock):
+                if pub is not None and self.context.ok():
+                    pub.wait_for_all_acked(Duration(seconds=1.0))
         self.timing.write()
 
 
+def _until_done(nodes):
+    return nodes[0].done
+
+
 def main(args=None):
-    return run([Plant], args)
+    """The plant process; it exits (status 0) once the plant has reached its duration."""
+    return run([Plant], args, until=_until_done)
 
 
 if __name__ == '__main__':

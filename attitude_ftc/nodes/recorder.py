@@ -1,180 +1,175 @@
-"""Recorder of a loop run: controller status + the plant's trajectory -> summary, plots.
-
-The truth trajectory comes from the plant's own record (``record_path``: every state and
-torque, nothing lost to a slow subscriber); this node adds the controller's ``status``
-stream (mu, cap reason, V) and, once the plant's record appears, prints a convergence
-summary and writes log-scale plots of |sigma|, |omega|, |u| and mu versus t.
-
-    python -m attitude_ftc.nodes.recorder --record out/plant.npz --out out \\
-        [--name fig4_noise_fft] [--scenario fig4_noise_fft] [--ros-args ...]
-
-``--scenario`` also runs the headless core simulation of that scenario and reports the
-largest difference to it (lockstep reproduces it to round-off).
 """
-import argparse
-import json
-import os
-import sys
+``recorder``: a rosbag2 bag (MCAP) of the loop's topics, written by the core's bag writer.
+
+    ros2 run attitude_ftc recorder --ros-args -p path:=run1 [-p use_sim_time:=true]
+
+writes the folder ``run1`` (metadata.yaml + run1.mcap, as ``ros2 bag record -s mcap``
+does) with every topic of :data:`attitude_ftc.bag.TOPICS` (``topics`` selects some):
+truth/*, estimate/*, reference/*, cmd/torque, /clock, controller/status, /diagnostics.
+Relative names take the node's namespace. The CDR bytes rclpy receives go into the bag
+as they are (``raw=True`` subscriptions: no deserialise / serialise round trip); a
+topic enters the bag with its first message, with the QoS its publishers offer.
+
+Subscriptions are RELIABLE, VOLATILE, KEEP_LAST 1000: compatible with transient-local
+and volatile publishers, and a short stall of this process loses nothing.
+
+Bag timestamps: the header stamp (see :mod:`attitude_ftc.bag`), the receive time on the
+node clock for messages without a header.
+
+The bag is closed (metadata.yaml written) and the process exits with status 0 on
+SIGINT / SIGTERM, and once the node ``until_node`` (default ``plant``, in the same
+namespace) that was in the graph has left it: the plant process exits when it reaches
+its duration. Then the recorder waits until no message has arrived for ``linger``
+seconds (the last estimate and torque), at most 10 s. At exit it prints one line:
+the path and the messages per topic. An unusable ``path`` (missing, an existing
+non-empty folder, not writable) is one line on stderr and exit status 2.
+"""
+import importlib
 import time
 
-import numpy as np
+from rcl_interfaces.msg import ParameterType
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from std_msgs.msg import String
+from rclpy.task import Future
 
-from ..constants import MACHINE_ZERO
 from . import qos
+from .entry import run
+from .params import ParamGlue, Spec, StartupError
+from .. import bag as bag_mod
+
+#: the longest wait for the last messages once the plant has left (s, wall time)
+MAX_LINGER = 10.0
+
+
+class _StringArraySpec(Spec):
+    """A string-array parameter (``Spec`` types arrays of doubles only)."""
+
+    @property
+    def type(self):  # noqa: A003 (the name Spec uses)
+        return ParameterType.PARAMETER_STRING_ARRAY
+
+    def constraints(self):
+        return 'names from: ' + ', '.join(bag_mod.TOPIC_NAMES)
+
+    def normalize(self, value):
+        return tuple(str(x) for x in value)
+
+
+SPECS = [
+    Spec('path', '',
+         'Folder of the bag to write (rosbag2, MCAP storage); required. It must not exist, '
+         'or be an empty folder. Start-up only', read_only=True),
+    _StringArraySpec('topics', bag_mod.TOPIC_NAMES,
+                     'Topics to record (names as the nodes publish them: relative ones take '
+                     'the namespace); default all. Start-up only', read_only=True),
+    Spec('until_node', 'plant',
+         'Close the bag and exit once this node (same namespace), after it was seen in '
+         'the graph, has left it (the plant exits at its duration); empty: record until '
+         'SIGINT / SIGTERM. Start-up only', read_only=True),
+    Spec('linger', 0.5,
+         'After until_node left: close once no message arrived for this long (s, wall '
+         'time; at most %g s in all)' % MAX_LINGER, range=(0.0, MAX_LINGER)),
+]
+
+
+def _build(v):
+    if not v['path']:
+        raise ValueError('parameter path is required: the folder of the bag to write, '
+                         'e.g. -p path:=run1')
+    unknown = [t for t in v['topics'] if t not in bag_mod.BY_NAME]
+    if unknown:
+        raise ValueError('unknown topics %s; known: %s' % (
+            ', '.join(unknown), ', '.join(bag_mod.TOPIC_NAMES)))
+    if not v['topics']:
+        raise ValueError('topics is empty: nothing to record')
+    return v
+
+
+def _message_class(msgtype):
+    pkg, kind, name = msgtype.split('/')
+    return getattr(importlib.import_module('%s.%s' % (pkg, kind)), name)
+
+
+def _offered(info):
+    """Return the rosbags Qos of a publisher's TopicEndpointInfo."""
+    p = info.qos_profile
+    return bag_mod.qos(p.history.value, p.depth, p.reliability.value, p.durability.value,
+                       p.deadline.nanoseconds, p.lifespan.nanoseconds, p.liveliness.value,
+                       p.liveliness_lease_duration.nanoseconds,
+                       p.avoid_ros_namespace_conventions)
 
 
 class Recorder(Node):
-    """Collects controller/status (JSON) keyed by stamp. kwargs go to rclpy Node."""
+    """The bag recorder node. kwargs go to rclpy.node.Node (context, namespace, ...)."""
 
     def __init__(self, **kwargs):
         super().__init__('recorder', **kwargs)
-        self.statuses = {}
-        self.create_subscription(String, 'controller/status', self._on_status, qos.RECORD)
+        self._params = ParamGlue(self, SPECS, _build, lambda v, changed: None)
+        v = self._params.values
+        try:
+            self.bag = bag_mod.BagWriter(v['path'])
+        except ValueError as exc:
+            raise StartupError('path: %s' % exc) from None
+        self.done = Future()
+        self._seen = False              # until_node was in the graph
+        self._left = None               # monotonic time it was found gone
+        self._last_rx = time.monotonic()
+        self._subs = []
+        for name in v['topics']:
+            topic = bag_mod.BY_NAME[name]
+            sub = self.create_subscription(
+                _message_class(topic.msgtype), name,
+                lambda data, t=topic, s=len(self._subs): self._on_message(t, s, data),
+                qos.RECORD, raw=True)
+            self._subs.append(sub)
+        self.create_timer(0.1, self._watch, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def _on_status(self, msg):
-        d = json.loads(msg.data)
-        if d.get('t') is not None:
-            self.statuses[round(d['t'] * 1e9)] = d
+    def _on_message(self, topic, index, data):
+        if self.bag.closed:
+            return
+        self._last_rx = time.monotonic()
+        name = self._subs[index].topic_name
+        if not self.bag.has(name):
+            self.bag.add_topic(name, topic.msgtype, [
+                _offered(i) for i in self.get_publishers_info_by_topic(name)])
+        if topic.stamped:
+            ns = bag_mod.header_stamp_ns(data)
+        else:
+            ns = self.get_clock().now().nanoseconds
+        self.bag.write_raw(name, ns, data)
 
+    def _watch(self):
+        until = self._params.values['until_node']
+        if not until or self.done.done():
+            return
+        now = time.monotonic()
+        if self._left is None:
+            present = (until, self.get_namespace()) in self.get_node_names_and_namespaces()
+            if present:
+                self._seen = True
+            elif self._seen:
+                self._left = now
+                self.get_logger().info('%s left the graph: closing the bag' % until)
+            return
+        linger = self._params.values['linger']
+        if now - self._last_rx >= linger and now - self._left >= linger or \
+                now - self._left >= MAX_LINGER:
+            self.done.set_result(True)
 
-def load_record(path):
-    data = np.load(path)
-    return {k: data[k] for k in data.files}
-
-
-def norms(rec, statuses=None):
-    """(label, t, |sigma|, |omega|, t_u, |u|): the plant's state, or in 'track' mode the
-    tracking errors |delta sigma|, |delta omega| the controller reported."""
-    n = len(rec['u'])
-    nu = np.linalg.norm(rec['u'], axis=1)
-    if statuses and any(st.get('mode') == 'track' for st in statuses.values()):
-        keys = sorted(statuses)
-        return ('delta ', np.array(keys) / 1e9,
-                np.array([statuses[k].get('delta_sigma_norm') for k in keys], dtype=float),
-                np.array([statuses[k].get('delta_omega_norm') for k in keys], dtype=float),
-                rec['t'][:n], nu)
-    return ('', rec['t'], np.linalg.norm(rec['sigma'], axis=1),
-            np.linalg.norm(rec['omega'], axis=1), rec['t'][:n], nu)
-
-
-def summary(rec, statuses, times=(0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 29.99), last=10.0):
-    """Text table of |sigma|, |omega|, |u| (and mu when known) at ``times``."""
-    err, t, ns, nw, tu, nu = norms(rec, statuses)
-    lines = ['%8s %15s %15s %13s %9s' % ('t [s]', '|%ssigma|' % err, '|%somega|' % err,
-                                         '|u| [N m]', 'mu')]
-    for tt in times:
-        i = int(np.argmin(np.abs(t - tt)))
-        j = int(np.argmin(np.abs(tu - tt)))
-        st = statuses.get(round(t[i] * 1e9), {})
-        mu = st.get('mu')
-        lines.append('%8.2f %15.4e %15.4e %13.4e %9s' % (
-            t[i], ns[i], nw[i], nu[j], '%.4g' % mu if mu is not None else '-'))
-    tail_u = tu >= tu[-1] - last
-    tail = t >= t[-1] - last
-    lines.append('mean |u| = %.4g N m, over the last %g s %.4g N m; rms |%ssigma| there '
-                 '%.3e, rms |%somega| %.3e rad/s' % (
-                     nu.mean(), last, nu[tail_u].mean(), err,
-                     np.sqrt(np.nanmean(ns[tail] ** 2)), err,
-                     np.sqrt(np.nanmean(nw[tail] ** 2))))
-    if statuses:
-        capped = [st for _, st in sorted(statuses.items()) if st.get('mu_capped')]
-        if capped:
-            c = capped[0]
-            lines.append('mu capped at maneuver time %.2f s (%s), mu = %.4g' % (
-                c['maneuver_time'], c['cap_reason'], c['mu']))
-        final = statuses[max(statuses)]
-        if final.get('fft_time') is not None:
-            lines.append('FFT heuristic fired at maneuver time %.2f s' % final['fft_time'])
-    counters = {k: int(rec[k]) for k in ('steps', 'torque_timeouts', 'stale_torques',
-                                         'unconnected') if k in rec}
-    lines.append('plant: %s' % ', '.join('%s %d' % kv for kv in counters.items()))
-    return '\n'.join(lines)
+    def close(self):
+        """Close the bag and print its summary (once, before the node is destroyed)."""
+        self.bag.close()
+        print('recorder: %s' % self.bag.summary(), flush=True)
 
 
-def plot(rec, statuses, path, title):
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    err, t, ns, nw, tu, nu = norms(rec, statuses)
-    fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
-    for ax, x, y, label in ((axes[0], t, ns, '|%ssigma|' % err),
-                            (axes[1], t, nw, '|%somega| [rad/s]' % err),
-                            (axes[2], tu, nu, '|u| [N m]')):
-        ax.semilogy(x, np.where(y < MACHINE_ZERO, np.nan, y), lw=0.8)
-        ax.set_ylabel(label)
-        ax.grid(True, which='both', alpha=0.3)
-    if statuses:
-        ts = np.array(sorted(statuses)) / 1e9
-        axes[3].plot(ts, [statuses[k]['mu'] for k in sorted(statuses)], lw=0.8)
-    axes[3].set_ylabel('mu')
-    axes[3].grid(True, which='both', alpha=0.3)
-    axes[3].set_xlabel('t [s]')
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+def _until_done(nodes):
+    return nodes[0].done
 
 
-def compare_headless(rec, scenario):
-    """max |ROS - headless| / max |headless| of sigma and omega."""
-    from ..scenarios import get
-    from ..simulate import simulate
-    res = simulate(get(scenario), sampled=True)
-    n = min(len(rec['t']), len(res.t))
-    return {k: float(np.max(np.abs(rec[k][:n] - getattr(res, k)[:n])) /
-                     np.max(np.abs(getattr(res, k)[:n]))) for k in ('sigma', 'omega')}
-
-
-def main(argv=None):
-    import rclpy
-    from .entry import make_executor
-    argv = list(sys.argv if argv is None else argv)
-    ros_args = argv[argv.index('--ros-args'):] if '--ros-args' in argv else []
-    own = argv[1:len(argv) - len(ros_args)] if ros_args else argv[1:]
-    p = argparse.ArgumentParser(prog='python -m attitude_ftc.nodes.recorder',
-                                description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('--record', required=True, help="the plant's record_path")
-    p.add_argument('--out', default='out', help='directory for the PNG plot')
-    p.add_argument('--name', default='ros_loop', help='plot file name (without .png)')
-    p.add_argument('--scenario', default=None, help='compare with the headless core run')
-    p.add_argument('--timeout', type=float, default=300.0, help='[s] wall time to wait')
-    a = p.parse_args(own)
-    rclpy.init(args=[argv[0]] + ros_args)
-    node = Recorder()
-    ex = make_executor()
-    ex.add_node(node)
-    deadline = time.monotonic() + a.timeout
-    try:
-        while not os.path.exists(a.record):
-            if time.monotonic() > deadline:
-                print('recorder: no record at %s after %g s' % (a.record, a.timeout),
-                      file=sys.stderr)
-                return 1
-            ex.spin_once(timeout_sec=0.1)
-        for _ in range(20):         # the last status messages
-            ex.spin_once(timeout_sec=0.01)
-    except KeyboardInterrupt:
-        return 1
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    rec = load_record(a.record)
-    print(summary(rec, node.statuses))
-    if a.scenario:
-        diff = compare_headless(rec, a.scenario)
-        print('largest relative difference to the headless simulation of %s: sigma %.3g, '
-              'omega %.3g' % (a.scenario, diff['sigma'], diff['omega']))
-    os.makedirs(a.out, exist_ok=True)
-    path = plot(rec, node.statuses, os.path.join(a.out, a.name + '.png'),
-                'ROS loop, separate processes, lockstep: %s' % a.name)
-    print('plot: %s' % path)
-    return 0
+def main(args=None):
+    return run([Recorder], args, until=_until_done)
 
 
 if __name__ == '__main__':
+    import sys
     sys.exit(main())
