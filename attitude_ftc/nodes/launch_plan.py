@@ -1,0 +1,110 @@
+"""
+What launch/attitude_loop.launch.py starts, as plain data (no ``launch`` import).
+
+The launch file declares :data:`ARGUMENTS`, calls :func:`plan` with their values and
+turns each :class:`NodePlan` into a ``launch_ros.actions.Node``; the plant's exit (at
+its duration) ends the launch. Keeping the decisions here lets them be tested without
+the ``launch`` package, which is not on PyPI.
+
+The launch arguments (strings, as launch passes them):
+
+* ``scenario``: a params file config/<scenario>.yaml (a name of
+  :data:`attitude_ftc.nodes.defaults.CONFIG_FILES`); default fig4_noise_fft.
+* ``namespace``: the nodes' namespace (default empty: the global one).
+* ``realtime``: false (default) runs lockstep sim time; true sets lockstep:=false and
+  use_sim_time:=false on every node.
+* ``record``: a bag path (a new folder): the ``recorder`` is started first, writing it;
+  empty: no bag.
+
+Nodes: plant, estimator, controller, and the reference only when the scenario's
+controller mode is 'track'.
+"""
+from dataclasses import dataclass, field
+import os
+
+from .defaults import CONFIG_FILES, scenario_params
+from ..bag import check_path
+from ..scenarios import SCENARIOS
+
+PACKAGE = 'attitude_ftc'
+
+
+@dataclass(frozen=True)
+class Argument:
+    """A launch argument: name, default value (a string, as launch passes it), text."""
+
+    name: str
+    default: str
+    description: str
+
+
+ARGUMENTS = (
+    Argument('scenario', 'fig4_noise_fft',
+             'Scenario (params file config/<scenario>.yaml): one of '
+             + ', '.join(CONFIG_FILES)),
+    Argument('namespace', '', 'Namespace of every node (empty: the global namespace)'),
+    Argument('realtime', 'false',
+             'false: lockstep sim time (the plant owns /clock); true: real time, '
+             'lockstep:=false and use_sim_time:=false on every node'),
+    Argument('record', '',
+             'If not empty: a new folder for a rosbag2 bag (MCAP) of the loop, written by '
+             'the recorder node'),
+)
+
+DEFAULTS = {a.name: a.default for a in ARGUMENTS}
+
+
+@dataclass(frozen=True)
+class NodePlan:
+    """
+    One node process of the launch.
+
+    ``executable`` a console script of the package, ``params_file`` the file name under
+    share/attitude_ftc/config (or None), ``overrides`` parameters set on top of it,
+    ``ends_launch``: the launch shuts down when this process exits.
+    """
+
+    executable: str
+    name: str
+    namespace: str = ''
+    params_file: str = None
+    overrides: dict = field(default_factory=dict)
+    ends_launch: bool = False
+
+
+def _flag(name, text):
+    value = str(text).strip().lower()
+    if value in ('true', '1', 'yes', 'on'):
+        return True
+    if value in ('false', '0', 'no', 'off', ''):
+        return False
+    raise ValueError('launch argument %s must be true or false, got %r' % (name, text))
+
+
+def config_file(scenario):
+    """Return the params file name of ``scenario`` (ValueError listing the valid ones)."""
+    if scenario not in CONFIG_FILES:
+        raise ValueError('unknown scenario %r; choose from: %s' % (
+            scenario, ', '.join(CONFIG_FILES)))
+    return scenario + '.yaml'
+
+
+def plan(scenario=DEFAULTS['scenario'], namespace=DEFAULTS['namespace'],
+         realtime=DEFAULTS['realtime'], record=DEFAULTS['record']):
+    """Return the NodePlans of a launch with these argument values (strings)."""
+    params = config_file(scenario)
+    lockstep = not _flag('realtime', realtime)
+    overrides = {} if lockstep else {'lockstep': False, 'use_sim_time': False}
+    mode = scenario_params(SCENARIOS[scenario])['controller']['mode']
+    names = ['plant', 'estimator', 'controller'] + (['reference'] if mode == 'track'
+                                                    else [])
+    nodes = [NodePlan(n, n, namespace, params, dict(overrides), ends_launch=n == 'plant')
+             for n in names]
+    if record:
+        reason = check_path(record)
+        if reason:
+            raise ValueError('launch argument record: %s' % reason)
+        nodes.insert(0, NodePlan('recorder', 'recorder', namespace, None, {
+            'path': os.path.abspath(os.path.expanduser(record)),
+            'use_sim_time': lockstep}))
+    return nodes

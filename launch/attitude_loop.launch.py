@@ -1,0 +1,57 @@
+"""
+The attitude loop as separate node processes, for ros2 launch.
+
+    ros2 launch attitude_ftc attitude_loop.launch.py scenario:=fig3_tracking
+        [namespace:=sc1] [realtime:=true] [record:=run1]
+
+Starts plant, estimator, controller (and the reference for a tracking scenario) with
+share/attitude_ftc/config/<scenario>.yaml, and the recorder when ``record`` is set. The
+launch ends when the plant process exits (at the scenario's duration). What is started
+with which parameters is decided by attitude_ftc.nodes.launch_plan.
+"""
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from attitude_ftc.nodes import launch_plan
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction
+from launch.actions import RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def _nodes(context):
+    values = {a.name: LaunchConfiguration(a.name).perform(context)
+              for a in launch_plan.ARGUMENTS}
+    try:
+        plans = launch_plan.plan(**values)
+    except ValueError as exc:
+        raise RuntimeError(str(exc)) from None
+    config = os.path.join(get_package_share_directory(launch_plan.PACKAGE), 'config')
+    actions = []
+    for p in plans:
+        parameters = ([os.path.join(config, p.params_file)] if p.params_file else []) + \
+            ([p.overrides] if p.overrides else [])
+        node = Node(package=launch_plan.PACKAGE, executable=p.executable, name=p.name,
+                    namespace=p.namespace, parameters=parameters, output='screen')
+        actions.append(node)
+        if p.ends_launch:
+            actions.append(RegisterEventHandler(OnProcessExit(
+                target_action=node, on_exit=[EmitEvent(event=Shutdown(
+                    reason='%s exited (duration reached)' % p.name))])))
+    return actions
+
+
+def generate_launch_description():
+    doc = {a.name: a.description for a in launch_plan.ARGUMENTS}
+    return LaunchDescription([
+        DeclareLaunchArgument('scenario', default_value='fig4_noise_fft',
+                              description=doc['scenario']),
+        DeclareLaunchArgument('namespace', default_value='', description=doc['namespace']),
+        DeclareLaunchArgument('realtime', default_value='false',
+                              description=doc['realtime']),
+        DeclareLaunchArgument('record', default_value='', description=doc['record']),
+        OpaqueFunction(function=_nodes),
+    ])

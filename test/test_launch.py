@@ -1,0 +1,145 @@
+"""
+launch/attitude_loop.launch.py without the launch package (it is not on PyPI).
+
+The plan (attitude_ftc.nodes.launch_plan) is checked as data: its arguments and
+defaults, the nodes per scenario and per argument value, that every executable it starts
+is a console script of setup.py and of the colcon install, that every params file it
+names is installed; the launch file's source (parsed with ast) declares exactly the
+plan's arguments with the plan's defaults. A real ``launch`` run of the file happens
+only where the launch package is importable.
+"""
+import ast
+import os
+from pathlib import Path
+import re
+import subprocess
+import sys
+
+from attitude_ftc.nodes import launch_plan
+from attitude_ftc.nodes.defaults import CONFIG_FILES
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+LAUNCH = ROOT / 'launch' / 'attitude_loop.launch.py'
+
+
+def _console_scripts():
+    text = (ROOT / 'setup.py').read_text()
+    return dict(re.findall(r"'(\w+) = (attitude_ftc\.nodes\.\w+:main)'", text))
+
+
+def test_arguments_and_defaults():
+    assert [a.name for a in launch_plan.ARGUMENTS] == ['scenario', 'namespace', 'realtime',
+                                                       'record']
+    assert launch_plan.DEFAULTS == {'scenario': 'fig4_noise_fft', 'namespace': '',
+                                    'realtime': 'false', 'record': ''}
+    for a in launch_plan.ARGUMENTS:
+        assert a.description
+
+
+def test_default_plan_is_the_lockstep_regulation_loop():
+    nodes = launch_plan.plan()
+    assert [n.executable for n in nodes] == ['plant', 'estimator', 'controller']
+    assert [n.ends_launch for n in nodes] == [True, False, False]
+    for n in nodes:
+        assert n.params_file == 'fig4_noise_fft.yaml' and n.overrides == {}
+        assert n.namespace == ''
+
+
+@pytest.mark.parametrize('scenario', sorted(CONFIG_FILES))
+def test_reference_only_for_tracking(scenario):
+    names = [n.executable for n in launch_plan.plan(scenario)]
+    assert ('reference' in names) == (scenario == 'fig3_tracking')
+
+
+def test_realtime_namespace_and_record(tmp_path):
+    bag = tmp_path / 'run1'
+    nodes = launch_plan.plan('fig3_tracking', namespace='sc1', realtime='true',
+                             record=str(bag))
+    assert [n.executable for n in nodes] == ['recorder', 'plant', 'estimator',
+                                             'controller', 'reference']
+    for n in nodes[1:]:
+        assert n.overrides == {'lockstep': False, 'use_sim_time': False}
+    assert all(n.namespace == 'sc1' for n in nodes)
+    rec = nodes[0]
+    assert rec.params_file is None
+    assert rec.overrides == {'path': str(bag), 'use_sim_time': False}
+    assert launch_plan.plan(record=str(bag))[0].overrides['use_sim_time'] is True
+    assert not bag.exists()             # the plan only checks the path
+
+
+@pytest.mark.parametrize('values, says', [
+    ({'scenario': 'fig4'}, "unknown scenario 'fig4'; choose from: " + ', '.join(CONFIG_FILES)),
+    ({'realtime': 'maybe'}, 'launch argument realtime must be true or false'),
+], ids=['scenario', 'realtime'])
+def test_bad_arguments_are_one_line_errors(values, says):
+    with pytest.raises(ValueError) as err:
+        launch_plan.plan(**values)
+    assert str(err.value).startswith(says) and '\n' not in str(err.value)
+
+
+def test_existing_bag_folder_is_refused(tmp_path):
+    (tmp_path / 'run1').mkdir()
+    (tmp_path / 'run1' / 'x').write_text('')
+    with pytest.raises(ValueError, match='record: .* exists and is not empty'):
+        launch_plan.plan(record=str(tmp_path / 'run1'))
+
+
+def test_every_executable_is_a_console_script():
+    scripts = _console_scripts()
+    plans = [launch_plan.plan(s, record='') for s in CONFIG_FILES]
+    started = {n.executable for p in plans for n in p} | {'recorder'}
+    assert started <= set(scripts), started - set(scripts)
+
+
+def _declared(tree):
+    """{name: default} of the DeclareLaunchArgument calls in a parsed file."""
+    out = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == \
+                'DeclareLaunchArgument':
+            name = node.args[0].value
+            kw = {k.arg: k.value for k in node.keywords}
+            out[name] = kw['default_value'].value
+    return out
+
+
+def test_launch_file_declares_exactly_the_plans_arguments():
+    tree = ast.parse(LAUNCH.read_text())
+    assert _declared(tree) == launch_plan.DEFAULTS
+    defs = [n.name for n in tree.body if isinstance(n, ast.FunctionDef)]
+    assert 'generate_launch_description' in defs
+
+
+@pytest.mark.ros
+def test_install_has_the_launch_file_executables_and_params(ros_install):
+    assert (ros_install.share / 'launch' / LAUNCH.name).read_text() == LAUNCH.read_text()
+    for scenario in CONFIG_FILES:
+        for n in launch_plan.plan(scenario):
+            exe = ros_install.lib / n.executable
+            assert exe.is_file() and os.access(exe, os.X_OK), exe
+            if n.params_file:
+                assert (ros_install.share / 'config' / n.params_file).is_file()
+    assert (ros_install.lib / 'recorder').is_file()
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_real_launch_of_fig3_tracking_ends_with_the_plant(ros_install, tmp_path):
+    # (a module of the package, not just the name: the repo's launch/ folder is one too)
+    pytest.importorskip('launch_ros.actions',
+                        reason='the ROS 2 launch and launch_ros packages are not on PyPI')
+    code = ('import sys, launch; from launch.actions import IncludeLaunchDescription; '
+            'from launch.launch_description_sources import PythonLaunchDescriptionSource; '
+            'ls = launch.LaunchService(); ls.include_launch_description('
+            'IncludeLaunchDescription(PythonLaunchDescriptionSource(sys.argv[1]), '
+            'launch_arguments={"scenario": "fig3_tracking", "record": sys.argv[2]}.items()));'
+            ' sys.exit(ls.run())')
+    bag = tmp_path / 'bag'
+    r = subprocess.run([sys.executable, '-c', code,
+                        str(ros_install.share / 'launch' / LAUNCH.name), str(bag)],
+                       env=ros_install.env, cwd=str(tmp_path), capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert 'duration reached at t=30.000' in r.stdout + r.stderr
+    assert (bag / 'metadata.yaml').is_file()
