@@ -10,19 +10,24 @@ Relative names take the node's namespace. The CDR bytes rclpy receives go into t
 as they are (``raw=True`` subscriptions: no deserialise / serialise round trip); a
 topic enters the bag with its first message, with the QoS its publishers offer.
 
-Subscriptions are RELIABLE, VOLATILE, KEEP_LAST 1000: compatible with transient-local
-and volatile publishers, and a short stall of this process loses nothing.
+Subscriptions are RELIABLE, VOLATILE, KEEP_LAST 10000 (:data:`QUEUE`). The recorder has
+what is published after it matched a publisher (as ``ros2 bag record``): start it before
+the loop (a lockstep plant's initial state, published as the plant starts, may be
+missing).
 
 Bag timestamps: the header stamp (see :mod:`attitude_ftc.bag`), the receive time on the
 node clock for messages without a header.
 
 The bag is closed (metadata.yaml written) and the process exits with status 0 on
-SIGINT / SIGTERM, and once the node ``until_node`` (default ``plant``, in the same
-namespace) that was in the graph has left it: the plant process exits when it reaches
-its duration. Then the recorder waits until no message has arrived for ``linger``
-seconds (the last estimate and torque), at most 10 s. At exit it prints one line:
-the path and the messages per topic. An unusable ``path`` (missing, an existing
-non-empty folder, not writable) is one line on stderr and exit status 2.
+SIGINT / SIGTERM, and once the publishers of ``until_topic`` (default truth/attitude:
+the plant, whose process exits when it reaches its duration), after there were some,
+are all gone (the subscription's matched publisher count, not the graph's node list,
+which can lag and flicker). Then the recorder waits until no loop message (any but
+/diagnostics) has been received for ``linger`` seconds (the last estimate and torque,
+and any backlog), at most 60 s. At exit it prints one line: the path and the messages
+per topic (and it logs each change of a topic's matched publishers). An unusable
+``path`` (missing, an existing non-empty folder, not writable) is one line on stderr and
+exit status 2.
 """
 import importlib
 import time
@@ -30,15 +35,23 @@ import time
 from rcl_interfaces.msg import ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
+                       ReliabilityPolicy)
 from rclpy.task import Future
 
-from . import qos
 from .entry import run
 from .params import ParamGlue, Spec, StartupError
 from .. import bag as bag_mod
 
-#: the longest wait for the last messages once the plant has left (s, wall time)
-MAX_LINGER = 10.0
+#: the longest wait for the last messages once the plant has left (s, wall time): a
+#: safety net should something keep publishing; a backlog drains well within it
+MAX_LINGER = 60.0
+#: The reader queue: reliable volatile (compatible with transient-local and volatile
+#: publishers) and deep enough for 100 s of the loop at 100 Hz, should this process fall
+#: behind a lockstep loop running many times faster than real time.
+QUEUE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                   reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.VOLATILE)
 
 
 class _StringArraySpec(Spec):
@@ -62,13 +75,13 @@ SPECS = [
     _StringArraySpec('topics', bag_mod.TOPIC_NAMES,
                      'Topics to record (names as the nodes publish them: relative ones take '
                      'the namespace); default all. Start-up only', read_only=True),
-    Spec('until_node', 'plant',
-         'Close the bag and exit once this node (same namespace), after it was seen in '
-         'the graph, has left it (the plant exits at its duration); empty: record until '
-         'SIGINT / SIGTERM. Start-up only', read_only=True),
+    Spec('until_topic', 'truth/attitude',
+         'Close the bag and exit once every publisher of this recorded topic, after it had '
+         'one, is gone (default: the plant, which exits at its duration); empty: record '
+         'until SIGINT / SIGTERM. Start-up only', read_only=True),
     Spec('linger', 0.5,
-         'After until_node left: close once no message arrived for this long (s, wall '
-         'time; at most %g s in all)' % MAX_LINGER, range=(0.0, MAX_LINGER)),
+         'After until_topic lost its publishers: close once no message arrived for this '
+         'long (s, wall time; at most %g s in all)' % MAX_LINGER, range=(0.0, 10.0)),
 ]
 
 
@@ -82,6 +95,9 @@ def _build(v):
             ', '.join(unknown), ', '.join(bag_mod.TOPIC_NAMES)))
     if not v['topics']:
         raise ValueError('topics is empty: nothing to record')
+    if v['until_topic'] and v['until_topic'] not in v['topics']:
+        raise ValueError('until_topic %s is not one of the recorded topics'
+                         % v['until_topic'])
     return v
 
 
@@ -111,8 +127,9 @@ class Recorder(Node):
         except ValueError as exc:
             raise StartupError('path: %s' % exc) from None
         self.done = Future()
-        self._seen = False              # until_node was in the graph
-        self._left = None               # monotonic time it was found gone
+        self._seen = False              # until_topic had a publisher or a message
+        self._left = None               # monotonic time its publishers were found gone
+        self._until = None              # its subscription
         self._last_rx = time.monotonic()
         self._subs = []
         for name in v['topics']:
@@ -120,14 +137,18 @@ class Recorder(Node):
             sub = self.create_subscription(
                 _message_class(topic.msgtype), name,
                 lambda data, t=topic, s=len(self._subs): self._on_message(t, s, data),
-                qos.RECORD, raw=True)
+                QUEUE, raw=True)
             self._subs.append(sub)
+            if name == v['until_topic']:
+                self._until = sub
+        self._matched = [0] * len(self._subs)      # publishers per subscription
         self.create_timer(0.1, self._watch, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _on_message(self, topic, index, data):
         if self.bag.closed:
             return
-        self._last_rx = time.monotonic()
+        if topic.name != '/diagnostics':   # 1 Hz wall time from every node: not the loop
+            self._last_rx = time.monotonic()
         name = self._subs[index].topic_name
         if not self.bag.has(name):
             self.bag.add_topic(name, topic.msgtype, [
@@ -139,17 +160,26 @@ class Recorder(Node):
         self.bag.write_raw(name, ns, data)
 
     def _watch(self):
-        until = self._params.values['until_node']
-        if not until or self.done.done():
+        for sub, n in zip(self._subs, self._matched):
+            count = sub.get_publisher_count()
+            if count != n:
+                self.get_logger().info('%s: %d publisher%s' % (
+                    sub.topic_name, count, '' if count == 1 else 's'))
+        self._matched = [sub.get_publisher_count() for sub in self._subs]
+        if self._until is None or self.done.done():
             return
         now = time.monotonic()
         if self._left is None:
-            present = (until, self.get_namespace()) in self.get_node_names_and_namespaces()
-            if present:
-                self._seen = True
-            elif self._seen:
-                self._left = now
-                self.get_logger().info('%s left the graph: closing the bag' % until)
+            name = self._until.topic_name
+            if self._until.get_publisher_count() > 0 or self.bag.counts.get(name):
+                if not self._seen:
+                    self._seen = True
+                    self.get_logger().info('recording until the publishers of %s are gone'
+                                           % name)
+                elif self._until.get_publisher_count() == 0:
+                    self._left = now
+                    self.get_logger().info('%s has no publisher any more: closing the bag'
+                                           % name)
             return
         linger = self._params.values['linger']
         if now - self._last_rx >= linger and now - self._left >= linger or \

@@ -1,0 +1,306 @@
+"""
+rosbag2 bags of the loop: the ``recorder`` process and ``simulate --bag``.
+
+One Fig. 1 lockstep run through separate processes of the installed executables
+(recorder, estimator, controller, plant) and one headless Fig. 1 run with ``--bag`` are
+shared by the assertions. Both bags are read back with mcap-ros2-support's decoder (on
+the mcap reader), a different library than the writer (rosbags).
+"""
+import collections
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from attitude_ftc.bag import BY_NAME
+from attitude_ftc.quaternion import from_mrp_t
+from attitude_ftc.scenarios import SCENARIOS
+from attitude_ftc.simulate import simulate
+from conftest import Processes
+import numpy as np
+import pytest
+import yaml
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+REPO = Path(__file__).resolve().parents[1]
+H_NS = 10_000_000                   # config/fig1_regulation.yaml: control_period 0.01 s
+N = 3000                            # its duration 30 s / h
+LOOP = ('/truth/attitude', '/truth/angular_velocity', '/estimate/attitude',
+        '/estimate/angular_velocity', '/cmd/torque')
+
+
+def read_bag(folder):
+    """(metadata dict, {topic: [(log_time, schema name, message)]}) of a bag folder."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    meta = yaml.safe_load((Path(folder) / 'metadata.yaml').read_text())
+    info = meta['rosbag2_bagfile_information']
+    assert len(info['relative_file_paths']) == 1
+    msgs = collections.defaultdict(list)
+    with open(Path(folder) / info['relative_file_paths'][0], 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, msg in reader.iter_decoded_messages():
+            msgs[channel.topic].append((message.log_time, schema.name, msg))
+    return info, msgs
+
+
+def stamp(msg):
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def wait_for(what, done, timeout, procs=None):
+    deadline = time.monotonic() + timeout
+    while not done():
+        assert time.monotonic() < deadline, 'gave up waiting for %s after %.0f s\n%s' % (
+            what, timeout, procs.logs() if procs else '')
+        time.sleep(0.05)
+
+
+@pytest.fixture(scope='module')
+def runs(ros_install, tmp_path_factory):
+    """
+    Run Fig. 1 in lockstep, recorded by the recorder process, and headless with --bag.
+
+    Yields the exit statuses, logs, the plant's record and both bags as read back.
+    """
+    d = tmp_path_factory.mktemp('bags')
+    procs = Processes(ros_install, d)
+    try:
+        rec = procs.start('recorder', '--ros-args', '-p', 'path:=%s' % (d / 'ros'),
+                          '-p', 'use_sim_time:=true')
+        # A passive recorder has what is published after it matched a publisher (as ros2
+        # bag record). Estimator and controller publish nothing before the plant's first
+        # state: they start first, and the plant once the recorder has matched them.
+        args = ['--ros-args', '--params-file', ros_install.config('fig1_regulation')]
+        record = str(d / 'plant.npz')
+        loop = [procs.start('estimator', *args), procs.start('controller', *args)]
+        wait_for('the recorder to match the estimator and the controller', lambda: all(
+            '%s: 1 publisher' % t in procs.log(rec) for t in (
+                '/estimate/attitude', '/estimate/angular_velocity', '/cmd/torque',
+                '/controller/status')), 120.0, procs)
+        loop.append(procs.start('plant', *(args + ['-p', 'record_path:=%s' % record])))
+        wait_for('the recorder to exit after the plant', lambda: rec.poll() is not None,
+                 300.0, procs)
+        plant_rc = loop[2].wait(60)
+        for p in loop[:2]:
+            procs.stop(p)
+        log = procs.log(rec)
+        headless = subprocess.run(
+            [sys.executable, '-m', 'attitude_ftc.simulate', '--scenario', 'fig1_regulation',
+             '--bag', str(d / 'headless'), '--no-plot'], cwd=str(d), capture_output=True,
+            text=True, timeout=300, env=dict(os.environ, PYTHONPATH=str(REPO)))
+        yield {'rec_rc': rec.returncode, 'rec_log': log, 'plant_rc': plant_rc,
+               'plant': dict(np.load(record)), 'ros': read_bag(d / 'ros'),
+               'headless_run': headless, 'headless': read_bag(d / 'headless'),
+               'res': simulate(SCENARIOS['fig1_regulation'], sampled=True),
+               'logs': procs.logs()}
+    finally:
+        procs.stop_all()
+
+
+def test_processes_exit_by_themselves(runs):
+    assert runs['plant_rc'] == 0, runs['logs']
+    assert runs['rec_rc'] == 0, runs['logs']
+    assert 'Traceback' not in runs['logs']
+    summary = [line for line in runs['rec_log'].splitlines() if line.startswith('recorder: bag ')]
+    assert len(summary) == 1 and '/truth/attitude' in summary[0], runs['rec_log']
+
+
+def test_headless_bag_is_the_lockstep_loop_on_the_wire(runs):
+    r = runs['headless_run']
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1].startswith('bag ')
+    info, msgs = runs['headless']
+    res = runs['res']
+    assert info['version'] == 9 and info['storage_identifier'] == 'mcap'
+    want = ('/clock',) + LOOP
+    assert sorted(msgs) == sorted(want)
+    counts = {t['topic_metadata']['name']: t['message_count']
+              for t in info['topics_with_message_count']}
+    assert counts == {t: N + 1 for t in want}
+    for topic in want:
+        assert {s for _, s, _ in msgs[topic]} == {BY_NAME[topic.lstrip('/')
+                                                          if topic != '/clock' else topic]
+                                                  .msgtype}
+        times = [t for t, _, _ in msgs[topic]]
+        assert times == [k * H_NS for k in range(N + 1)]
+    for k, (t, _, m) in enumerate(msgs['/truth/attitude']):
+        assert stamp(m) == t and m.header.frame_id == 'inertial'
+        q = m.quaternion
+        assert (q.x, q.y, q.z, q.w) == from_mrp_t(tuple(float(x) for x in res.sigma[k]))
+    for k, (t, _, m) in enumerate(msgs['/cmd/torque']):
+        assert stamp(m) == t and m.header.frame_id == 'body'
+        assert (m.vector.x, m.vector.y, m.vector.z) == tuple(res.u[k])
+    for k, (t, _, m) in enumerate(msgs['/clock']):
+        assert m.clock.sec * 1_000_000_000 + m.clock.nanosec == t
+
+
+def _by_stamp(entries):
+    """
+    Return {stamp: message} and the number of repeated stamps.
+
+    A republished sample is the same message again; the bag timestamp is checked to be
+    the header stamp.
+    """
+    out = {}
+    for t, _, m in entries:
+        assert stamp(m) == t            # the bag timestamp is the header stamp
+        out.setdefault(t, m)
+    return out, len(entries) - len(out)
+
+
+def test_ros_bag_topics_types_metadata(runs):
+    info, msgs = runs['ros']
+    assert info['version'] == 9 and info['storage_identifier'] == 'mcap'
+    for topic in LOOP + ('/clock', '/controller/status'):
+        assert topic in msgs, sorted(msgs)
+    meta = {t['topic_metadata']['name']: t for t in info['topics_with_message_count']}
+    assert set(meta) == set(msgs)
+    for topic, entries in msgs.items():
+        name = topic if topic in ('/clock', '/diagnostics') else topic.lstrip('/')
+        assert {s for _, s, _ in entries} == {BY_NAME[name].msgtype}
+        assert meta[topic]['topic_metadata']['type'] == BY_NAME[name].msgtype
+        assert meta[topic]['message_count'] == len(entries)
+    for topic in LOOP:       # what the loop's publishers offer: reliable
+        offered = meta[topic]['topic_metadata']['offered_qos_profiles']
+        assert offered and all(q['reliability'] == 'reliable' for q in offered), offered
+
+
+def test_ros_bag_is_the_run_from_the_first_recorded_step_on(runs):
+    """
+    Every step from the first one recorded to the plant's last is in the bag.
+
+    None is lost in between (a deep reliable queue); each equals the headless bag's
+    sample of the same stamp to the tolerance test_ros_loop holds lockstep to (1e-9
+    relative).
+    """
+    _, ros = runs['ros']
+    _, headless = runs['headless']
+    republished = int(runs['plant']['republished'])
+    first = {}
+    for topic in LOOP:
+        got, repeats = _by_stamp(ros[topic])
+        ref, _ = _by_stamp(headless[topic])
+        stamps = sorted(got)
+        assert stamps[-1] == N * H_NS, (topic, stamps[-1])
+        k0 = stamps[0] // H_NS
+        assert stamps == [k * H_NS for k in range(k0, N + 1)], topic      # no gap
+        assert repeats <= republished, (topic, repeats, republished)
+        first[topic] = k0
+        if topic.endswith('attitude'):
+            a = np.array([[got[s].quaternion.x, got[s].quaternion.y, got[s].quaternion.z,
+                           got[s].quaternion.w] for s in stamps])
+            b = np.array([[ref[s].quaternion.x, ref[s].quaternion.y, ref[s].quaternion.z,
+                           ref[s].quaternion.w] for s in stamps])
+        else:
+            a = np.array([[got[s].vector.x, got[s].vector.y, got[s].vector.z]
+                          for s in stamps])
+            b = np.array([[ref[s].vector.x, ref[s].vector.y, ref[s].vector.z]
+                          for s in stamps])
+        err = np.max(np.abs(a - b)) / np.max(np.abs(b))
+        assert err <= 1e-9, (topic, err)
+    print('first recorded step per topic: %r' % first)
+    assert max(first.values()) < N // 2, first
+    clocks = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for _, _, m in ros['/clock']]
+    assert [t for t, _, _ in ros['/clock']] == clocks
+    assert clocks[-1] == N * H_NS
+
+
+def test_ros_bag_truth_agrees_with_the_plant_record(runs):
+    _, ros = runs['ros']
+    got, _ = _by_stamp(ros['/truth/angular_velocity'])
+    rec = runs['plant']
+    t_ns = rec['t_ns']
+    for s, m in got.items():
+        k = int(np.searchsorted(t_ns, s))
+        assert t_ns[k] == s
+        assert (m.vector.x, m.vector.y, m.vector.z) == tuple(rec['omega'][k])
+
+
+def test_ros_bag_status_is_the_controllers_json(runs):
+    _, ros = runs['ros']
+    st = [(t, json.loads(m.data)) for t, _, m in ros['/controller/status']]
+    assert st and all(math.isfinite(d['mu']) for _, d in st)
+    ts = [d['t'] for _, d in st]
+    assert ts == sorted(ts) and ts[-1] == pytest.approx(N * H_NS / 1e9)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_signal_closes_a_readable_bag(ros_install, ros_processes, ros, tmp_path, sig):
+    from geometry_msgs.msg import Vector3Stamped
+    from attitude_ftc.nodes import qos
+    bag = tmp_path / 'bag'
+    rec = ros_processes.start('recorder', '--ros-args', '-p', 'path:=%s' % bag)
+    ctx = ros.context()
+    ex = ros.executor(ctx)
+    from rclpy.node import Node
+    node = ros.add(ex, Node('torque_source', context=ctx))
+    pub = node.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
+    wait_for('the recorder to match cmd/torque', lambda: pub.get_subscription_count() >= 1,
+             120.0, ros_processes)
+    for k in range(1, 6):
+        msg = Vector3Stamped()
+        msg.header.stamp.sec = k
+        msg.vector.x = float(k)
+        pub.publish(msg)
+    rec.send_signal(sig)
+    rec.wait(60)
+    log = ros_processes.log(rec)
+    assert rec.returncode == 0, log
+    assert 'Traceback' not in log
+    assert [line for line in log.splitlines() if line.startswith('recorder: bag %s' % bag)]
+    info, msgs = read_bag(bag)
+    assert info['version'] == 9
+    got = [(t, m.vector.x) for t, _, m in msgs.get('/cmd/torque', [])]
+    # what arrived before the signal, in order (how much did is up to the scheduler)
+    assert got == [(k * 1_000_000_000, float(k)) for k in range(1, len(got) + 1)]
+
+
+def _one_line_exit_2(r):
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert 'Traceback' not in r.stdout + r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize('case', ['non-empty', 'file', 'missing'])
+def test_recorder_refuses_a_bad_path(ros_install, tmp_path, case):
+    if case == 'non-empty':
+        path = tmp_path / 'old'
+        path.mkdir()
+        (path / 'keep.txt').write_text('x')
+    elif case == 'file':
+        path = tmp_path / 'file.txt'
+        path.write_text('x')
+    args = ['--ros-args'] + ([] if case == 'missing' else ['-p', 'path:=%s' % path])
+    r = subprocess.run([ros_install.exe('recorder')] + args, env=ros_install.env,
+                       capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+    line = _one_line_exit_2(r)
+    assert line.startswith('recorder: invalid parameters: ')
+    assert {'non-empty': 'exists and is not empty', 'file': 'is not a folder',
+            'missing': 'path is required'}[case] in line
+    if case == 'non-empty':
+        assert os.listdir(path) == ['keep.txt']
+
+
+@pytest.mark.parametrize('case', ['non-empty', 'under-a-file'])
+def test_simulate_bag_refuses_a_bad_path_before_the_run(tmp_path, case):
+    if case == 'non-empty':
+        path = tmp_path / 'old'
+        path.mkdir()
+        (path / 'keep.txt').write_text('x')
+    else:
+        (tmp_path / 'file.txt').write_text('x')
+        path = tmp_path / 'file.txt' / 'bag'
+    r = subprocess.run([sys.executable, '-m', 'attitude_ftc.simulate', '--bag', str(path),
+                        '--no-plot'], capture_output=True, text=True, timeout=120,
+                       cwd=str(tmp_path), env=dict(os.environ, PYTHONPATH=str(REPO)))
+    line = _one_line_exit_2(r)
+    assert line.startswith('python -m attitude_ftc.simulate: error: --bag: ')
+    assert r.stdout == ''               # refused before the run
