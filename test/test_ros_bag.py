@@ -20,7 +20,7 @@ from attitude_ftc.bag import BY_NAME
 from attitude_ftc.quaternion import from_mrp_t
 from attitude_ftc.scenarios import SCENARIOS
 from attitude_ftc.simulate import simulate
-from conftest import Processes
+from conftest import ParamClient, Processes, RosSession
 import numpy as np
 import pytest
 import yaml
@@ -70,20 +70,29 @@ def runs(ros_install, tmp_path_factory):
     """
     d = tmp_path_factory.mktemp('bags')
     procs = Processes(ros_install, d)
+    session = RosSession()
     try:
         rec = procs.start('recorder', '--ros-args', '-p', 'path:=%s' % (d / 'ros'),
                           '-p', 'use_sim_time:=true')
         # A passive recorder has what is published after it matched a publisher (as ros2
-        # bag record). Estimator and controller publish nothing before the plant's first
-        # state: they start first, and the plant once the recorder has matched them.
+        # bag record), and discovery of a new process can take seconds. So the loop is
+        # held at t = 0 until the recorder has matched every publisher: the controller
+        # starts in 'track' mode without a reference node (it answers no estimate; the
+        # plant publishes the state again every torque_timeout, the estimator its
+        # estimate), then is switched to 'regulate': it arms at the next estimate, t = 0,
+        # and the run is the Fig. 1 run.
         args = ['--ros-args', '--params-file', ros_install.config('fig1_regulation')]
         record = str(d / 'plant.npz')
-        loop = [procs.start('estimator', *args), procs.start('controller', *args)]
-        wait_for('the recorder to match the estimator and the controller', lambda: all(
-            '%s: 1 publisher' % t in procs.log(rec) for t in (
-                '/estimate/attitude', '/estimate/angular_velocity', '/cmd/torque',
-                '/controller/status')), 120.0, procs)
-        loop.append(procs.start('plant', *(args + ['-p', 'record_path:=%s' % record])))
+        loop = [procs.start('estimator', *args),
+                procs.start('controller', *(args + ['-p', 'mode:=track'])),
+                procs.start('plant', *(args + ['-p', 'record_path:=%s' % record]))]
+        wait_for('the recorder to match every publisher of the loop', lambda: all(
+            '%s: 1 publisher' % t in procs.log(rec) for t in LOOP + (
+                '/clock', '/controller/status')), 120.0, procs)
+        ctx = session.context()
+        ex = session.executor(ctx)
+        result, = ParamClient(session, ex, ctx, '/controller').set(mode='regulate')
+        assert result.successful, result.reason
         wait_for('the recorder to exit after the plant', lambda: rec.poll() is not None,
                  300.0, procs)
         plant_rc = loop[2].wait(60)
@@ -101,6 +110,7 @@ def runs(ros_install, tmp_path_factory):
                'logs': procs.logs()}
     finally:
         procs.stop_all()
+        session.close()
 
 
 def test_processes_exit_by_themselves(runs):
@@ -171,13 +181,13 @@ def test_ros_bag_topics_types_metadata(runs):
         assert offered and all(q['reliability'] == 'reliable' for q in offered), offered
 
 
-def test_ros_bag_is_the_run_from_the_first_recorded_step_on(runs):
+def test_ros_bag_is_the_whole_run(runs):
     """
-    Every step from the first one recorded to the plant's last is in the bag.
+    Every step of the run is in the bag, none lost (a deep reliable queue).
 
-    None is lost in between (a deep reliable queue); each equals the headless bag's
-    sample of the same stamp to the tolerance test_ros_loop holds lockstep to (1e-9
-    relative).
+    Each equals the headless bag's sample of the same stamp to the tolerance
+    test_ros_loop holds lockstep to (1e-9 relative); the samples the plant published
+    again while the loop was held are there once more.
     """
     _, ros = runs['ros']
     _, headless = runs['headless']
@@ -204,11 +214,10 @@ def test_ros_bag_is_the_run_from_the_first_recorded_step_on(runs):
                           for s in stamps])
         err = np.max(np.abs(a - b)) / np.max(np.abs(b))
         assert err <= 1e-9, (topic, err)
-    print('first recorded step per topic: %r' % first)
-    assert max(first.values()) < N // 2, first
+    assert first == {t: 0 for t in LOOP}, first    # the loop was held until then
     clocks = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for _, _, m in ros['/clock']]
     assert [t for t, _, _ in ros['/clock']] == clocks
-    assert clocks[-1] == N * H_NS
+    assert sorted(set(clocks)) == [k * H_NS for k in range(N + 1)]
 
 
 def test_ros_bag_truth_agrees_with_the_plant_record(runs):
