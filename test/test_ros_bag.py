@@ -214,7 +214,7 @@ def test_ros_bag_is_the_whole_run(runs):
                           for s in stamps])
         err = np.max(np.abs(a - b)) / np.max(np.abs(b))
         assert err <= 1e-9, (topic, err)
-    assert first == {t: 0 for t in LOOP}, first    # the loop was held until then
+    assert first == dict.fromkeys(LOOP, 0), first    # the loop was held until then
     clocks = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for _, _, m in ros['/clock']]
     assert [t for t, _, _ in ros['/clock']] == clocks
     assert sorted(set(clocks)) == [k * H_NS for k in range(N + 1)]

@@ -405,7 +405,7 @@ def _until_done(nodes):
 
 
 def main(args=None):
-    """The plant process; it exits (status 0) once the plant has reached its duration."""
+    """Run the plant process; it exits (status 0) once the plant has reached its duration."""
     return run([Plant], args, until=_until_done)
 
 
