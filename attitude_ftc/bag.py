@@ -18,7 +18,8 @@ of the state it carries (sim time in lockstep: k h for the k-th plant step), and
 clock value of a /clock message. That is the same in a lockstep ROS run and a headless
 run, and does not depend on delivery order. A message without a header (the
 controller's status) gets its receive time on the recorder's clock (sim time under
-``use_sim_time``), as ``ros2 bag record`` stamps every message.
+``use_sim_time``), as ``ros2 bag record`` stamps every message; so do the
+controller's unstamped signals (std_msgs Float64 / Bool / String).
 """
 from dataclasses import dataclass
 import os
@@ -49,9 +50,11 @@ class Topic:
 
 QUAT = 'geometry_msgs/msg/QuaternionStamped'
 VEC = 'geometry_msgs/msg/Vector3Stamped'
+F64 = 'std_msgs/msg/Float64'
+BOOL = 'std_msgs/msg/Bool'
 
-#: Every topic the recorder knows, in bag order: the loop, /clock, the controller's
-#: monitoring output, /diagnostics. A new topic is one more row.
+#: Every topic the recorder knows: the loop, /clock, the controller's monitoring output,
+#: /diagnostics. A new topic is one more row.
 TOPICS = (
     Topic('truth/attitude', QUAT, True),
     Topic('truth/angular_velocity', VEC, True),
@@ -63,6 +66,19 @@ TOPICS = (
     Topic('cmd/torque', VEC, True),
     Topic('/clock', 'rosgraph_msgs/msg/Clock', True),
     Topic('controller/status', 'std_msgs/msg/String', False),
+    # the controller's plottable signals (attitude_ftc.nodes.signals)
+    Topic('controller/mu', F64, False),
+    Topic('controller/mu_dot', F64, False),
+    Topic('controller/t_go', F64, False),
+    Topic('controller/lyapunov', F64, False),
+    Topic('controller/attitude_error_norm', F64, False),
+    Topic('controller/rate_error_norm', F64, False),
+    Topic('controller/torque_norm', F64, False),
+    Topic('controller/saturated', BOOL, False),
+    Topic('controller/mu_capped', BOOL, False),
+    Topic('controller/attitude_error', VEC, True),
+    Topic('controller/rate_error', VEC, True),
+    Topic('controller/cap_reason', 'std_msgs/msg/String', False),
     Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', True),
 )
 
@@ -149,8 +165,13 @@ def qos(history, depth, reliability, durability, deadline_ns=0, lifespan_ns=0,
 
 
 def loop_qos():
-    """Return the offered QoS of the loop's publishers (reliable, keep last 1, transient local)."""
-    return qos(history=1, depth=1, reliability=1, durability=1)
+    """
+    Return the offered QoS of the loop's publishers: reliable, keep last, transient local.
+
+    Depth 0, as the ROS graph reports a remote publisher's depth (so a headless bag and a
+    recorded one say the same).
+    """
+    return qos(history=1, depth=0, reliability=1, durability=1)
 
 
 class BagWriter:

@@ -63,13 +63,15 @@ def _check_qos(node, rows):
 
 @pytest.mark.parametrize('lockstep', [True, False], ids=['lockstep', 'realtime'])
 @pytest.mark.parametrize('mod_name,class_name,exe', reference_doc.NODE_MODULES)
-def test_live_topics_equal_the_table(ros, mod_name, class_name, exe, lockstep):
+def test_live_topics_equal_the_table(ros, tmp_path, mod_name, class_name, exe, lockstep):
     from rclpy.parameter import Parameter
     module = importlib.import_module('attitude_ftc.nodes.' + mod_name)
     ctx = ros.context()
     ex = ros.executor(ctx)
-    overrides = [Parameter('lockstep', value=lockstep)] if any(
-        s.name == 'lockstep' for s in reference_doc.node_specs(module)) else []
+    names = {s.name for s in reference_doc.node_specs(module)}
+    overrides = [Parameter('lockstep', value=lockstep)] if 'lockstep' in names else []
+    if 'path' in names:                 # the recorder's required bag folder
+        overrides.append(Parameter('path', value=str(tmp_path / 'bag')))
     node = ros.add(ex, getattr(module, class_name)(
         context=ctx, namespace=NAMESPACE, parameter_overrides=overrides))
     assert node.get_fully_qualified_name() == '%s/%s' % (NAMESPACE, exe)

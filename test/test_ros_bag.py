@@ -191,7 +191,10 @@ def test_ros_bag_is_the_whole_run(runs):
     """
     _, ros = runs['ros']
     _, headless = runs['headless']
-    republished = int(runs['plant']['republished'])
+    # samples the plant published again: after a torque_timeout, and at start-up to
+    # subscriptions that matched late
+    republished = int(runs['plant']['republished']) + int(
+        runs['plant'].get('startup_repeats', 0))
     first = {}
     for topic in LOOP:
         got, repeats = _by_stamp(ros[topic])

@@ -145,6 +145,8 @@ def test_lockstep_start_up_in_the_worst_orders(ros, ros_processes, tmp_path, ord
         deadline = time.monotonic() + 120.0
         while not any(i.node_name == exe for i in
                       probe.get_publishers_info_by_topic(PUBLISHES[exe])):
+            if exe == 'plant' and proc.poll() == 0:     # done already: it exits at its
+                return                                  # duration
             assert proc.poll() is None, ros_processes.logs()
             assert time.monotonic() < deadline, '%s never appeared in the graph\n%s' % (
                 exe, ros_processes.logs())

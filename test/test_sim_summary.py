@@ -2,7 +2,7 @@
 The ``sim`` executable prints the demo's convergence summary when the plant is done.
 
 The installed ``sim`` runs Fig. 1 (lockstep) as a process; its summary (table rows,
-torque and residual line, mu cap, plant counters) must be the one the recorder's summary
+torque and residual line, mu cap, plant counters) must be the one the report's summary
 function gives for the headless core simulation of the same scenario and duration (the
 lockstep loop reproduces it bit for bit).
 """

@@ -31,6 +31,7 @@ its final state has been acknowledged by the reliable subscribers (at most 1 s):
 launch file or a recorder sees the end of the run as the plant leaving the graph.
 """
 import os
+import signal
 import time
 
 import numpy as np
@@ -401,7 +402,20 @@ class Plant(Node):
 
 
 def _until_done(nodes):
-    return nodes[0].done
+    done = nodes[0].done
+    done.add_done_callback(_ignore_stop_signals)
+    return done
+
+
+def _ignore_stop_signals(_):
+    """
+    Ignore SIGINT / SIGTERM from now on: the run is complete and the process exits.
+
+    A launch shutting down on this exit, or a test stopping the processes once the
+    record is written, must not turn exit status 0 into death by a signal.
+    """
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
 
 
 def main(args=None):

@@ -5,7 +5,8 @@
 
 writes the folder ``run1`` (metadata.yaml + run1.mcap, as ``ros2 bag record -s mcap``
 does) with every topic of :data:`attitude_ftc.bag.TOPICS` (``topics`` selects some):
-truth/*, estimate/*, reference/*, cmd/torque, /clock, controller/status, /diagnostics.
+truth/*, estimate/*, reference/*, cmd/torque, /clock, controller/status and the
+controller's signal topics, /diagnostics.
 Relative names take the node's namespace. The CDR bytes rclpy receives go into the bag
 as they are (``raw=True`` subscriptions: no deserialise / serialise round trip); a
 topic enters the bag with its first message, with the QoS its publishers offer.
@@ -52,6 +53,14 @@ MAX_LINGER = 60.0
 QUEUE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                    reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE)
+
+
+# Topics of the node, in the nodes' TOPICS format (name as created, type, pub/sub, QoS
+# profile, when, meaning): every row of the bag's table, subscribed (docs/REFERENCE.md).
+TOPICS = tuple((t.name, t.msgtype, 'sub', 'recorder.QUEUE', '',
+                'recorded; bag timestamp: %s' % ('header stamp' if t.stamped
+                                                 else 'receive time'))
+               for t in bag_mod.TOPICS)
 
 
 class _StringArraySpec(Spec):

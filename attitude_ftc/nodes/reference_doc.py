@@ -23,6 +23,7 @@ NODE_MODULES = (
     ('estimator', 'Estimator', 'estimator'),
     ('controller', 'Controller', 'controller'),
     ('reference', 'Reference', 'reference'),
+    ('recorder', 'Recorder', 'recorder'),
 )
 
 COMMAND = 'python -m attitude_ftc.nodes.reference_doc --write docs/REFERENCE.md'
@@ -36,6 +37,7 @@ _TYPE_NAMES = {
     ParameterType.PARAMETER_DOUBLE: 'double',
     ParameterType.PARAMETER_STRING: 'string',
     ParameterType.PARAMETER_DOUBLE_ARRAY: 'double[]',
+    ParameterType.PARAMETER_STRING_ARRAY: 'string[]',
 }
 
 
@@ -58,7 +60,8 @@ def _default(value):
     if isinstance(value, float):
         return repr(value)
     if isinstance(value, (tuple, list)):
-        return '[' + ', '.join('%.10g' % x for x in value) + ']'
+        return '[' + ', '.join(x if isinstance(x, str) else '%.10g' % x
+                               for x in value) + ']'
     return str(value)
 
 

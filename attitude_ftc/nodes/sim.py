@@ -23,12 +23,12 @@ from .controller import Controller
 from .entry import run
 from .estimator import Estimator
 from .plant import Plant
-from .recorder import summary
+from .report import summary
 from .reference import Reference
 
 NODE_CLASSES = (Plant, Estimator, Controller, Reference)
 
-# A run this long gets the demo's summary times (recorder.summary's defaults); a shorter
+# A run this long gets the demo's summary times (report.summary's defaults); a shorter
 # one the headless simulator's round times up to its end.
 DEMO_END = 29.99
 # Bounded waits (wall time) for the status subscription to match before the loop starts
