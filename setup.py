@@ -52,6 +52,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     install_requires=['setuptools', 'numpy', 'scipy'],
     zip_safe=True,
@@ -72,6 +73,7 @@ setup(
             'controller = attitude_ftc.nodes.controller:main',
             'reference = attitude_ftc.nodes.reference:main',
             'sim = attitude_ftc.nodes.sim:main',
+            'recorder = attitude_ftc.nodes.recorder:main',
         ],
     },
 )
