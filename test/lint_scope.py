@@ -13,7 +13,7 @@ PACKAGE = Path(__file__).resolve().parents[1]
 
 # Still to be brought through ament_flake8 and ament_pep257 (paths in the package).
 PENDING = (
-    'attitude_ftc/nodes',
+    'attitude_ftc/nodes/plant.py',
 )
 
 

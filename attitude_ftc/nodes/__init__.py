@@ -1,4 +1,5 @@
-"""rclpy glue: the four nodes of the closed loop and the one-process ``sim``.
+"""
+rclpy glue: the four nodes of the closed loop and the one-process ``sim``.
 
 Thin wrappers over the ROS-free core in :mod:`attitude_ftc` (docs/LOOP.md):
 

@@ -1,4 +1,5 @@
-"""``controller``: the finite-time attitude controller (core FiniteTimeController).
+"""
+``controller``: the finite-time attitude controller (core FiniteTimeController).
 
 Subscribes estimate/attitude + estimate/angular_velocity (paired by stamp) and, in
 'track' mode, reference/attitude + reference/angular_velocity +
@@ -45,19 +46,19 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ..control import MODES, MU_CAPS, ControllerConfig, FiniteTimeController, saturate_t
 from . import qos
 from .conversions import (grid_seconds, msg_to_vec, ns_to_sec, ns_to_stamp, period_ns,
                           quat_msg_to_sigma, set_stamp, vec_to_msg)
 from .defaults import DEFAULTS
-from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodically
+from .diagnostics import OK, publish_periodically, RollingStats, TimingRecord, WARN
 from .entry import run
 from .input_guard import InputGuard
-from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
-                     lockstep_spec, node_options, timing_record_spec)
+from .params import (control_period_spec, inertia_spec, INF, lockstep_spec, node_options,
+                     ParamGlue, Spec, timing_record_spec)
 from .signals import ControllerSignals
 from .startup import StartupRepeater
 from .sync import REFERENCE_TOPICS, STATE_TOPICS
+from ..control import ControllerConfig, FiniteTimeController, MODES, MU_CAPS, saturate_t
 
 _D = DEFAULTS['controller']
 
@@ -117,7 +118,7 @@ SPECS = [
     Spec('pd_P', _D['pd_P'], 'PD mode: rate gain P (N m s/rad)', range=(0.0, INF)),
     Spec('pd_handover', False,
          'Switch to the PD law (pd_K, pd_P) for good once in the residual set: at maneuver '
-         'time kappa t_f or when the FFT heuristic fires (the paper\'s Practical '
+         "time kappa t_f or when the FFT heuristic fires (the paper's Practical "
          'Considerations); status handover_time'),
     Spec('stale_timeout', _D['stale_timeout'],
          'An estimate older than this (s, node clock) is stale: zero torque, reported '
@@ -130,7 +131,7 @@ SPECS = [
 
 
 def make_config(v):
-    """ControllerConfig of the ROS parameter values; raises ValueError if invalid."""
+    """Return the ControllerConfig of the ROS parameter values; ValueError if invalid."""
     kwargs = {FIELD.get(n, n): val for n, val in v.items() if n not in NOT_CONFIG}
     if kwargs.get('guard_delay', 0) < 0:        # auto: lockstep has no transport delay
         kwargs['guard_delay'] = 0 if v.get('lockstep', True) else REALTIME_GUARD_DELAY
@@ -336,8 +337,12 @@ class Controller(Node):
             self._compute(ns, sigma, omega, self._ref_latest)
 
     def _within_limit(self, msg):
-        """A cached torque scaled to the torque limit in force now (it may have been
-        lowered since the torque was computed)."""
+        """
+        Scale a cached torque to the torque limit in force now.
+
+        A cached torque scaled to the torque limit in force now (it may have been
+        lowered since the torque was computed).
+        """
         v = msg.vector
         u, saturated = saturate_t((v.x, v.y, v.z), self.config.torque_limit)
         if not saturated:
@@ -397,7 +402,7 @@ class Controller(Node):
         self._publish_status(ns_to_sec(ns), out)
 
     def status(self, t=None, out=None):
-        """The status dict (also published as JSON on ~/status)."""
+        """Return the status dict (also published as JSON on ~/status)."""
         out = out if out is not None else self.last_output
         d = {'t': t, 'armed_at': self.armed_at, 'stale': self._stale,
              'mode': self.config.mode, 'mu_cap': self.config.mu_cap,
@@ -482,9 +487,8 @@ class Controller(Node):
         return OK, ('mu capped (%s)' % st['cap_reason'] if st.get('mu_capped')
                     else 'mu growing'), values
 
-
     def close(self):
-        """Called once before the node is destroyed: write the timing record."""
+        """Write the timing record (called once before the node is destroyed)."""
         self.timing.write()
 
 

@@ -1,4 +1,5 @@
-"""Message <-> core conversions and stamp arithmetic.
+"""
+Message <-> core conversions and stamp arithmetic.
 
 Frames and units (docs/REFERENCE.md): attitudes are geometry_msgs/Quaternion (x, y, z, w)
 of the body frame with respect to the inertial frame; angular velocities, angular
@@ -45,7 +46,7 @@ def sec_to_ns(t):
 
 
 def period_ns(period_s):
-    """A control period in integer nanoseconds (> 0)."""
+    """Return a control period in integer nanoseconds (> 0)."""
     ns = sec_to_ns(period_s)
     if ns <= 0:
         raise ValueError('period must be at least 1 ns')
@@ -53,23 +54,34 @@ def period_ns(period_s):
 
 
 def sigma_to_quat_msg(sigma, msg):
-    """Fill a geometry_msgs/Quaternion from an MRP (the core's from_mrp_t kernel, the
-    same conversion the headless simulator applies: ``quaternion.wire_t``)."""
+    """
+    Fill a geometry_msgs/Quaternion from an MRP.
+
+    Fill a geometry_msgs/Quaternion from an MRP (the core's from_mrp_t kernel, the
+    same conversion the headless simulator applies: ``quaternion.wire_t``).
+    """
     q = from_mrp_t((float(sigma[0]), float(sigma[1]), float(sigma[2])))
     msg.x, msg.y, msg.z, msg.w = q
     return msg
 
 
 def quat_msg_to_sigma(msg):
-    """MRP tuple (|sigma| <= 1) of a geometry_msgs/Quaternion (normalised first);
-    ValueError if it is not finite or zero."""
+    """
+    Return the MRP tuple (|sigma| <= 1) of a geometry_msgs/Quaternion.
+
+    MRP tuple (|sigma| <= 1) of a geometry_msgs/Quaternion (normalised first);
+    ValueError if it is not finite or zero.
+    """
     return to_mrp_t((msg.x, msg.y, msg.z, msg.w))
 
 
 def grid_seconds(delta_ns, h_ns, h):
-    """Seconds of an integer-ns time difference for the core. On the control grid
-    (a multiple of the period h_ns) this is i * h, exactly the float the headless
-    simulator uses for sample i; off the grid (real-time jitter) delta_ns / 1e9."""
+    """
+    Seconds of an integer-ns time difference for the core.
+
+    On the control grid (a multiple of the period h_ns) this is i * h, exactly the float the
+    headless simulator uses for sample i; off the grid (real-time jitter) delta_ns / 1e9.
+    """
     i, rest = divmod(delta_ns, h_ns)
     if rest == 0:
         return i * h

@@ -1,4 +1,5 @@
-"""ROS parameters of each node for a core scenario (the single source of config/*.yaml).
+"""
+ROS parameters of each node for a core scenario (the single source of config/*.yaml).
 
 ``scenario_params(SCENARIOS[name])`` maps a :class:`attitude_ftc.scenarios.Scenario` to
 ``{'plant': {...}, 'estimator': {...}, 'controller': {...}, 'reference': {...}}``: the
@@ -149,6 +150,7 @@ def params_file_text(name):
               '# or pass it to each of plant, estimator, controller, reference.\n'
               '# Lockstep sim time (plant publishes /clock); units in docs/REFERENCE.md.\n'
               % (title, scen))
+
     class Dumper(yaml.SafeDumper):
         pass
 

@@ -1,12 +1,15 @@
-"""/diagnostics (diagnostic_msgs/DiagnosticArray) publication shared by the nodes, and
-the nodes' timing figures."""
+"""
+/diagnostics publication shared by the nodes, and the nodes' timing figures.
+
+/diagnostics (diagnostic_msgs/DiagnosticArray) publication shared by the nodes, and
+the nodes' timing figures.
+"""
 import collections
 import os
 import time
 
-import numpy as np
-
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
 from rclpy.clock import Clock, ClockType
 
 from . import qos
@@ -16,7 +19,7 @@ WARN = DiagnosticStatus.WARN
 
 
 def diagnostic_status(node, level, message, values):
-    """DiagnosticStatus named after the node's fully qualified name."""
+    """Return a DiagnosticStatus named after the node's fully qualified name."""
     st = DiagnosticStatus()
     st.level = level
     st.name = node.get_fully_qualified_name()
@@ -35,8 +38,12 @@ def _fmt(v):
 
 
 def publish_periodically(node, report, period=1.0):
-    """Publish ``report() -> (level, message, values)`` on /diagnostics every ``period``
-    seconds of wall (steady) time, also while sim time is paused."""
+    """
+    Publish ``report()`` on /diagnostics every ``period`` seconds of wall time.
+
+    Publish ``report() -> (level, message, values)`` on /diagnostics every ``period``
+    seconds of wall (steady) time, also while sim time is paused.
+    """
     pub = node.create_publisher(DiagnosticArray, '/diagnostics', qos.MONITOR)
 
     def tick():
@@ -50,10 +57,14 @@ def publish_periodically(node, report, period=1.0):
 
 
 class RollingStats:
-    """p50 / p99 / max of the last ``n`` samples of a duration (integer ns in, ms out)
+    """
+    p50 / p99 / max of the last ``n`` samples of a duration.
+
+    p50 / p99 / max of the last ``n`` samples of a duration (integer ns in, ms out)
     for /diagnostics: timer jitter, latencies, sample ages. A numpy ring buffer: O(1) per
     sample on the control path, and a partial sort (not a Python sort of n objects, which
-    took 1.4 ms per report and held the executor) when reported."""
+    took 1.4 ms per report and held the executor) when reported.
+    """
 
     __slots__ = ('_a', 'count')
 
@@ -69,8 +80,12 @@ class RollingStats:
         return min(self.count, len(self._a))
 
     def values(self, prefix):
-        """{prefix_p50_ms, prefix_p99_ms, prefix_max_ms} (nearest-rank percentiles of
-        the samples held), or {} while there are none."""
+        """
+        Return {prefix_p50_ms, prefix_p99_ms, prefix_max_ms}, or {} while empty.
+
+        {prefix_p50_ms, prefix_p99_ms, prefix_max_ms} (nearest-rank percentiles of
+        the samples held), or {} while there are none.
+        """
         n = len(self)
         if not n:
             return {}
@@ -82,12 +97,16 @@ class RollingStats:
 
 
 class TimingRecord:
-    """(stamp, CLOCK_MONOTONIC) of one event per sample (an estimate published, a torque
+    """
+    (stamp, CLOCK_MONOTONIC) of one event per sample, written as .npz.
+
+    (stamp, CLOCK_MONOTONIC) of one event per sample (an estimate published, a torque
     published or received), kept in memory (the last ``n``) and written as .npz
     (``stamp_ns``, ``monotonic_ns``) by :meth:`write`. CLOCK_MONOTONIC is one clock for all
     processes of a machine, so records of different nodes joined by stamp give per-sample
     latencies across processes without a listener in the loop. Off (no cost but a test)
-    when ``path`` is empty."""
+    when ``path`` is empty.
+    """
 
     __slots__ = ('path', '_x')
 

@@ -1,4 +1,5 @@
-"""Process entry points: rclpy.init / spin / try_shutdown around one or more nodes.
+"""
+Process entry points: rclpy.init / spin / try_shutdown around one or more nodes.
 
 Start-up errors (a params file that cannot be parsed, a parameter of the wrong type or
 out of range, a configuration the core rejects) are reported as one line on stderr,
@@ -18,8 +19,12 @@ EXIT_BAD_PARAMS = 2
 
 
 def make_executor(context=None):
-    """rclpy's EventsExecutor (several times cheaper per lockstep step than the
-    SingleThreadedExecutor), unless ATTITUDE_FTC_EXECUTOR=single."""
+    """
+    Return rclpy's EventsExecutor, unless ATTITUDE_FTC_EXECUTOR=single.
+
+    rclpy's EventsExecutor (several times cheaper per lockstep step than the
+    SingleThreadedExecutor), unless ATTITUDE_FTC_EXECUTOR=single.
+    """
     if os.environ.get('ATTITUDE_FTC_EXECUTOR', 'events') != 'single':
         try:
             from rclpy.experimental import EventsExecutor
@@ -30,11 +35,13 @@ def make_executor(context=None):
 
 
 def spin(executor, future=None, period=1.0):
-    """Spin until ``future`` completes (never, if None) or the context shuts down.
+    """
+    Spin until ``future`` completes (never, if None) or the context shuts down.
 
     Always with a finite timeout: with the rclpy 7.1.6 wheels, EventsExecutor.spin() and
     spin_until_future_complete() without a timeout busy-wait in C++ without ever
-    dispatching a callback (and ignore SIGINT); bounded waits work."""
+    dispatching a callback (and ignore SIGINT); bounded waits work.
+    """
     future = future if future is not None else Future()
     glitches = 0
     while executor.context.ok() and not future.done():

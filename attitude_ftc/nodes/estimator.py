@@ -1,4 +1,5 @@
-"""``estimator``: the on-board state estimate the controller sees.
+"""
+``estimator``: the on-board state estimate the controller sees.
 
 Subscribes truth/attitude + truth/angular_velocity (paired by stamp) and publishes
 estimate/attitude (QuaternionStamped) + estimate/angular_velocity (Vector3Stamped),
@@ -45,20 +46,19 @@ import time
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.node import Node
 
+from . import qos
+from .conversions import (grid_seconds, msg_to_vec, period_ns, quat_msg_to_sigma, set_stamp,
+                          sigma_to_quat_msg, vec_to_msg)
+from .defaults import DEFAULTS
+from .diagnostics import OK, publish_periodically, RollingStats, TimingRecord, WARN
+from .entry import run
+from .input_guard import InputGuard
+from .params import INF, lockstep_spec, node_options, ParamGlue, Spec, timing_record_spec
+from .startup import StartupRepeater
+from .sync import STATE_TOPICS
 from ..estimators import MekfEstimator, PaperNoiseEstimator
 from ..mekf import MekfConfig
 from ..sensors import GyroConfig, StarTrackerConfig
-from . import qos
-from .conversions import (grid_seconds, msg_to_vec, period_ns, quat_msg_to_sigma,
-                          set_stamp, sigma_to_quat_msg, vec_to_msg)
-from .defaults import DEFAULTS
-from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodically
-from .entry import run
-from .input_guard import InputGuard
-from .params import (INF, ParamGlue, Spec, lockstep_spec, node_options,
-                     timing_record_spec)
-from .startup import StartupRepeater
-from .sync import STATE_TOPICS
 
 _D = DEFAULTS['estimator']
 # Real time: realign the sample clock after this many ticks in a row that found the
@@ -67,30 +67,38 @@ ALIGN_AFTER = 10
 
 
 def skipped_periods(previous_next_call_ns, next_call_ns, period_ns):
-    """Timer periods skipped between two ticks, from the timer's next call times after
+    """
+    Return the timer periods skipped between two ticks.
+
+    Timer periods skipped between two ticks, from the timer's next call times after
     each: rcl moves a timer's next call time on by whole periods and skips the periods a
     callback more than one period late has missed; a tick that came late but ran moved
-    it by one period (that is jitter, not a skipped period)."""
+    it by one period (that is jitter, not a skipped period).
+    """
     return max(0, round((next_call_ns - previous_next_call_ns) / period_ns) - 1)
 
 
 def off_phase(since_arrival_ns, truth_interval_ns, period_ns):
-    """True if a tick ``since_arrival_ns`` after the newest truth arrival is outside
+    """
+    Return True if a tick is out of phase with the truth arrivals.
+
+    True if a tick ``since_arrival_ns`` after the newest truth arrival is outside
     [1/4, 3/4] of a period of it (the sample clock should sample half a period after
     each truth); never for a plant stepping faster (truth interval <= 3/4 period), for
-    which any phase is fine."""
+    which any phase is fine.
+    """
     p = period_ns
-    return truth_interval_ns > 3 * p // 4 and (since_arrival_ns < p // 4 or
-                                                since_arrival_ns > 3 * p // 4)
+    return truth_interval_ns > 3 * p // 4 and (since_arrival_ns < p // 4
+                                               or since_arrival_ns > 3 * p // 4)
 
 
 def _noise_backend(v):
-    """The paper's noise model (the core object the headless simulator uses too)."""
+    """Return the paper's noise model (the core object the headless simulator uses)."""
     return PaperNoiseEstimator(v['attitude_noise_std'], v['rate_noise_std'], v['seed'])
 
 
 def _mekf_backend(v):
-    """Simulated star tracker + gyro fused by the MEKF (attitude_ftc.estimators)."""
+    """Return a simulated star tracker + gyro fused by the MEKF (attitude_ftc.estimators)."""
     w = v['mekf_star_dropout_windows']
     if len(w) % 2:
         raise ValueError('mekf_star_dropout_windows needs pairs [t0, t1, t0, t1, ...] (s)')
@@ -318,8 +326,12 @@ class Estimator(Node):
         self._on_tick()
 
     def _on_tick(self):
-        """Real time: sample the newest truth now; the estimate is stamped with the
-        sample time (node clock)."""
+        """
+        Sample the newest truth now and publish its estimate (real time).
+
+        Real time: sample the newest truth now; the estimate is stamped with the
+        sample time (node clock).
+        """
         now = time.monotonic_ns()              # the timer's own period, for diagnostics
         stamp = self.get_clock().now().nanoseconds
         p = self._h_ns
@@ -404,9 +416,13 @@ class Estimator(Node):
                 pub.publish(self._cache[i])
 
     def _timer_figures(self):
-        """Real time: |period - 1/rate_hz| of the timer (timer_jitter_*) and the age of
+        """
+        Return the timer's jitter and sampled truth age figures (real time).
+
+        Real time: |period - 1/rate_hz| of the timer (timer_jitter_*) and the age of
         the truth each tick sampled (truth_age_*), p50 / p99 / max in ms over the last
-        6000 ticks."""
+        6000 ticks.
+        """
         if not self._tick_jitter:
             return {}
         out = {'timer_ticks': len(self._tick_jitter)}
@@ -430,9 +446,8 @@ class Estimator(Node):
         return (WARN if recent or warning else OK, message,
                 dict(self.counters, mode=self._params.values['mode'], **extra))
 
-
     def close(self):
-        """Called once before the node is destroyed: write the timing record."""
+        """Write the timing record (called once before the node is destroyed)."""
         self.timing.write()
 
 

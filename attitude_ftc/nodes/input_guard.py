@@ -1,4 +1,7 @@
-"""Input sanitising shared by the nodes: every message on a loop input topic is checked
+"""
+Input sanitising shared by the nodes.
+
+Input sanitising shared by the nodes: every message on a loop input topic is checked
 before the node sees it (docs/FAULTS.md has the fault matrix).
 
 Per message, in this order (one verdict, one counter per message):
@@ -58,10 +61,15 @@ INPUT_DEPTH = 16
 
 
 def reader_qos(profile):
-    """``profile`` with a reader queue of at least INPUT_DEPTH samples (the loop's
-    readers are volatile: see qos.py)."""
+    """
+    Return ``profile`` with a reader queue of at least INPUT_DEPTH samples.
+
+    ``profile`` with a reader queue of at least INPUT_DEPTH samples (the loop's
+    readers are volatile: see qos.py).
+    """
     return QoSProfile(history=profile.history, depth=max(profile.depth, INPUT_DEPTH),
                       reliability=profile.reliability, durability=profile.durability)
+
 
 _TEXT = {
     'bad_stamp': 'invalid header stamp (nanosec >= 1e9)',
@@ -75,8 +83,12 @@ _TEXT = {
 
 
 class FirstWinsSync(StampSync):
-    """StampSync in which the first message of a part at a stamp wins (a second one of
-    the same stamp, e.g. a rogue duplicate, cannot replace it)."""
+    """
+    StampSync in which the first message of a part at a stamp wins.
+
+    StampSync in which the first message of a part at a stamp wins (a second one of
+    the same stamp, e.g. a rogue duplicate, cannot replace it).
+    """
 
     __slots__ = ()
 
@@ -85,12 +97,14 @@ class FirstWinsSync(StampSync):
 
 
 class InputGuard:
-    """Checks a node's input messages (see the module docstring).
+    """
+    Checks a node's input messages (see the module docstring).
 
     ``period`` (s) is the sample period of the inputs; ``clock_ns`` returns the node's
     current time in integer ns, or None while it has none (default: the node's clock,
     None while it reads 0, i.e. sim time before the first /clock); ``tolerance_ns``
-    overrides the future-stamp tolerance."""
+    overrides the future-stamp tolerance.
+    """
 
     def __init__(self, node, period, lockstep, clock_ns=None, tolerance_ns=None,
                  throttle_s=5.0):
@@ -157,9 +171,13 @@ class InputGuard:
             self._newest_ns = now_ns
 
     def check(self, topic, msg):
-        """'new' or 'duplicate' if ``msg`` (QuaternionStamped or Vector3Stamped) may be
+        """
+        Return 'new' or 'duplicate' if ``msg`` may be used, '' if it is rejected.
+
+        'new' or 'duplicate' if ``msg`` (QuaternionStamped or Vector3Stamped) may be
         used, '' if it is rejected. A quaternion within the tolerance is normalised in
-        place."""
+        place.
+        """
         return self.check_ns(topic, msg)[0]
 
     def check_ns(self, topic, msg):
@@ -237,9 +255,13 @@ class InputGuard:
 
     # -- wiring -----------------------------------------------------------------------
     def subscribe_synced(self, prefix, topics, callback, qos_profile):
-        """Subscribe ``prefix``/<name> for each (type, name) in ``topics``; ``callback(ns,
+        """
+        Subscribe ``prefix``/<name> for each (type, name) in ``topics``, paired by stamp.
+
+        Subscribe ``prefix``/<name> for each (type, name) in ``topics``; ``callback(ns,
         messages)`` once all messages of a stamp are in, every message checked first
-        (first part of a stamp wins). Returns the sync object."""
+        (first part of a stamp wins). Returns the sync object.
+        """
         sync = FirstWinsSync(len(topics), callback)
         for i, (msg_type, name) in enumerate(topics):
             topic = prefix + '/' + name
@@ -268,8 +290,12 @@ class InputGuard:
         return dict(self.counters, rejected=self.rejected, warnings=self.warnings)
 
     def diagnostic_values(self):
-        """Flat /diagnostics values; also returns how many inputs were rejected since
-        the previous call (the nodes report WARN while that is not 0)."""
+        """
+        Return the flat /diagnostics values and the rejections since the last call.
+
+        Flat /diagnostics values; also returns how many inputs were rejected since
+        the previous call (the nodes report WARN while that is not 0).
+        """
         values = {'input_' + k: n for k, n in self.counters.items()}
         values['inputs_rejected'] = self.rejected
         values['input_warnings'] = self.warnings

@@ -1,4 +1,5 @@
-"""Parameter declaration and validation shared by the nodes.
+"""
+Parameter declaration and validation shared by the nodes.
 
 Every node lists its parameters as :class:`Spec` rows. :class:`ParamGlue` declares them
 with a ``ParameterDescriptor`` (description with units, FloatingPointRange /
@@ -114,20 +115,24 @@ class StartupError(Exception):
 
 @dataclass(frozen=True)
 class Spec:
-    """One parameter: name, default (its Python type fixes the ROS type), description
+    """
+    One parameter: name, default, description, range, choices, length, read-only.
+
+    One parameter: name, default (its Python type fixes the ROS type), description
     (with units), inclusive range (lo, hi) or None, allowed string choices, exact array
-    length, and whether it is read-only."""
+    length, and whether it is read-only.
+    """
 
     name: str
     default: object
     description: str
-    range: tuple = None
+    range: tuple = None  # noqa: A003 (the field name the descriptor speaks of)
     choices: tuple = ()
     length: int = None
     read_only: bool = False
 
     @property
-    def type(self):
+    def type(self):  # noqa: A003 (the ROS parameter type)
         d = self.default
         if isinstance(d, bool):
             return ParameterType.PARAMETER_BOOL
@@ -173,7 +178,7 @@ class Spec:
         return d
 
     def normalize(self, value):
-        """A plain Python value (rclpy hands out array.array for arrays)."""
+        """Return a plain Python value (rclpy hands out array.array for arrays)."""
         if self.type == ParameterType.PARAMETER_DOUBLE_ARRAY:
             return tuple(float(x) for x in value)
         return value
@@ -205,7 +210,10 @@ def _type_name(t):
 
 
 class ParamGlue:
-    """Declares ``specs`` on ``node``; validates with ``build(values)`` (raise ValueError
+    """
+    Declares, validates and applies a node's parameters.
+
+    Declares ``specs`` on ``node``; validates with ``build(values)`` (raise ValueError
     to reject) and applies with ``apply(values, changed_names)``.
 
     ``values`` is a dict name -> plain value of the node's own parameters. Raises
@@ -299,7 +307,7 @@ def control_period_spec(default, role):
 def timing_record_spec(event):
     return Spec('timing_record_path', '',
                 'If not empty: record (stamp, CLOCK_MONOTONIC time) of every %s and write '
-                'them to this .npz file when the node shuts down (join the nodes\' records '
+                "them to this .npz file when the node shuts down (join the nodes' records "
                 'by stamp for per-sample latencies; the last 360000 kept). Start-up only'
                 % event, read_only=True)
 

@@ -1,4 +1,5 @@
-"""``reference``: the desired trajectory for tracking (Eq. 54) or a constant target.
+"""
+``reference``: the desired trajectory for tracking (Eq. 54) or a constant target.
 
 Publishes reference/attitude (QuaternionStamped, desired frame w.r.t. inertial),
 reference/angular_velocity (Vector3Stamped, rad/s, desired frame) and
@@ -22,16 +23,15 @@ from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from ..reference import HoldReference, TorqueFreeReference
 from . import qos
 from .conversions import ns_to_stamp, sigma_to_quat_msg, vec_to_msg
 from .defaults import DEFAULTS
-from .diagnostics import OK, WARN, publish_periodically
+from .diagnostics import OK, publish_periodically, WARN
 from .entry import run
 from .input_guard import InputGuard, reader_qos
-from .params import (ParamGlue, Spec, control_period_spec, inertia_spec, lockstep_spec,
-                     node_options)
+from .params import control_period_spec, inertia_spec, lockstep_spec, node_options, ParamGlue, Spec
 from .startup import StartupRepeater
+from ..reference import HoldReference, TorqueFreeReference
 
 _D = DEFAULTS['reference']
 
@@ -114,7 +114,7 @@ class Reference(Node):
             'hold' if v['hold'] else 'torque-free'))
 
     def reference_time(self, ns):
-        """Reference time (s) of stamp ns (the core snaps it to its grid of step h)."""
+        """Return the reference time (s) of stamp ns (the core snaps it to its grid of h)."""
         if self._epoch is None:
             self._epoch = ns
         return (ns - self._epoch) / 1e9

@@ -1,4 +1,5 @@
-"""Report of a loop run: controller status + the plant's trajectory -> summary, plots.
+r"""
+Report of a loop run: controller status + the plant's trajectory -> summary, plots.
 
 The truth trajectory comes from the plant's own record (``record_path``: every state and
 torque, nothing lost to a slow subscriber); this node adds the controller's ``status``
@@ -21,8 +22,8 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from ..constants import MACHINE_ZERO
 from . import qos
+from ..constants import MACHINE_ZERO
 
 
 class StatusCollector(Node):
@@ -45,8 +46,12 @@ def load_record(path):
 
 
 def norms(rec, statuses=None):
-    """(label, t, |sigma|, |omega|, t_u, |u|): the plant's state, or in 'track' mode the
-    tracking errors |delta sigma|, |delta omega| the controller reported."""
+    """
+    Return (label, t, |sigma|, |omega|, t_u, |u|) of a run.
+
+    (label, t, |sigma|, |omega|, t_u, |u|): the plant's state, or in 'track' mode the
+    tracking errors |delta sigma|, |delta omega| the controller reported.
+    """
     n = len(rec['u'])
     nu = np.linalg.norm(rec['u'], axis=1)
     if statuses and any(st.get('mode') == 'track' for st in statuses.values()):
@@ -119,7 +124,7 @@ def plot(rec, statuses, path, title):
 
 
 def compare_headless(rec, scenario):
-    """max |ROS - headless| / max |headless| of sigma and omega."""
+    """Return max |ROS - headless| / max |headless| of sigma and omega."""
     from ..scenarios import get
     from ..simulate import simulate
     res = simulate(get(scenario), sampled=True)

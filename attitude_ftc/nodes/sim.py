@@ -29,8 +29,8 @@ from .conversions import ns_to_sec
 from .entry import run
 from .estimator import Estimator
 from .plant import Plant
-from .report import summary
 from .reference import Reference
+from .report import summary
 
 NODE_CLASSES = (Plant, Estimator, Controller, Reference)
 

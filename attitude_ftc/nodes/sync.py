@@ -7,11 +7,15 @@ REFERENCE_TOPICS = STATE_TOPICS + ((Vector3Stamped, 'angular_acceleration'),)
 
 
 class StampSync:
-    """Collects ``n`` parts per stamp (integer ns); calls ``callback(ns, parts)`` once all
+    """
+    Collects ``n`` parts per stamp (integer ns) and calls back once all are in.
+
+    Collects ``n`` parts per stamp (integer ns); calls ``callback(ns, parts)`` once all
     parts of a stamp are in. Parts of older stamps are dropped when a newer stamp
     completes, and at most ``keep`` incomplete stamps are buffered. With ``first_wins``
     the first message of a part at a stamp is kept (a second one is ignored), else the
-    newest."""
+    newest.
+    """
 
     __slots__ = ('n', 'callback', 'keep', '_pending', 'first_wins')
 
