@@ -24,7 +24,7 @@ Plottable signals: one typed topic per quantity of a control update under ``~/``
 ``torque_norm`` as std_msgs/Float64; ``saturated``, ``mu_capped`` as std_msgs/Bool;
 ``attitude_error``, ``rate_error`` as geometry_msgs/Vector3Stamped with the estimate's
 stamp; ``cap_reason`` on change), each published only while it has a subscriber
-(:mod:`attitude_ftc.nodes.signals`, docs/ROS_signals.md).
+(:mod:`attitude_ftc.nodes.signals`, docs/ROS.md, "Plotting the controller").
 
 Status: ``~/status`` (std_msgs/String, one JSON object per control update; keys in
 docs/LOOP.md) and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz wall time), which

@@ -1,5 +1,7 @@
 """
-The controller's plottable signals: one typed topic per quantity (docs/ROS_signals.md).
+The controller's plottable signals: one typed topic per quantity.
+
+What they are and how to plot them: docs/ROS.md, "Plotting the controller".
 
 rqt_plot, PlotJuggler and Foxglove plot numeric message fields, not JSON text, so each
 quantity of a control update has its own topic under the controller's private namespace
