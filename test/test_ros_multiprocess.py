@@ -43,7 +43,8 @@ def run_processes(procs, config, nodes, record, extra=(), started_up=None, timeo
     deadline = time.monotonic() + timeout
     while not Path(record).exists():
         for p in started.values():
-            assert p.poll() is None, procs.logs()
+            # the plant exits by itself right after writing the record
+            assert p.poll() is None or Path(record).exists(), procs.logs()
         assert time.monotonic() < deadline, 'no record after %.0f s (the lockstep loop ' \
             'never reached its duration)\n%s' % (timeout, procs.logs())
         time.sleep(0.1)
