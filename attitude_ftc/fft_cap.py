@@ -15,8 +15,12 @@ The first time E_high > E_low it fires; the controller then caps mu at its curre
 Paper values: window = 256 samples at 100 Hz (2.56 s), split = 10 Hz.
 
 One detector serves one run or a batch of ``runs`` (one window per run, one rfft over the
-rows of the runs still listening): a single run is the batch of one, so a run of a batch
-fires exactly when its single run does.
+rows of the runs still listening). A single run takes a cheaper path through the same
+arithmetic: a 1-D window, the mean as the sum over the window divided by its length (what
+``mean`` computes), one rfft into preallocated arrays and the two bands as contiguous
+slices of the power spectrum (the band masks select contiguous bins, so a slice sums the
+same elements in the same order). A run of a batch therefore fires exactly when its single
+run does, with the same energies.
 """
 import numpy as np
 
@@ -38,6 +42,8 @@ class FFTCapDetector:
         freqs = np.fft.rfftfreq(window, d=1.0 / self.fs)
         self._low = (freqs > 0.0) & (freqs <= self.split_hz)
         self._high = freqs > self.split_hz
+        self._lo_band = _band(self._low)
+        self._hi_band = _band(self._high)
         self.reset()
 
     def reset(self):
@@ -47,6 +53,13 @@ class FFTCapDetector:
         self._listening = np.arange(rows)           # runs that have not fired
         self._count = 0          # samples of every run, while all runs got every sample
         self.n = None            # samples per run, once some run skipped one
+        if rows == 1:            # single-run path: the window and the spectrum, preallocated
+            self._ring = self.buf[0]
+            self._x = np.empty(self.window)
+            self._spec = np.empty(self.window // 2 + 1, complex)
+            self._power = np.empty(self.window // 2 + 1)
+            self._p_lo = self._power[self._lo_band]
+            self._p_hi = self._power[self._hi_band]
 
     def update(self, value, valid=True):
         """
@@ -56,6 +69,8 @@ class FFTCapDetector:
         array. Returns None when no run fires now, else True (one run) or the bool array of the
         runs that fired.
         """
+        if self.runs is None:
+            return self._update_one(value, valid)
         W = self.window
         if valid is True and self.n is None:
             self.buf[:, self._count % W] = value
@@ -89,3 +104,33 @@ class FFTCapDetector:
         mask = np.zeros(len(self.fired), bool)
         mask[fire] = True
         return mask
+
+    def _update_one(self, value, valid):
+        """:meth:`update` of a single run (``runs=None``): the same numbers, less overhead."""
+        if valid is not True and not np.all(valid):
+            return None
+        count = self._count
+        W = self.window
+        self._ring[count % W] = value
+        self._count = count + 1
+        if count + 1 < W or self.fired[0]:
+            return None
+        ring = self._ring
+        x = np.subtract(ring, np.add.reduce(ring) / W, out=self._x)
+        p = np.abs(np.fft.rfft(x, out=self._spec), out=self._power)
+        np.square(p, out=p)
+        if not np.add.reduce(self._p_hi) > np.add.reduce(self._p_lo):
+            return None
+        self.fired[0] = True
+        self._listening = self._listening[:0]
+        return True
+
+
+def _band(mask):
+    """Return the slice of the contiguous run of True in ``mask`` (empty if none)."""
+    idx = np.flatnonzero(mask)
+    if idx.size == 0:
+        return slice(0, 0)
+    if idx[-1] - idx[0] + 1 != idx.size:
+        raise AssertionError('FFT band is not contiguous')
+    return slice(int(idx[0]), int(idx[-1]) + 1)
