@@ -71,13 +71,22 @@ def _backstepping_t(g, ds, dw, omega, mu, mu_dot, trans=None, cwdd=None):
     if trans is not None:
         wrd = (wrd[0] - trans[0] + cwdd[0], wrd[1] - trans[1] + cwdd[1],
                wrd[2] - trans[2] + cwdd[2])
-    Jwrd = matvec(J, wrd)
-    gyro = cross(omega, matvec(J, omega))
-    Kwe = matvec(g.K, we)
+    # J wrd, omega x (J omega) and K we: vec3.matvec / cross written out (same operations,
+    # same order, so the same bits), this runs every control step
+    r0, r1, r2 = wrd
+    w0, w1, w2 = omega
+    e0, e1, e2 = we
+    h0 = J[0] * w0 + J[1] * w1 + J[2] * w2
+    h1 = J[3] * w0 + J[4] * w1 + J[5] * w2
+    h2 = J[6] * w0 + J[7] * w1 + J[8] * w2
+    K = g.K
     c = 0.5 * power(mu, g.lam - 4.0)
-    return (-m2 * Kwe[0] - c * ds[0] + gyro[0] + Jwrd[0],
-            -m2 * Kwe[1] - c * ds[1] + gyro[1] + Jwrd[1],
-            -m2 * Kwe[2] - c * ds[2] + gyro[2] + Jwrd[2])
+    return (-m2 * (K[0] * e0 + K[1] * e1 + K[2] * e2) - c * ds[0] + (w1 * h2 - w2 * h1)
+            + (J[0] * r0 + J[1] * r1 + J[2] * r2),
+            -m2 * (K[3] * e0 + K[4] * e1 + K[5] * e2) - c * ds[1] + (w2 * h0 - w0 * h2)
+            + (J[3] * r0 + J[4] * r1 + J[5] * r2),
+            -m2 * (K[6] * e0 + K[7] * e1 + K[8] * e2) - c * ds[2] + (w0 * h1 - w1 * h0)
+            + (J[6] * r0 + J[7] * r1 + J[8] * r2))
 
 
 def regulation_torque_t(g, sigma, omega, mu, mu_dot):
