@@ -42,7 +42,7 @@ from .dynamics import _check_inertia
 from .fft_cap import FFTCapDetector
 from .laws import law_t, LawGains, lyapunov_t
 from .schedule import CAP_REASONS, GainSchedule
-from .vec3 import as_tuple, dot, mat_as_tuple, sqrt
+from .vec3 import as_tuple, mat_as_tuple, sqrt
 
 MODES = ('regulate', 'track', 'pd')
 MU_CAPS = ('kappa', 'fft')
@@ -172,17 +172,23 @@ class ControlOutput:
     @property
     def u_norm(self):
         """|u| (N m) of the torque on the wire."""
-        return sqrt(dot(self.u, self.u))
+        return _norm(self.u)
 
     @property
     def delta_sigma_norm(self):
         """|delta sigma|, the attitude error (MRP) the law acted on (0 if not evaluated)."""
-        return sqrt(dot(self.delta_sigma, self.delta_sigma))
+        return _norm(self.delta_sigma)
 
     @property
     def delta_omega_norm(self):
         """|delta omega| (rad/s), the rate error the law acted on (0 if not evaluated)."""
-        return sqrt(dot(self.delta_omega, self.delta_omega))
+        return _norm(self.delta_omega)
+
+
+def _norm(v):
+    """|v|: sqrt(dot(v, v)) (math.sqrt directly for floats, the same bits)."""
+    n2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+    return math.sqrt(n2) if n2.__class__ is float else sqrt(n2)
 
 
 _ZERO = (0.0, 0.0, 0.0)
@@ -342,7 +348,7 @@ class FiniteTimeController:
         out.delta_sigma = ds
         out.delta_omega = dw
         if self.fft is not None:
-            fired = self.fft.update(sqrt(dot(dw, dw)), ok)
+            fired = self.fft.update(_norm(dw), ok)
             if fired is not None:
                 if one:
                     self._fft_time = tau

@@ -33,13 +33,14 @@ def kinematics_t(sigma, omega):
     sigma_dot = 1/4 B(sigma) omega (Eq. 2), with B expanded from Eq. 3:
     B omega = (1 - s^T s) omega + 2 s x omega + 2 s (s^T omega).
     """
-    s2 = dot(sigma, sigma)
-    sw = dot(sigma, omega)
-    sxw = cross(sigma, omega)
-    a = 0.25 * (1.0 - s2)
-    return (a * omega[0] + 0.5 * (sxw[0] + sigma[0] * sw),
-            a * omega[1] + 0.5 * (sxw[1] + sigma[1] * sw),
-            a * omega[2] + 0.5 * (sxw[2] + sigma[2] * sw))
+    s0, s1, s2 = sigma
+    w0, w1, w2 = omega
+    ss = s0 * s0 + s1 * s1 + s2 * s2        # vec3.dot and cross written out (same bits)
+    sw = s0 * w0 + s1 * w1 + s2 * w2
+    a = 0.25 * (1.0 - ss)
+    return (a * w0 + 0.5 * ((s1 * w2 - s2 * w1) + s0 * sw),
+            a * w1 + 0.5 * ((s2 * w0 - s0 * w2) + s1 * sw),
+            a * w2 + 0.5 * ((s0 * w1 - s1 * w0) + s2 * sw))
 
 
 def dcm_vec_t(sigma, v):

@@ -102,7 +102,16 @@ def to_mrp_t(q):
     non-finite one.
     """
     x, y, z, w = q
-    n = sqrt(x * x + y * y + z * z + w * w)
+    n2 = x * x + y * y + z * z + w * w
+    if n2.__class__ is float:      # one quaternion of floats: _mrp_of inlined (same bits)
+        n = math.sqrt(n2)
+        if not (n > 0.0 and n < math.inf):
+            raise ValueError('quaternion must be finite and non-zero, got %r' % (tuple(q),))
+        if w < 0.0:
+            n = -n
+        r = 1.0 / (n + w)
+        return (x * r, y * r, z * r)
+    n = sqrt(n2)
     if isinstance(n, np.ndarray):
         ok = bool(np.all((n > 0.0) & np.isfinite(n)))
     else:
