@@ -30,6 +30,26 @@ def _check_inertia(inertia):
     return J
 
 
+def _derivative(J, Ji, s0, s1, s2, w0, w1, w2, t0, t1, t2):
+    """Return (sigma_dot, omega_dot) of Eqs. 2 and 8 as one 6-tuple (components in, out)."""
+    h0 = J[0] * w0 + J[1] * w1 + J[2] * w2
+    h1 = J[3] * w0 + J[4] * w1 + J[5] * w2
+    h2 = J[6] * w0 + J[7] * w1 + J[8] * w2
+    r0 = t0 - (w1 * h2 - w2 * h1)
+    r1 = t1 - (w2 * h0 - w0 * h2)
+    r2 = t2 - (w0 * h1 - w1 * h0)
+    # mrp.kinematics_t inlined (the same operations in the same order: same bits)
+    ss = s0 * s0 + s1 * s1 + s2 * s2
+    sw = s0 * w0 + s1 * w1 + s2 * w2
+    a = 0.25 * (1.0 - ss)
+    return (a * w0 + 0.5 * ((s1 * w2 - s2 * w1) + s0 * sw),
+            a * w1 + 0.5 * ((s2 * w0 - s0 * w2) + s1 * sw),
+            a * w2 + 0.5 * ((s0 * w1 - s1 * w0) + s2 * sw),
+            Ji[0] * r0 + Ji[1] * r1 + Ji[2] * r2,
+            Ji[3] * r0 + Ji[4] * r1 + Ji[5] * r2,
+            Ji[6] * r0 + Ji[7] * r1 + Ji[8] * r2)
+
+
 class RigidBody:
     """
     Rigid body with inertia J (kg m^2, body frame, symmetric positive definite).
@@ -55,26 +75,9 @@ class RigidBody:
     # -- derivative ---------------------------------------------------------------
     def derivative_t(self, sigma, omega, torque):
         """(sigma_dot, omega_dot) for the total torque ``torque = u + d`` (tuples)."""
-        J = self.J_t
-        Ji = self.Jinv_t
-        w0, w1, w2 = omega
-        s0, s1, s2 = sigma
-        h0 = J[0] * w0 + J[1] * w1 + J[2] * w2
-        h1 = J[3] * w0 + J[4] * w1 + J[5] * w2
-        h2 = J[6] * w0 + J[7] * w1 + J[8] * w2
-        r0 = torque[0] - (w1 * h2 - w2 * h1)
-        r1 = torque[1] - (w2 * h0 - w0 * h2)
-        r2 = torque[2] - (w0 * h1 - w1 * h0)
-        wd = (Ji[0] * r0 + Ji[1] * r1 + Ji[2] * r2,
-              Ji[3] * r0 + Ji[4] * r1 + Ji[5] * r2,
-              Ji[6] * r0 + Ji[7] * r1 + Ji[8] * r2)
-        # mrp.kinematics_t inlined (the same operations in the same order: same bits)
-        ss = s0 * s0 + s1 * s1 + s2 * s2
-        sw = s0 * w0 + s1 * w1 + s2 * w2
-        a = 0.25 * (1.0 - ss)
-        return (a * w0 + 0.5 * ((s1 * w2 - s2 * w1) + s0 * sw),
-                a * w1 + 0.5 * ((s2 * w0 - s0 * w2) + s1 * sw),
-                a * w2 + 0.5 * ((s0 * w1 - s1 * w0) + s2 * sw)), wd
+        d = _derivative(self.J_t, self.Jinv_t, sigma[0], sigma[1], sigma[2],
+                        omega[0], omega[1], omega[2], torque[0], torque[1], torque[2])
+        return d[:3], d[3:]
 
     def derivative(self, sigma, omega, u, d=(0.0, 0.0, 0.0)):
         """Compute Eqs. 2 and 8 on numpy arrays: return (sigma_dot, omega_dot)."""
@@ -85,28 +88,32 @@ class RigidBody:
     # -- integration ----------------------------------------------------------------
     def step_t(self, sigma, omega, torque, h, substeps=1):
         """Advance (sigma, omega) by h with the total torque held constant (RK4)."""
-        f = self.derivative_t
+        J = self.J_t
+        Ji = self.Jinv_t
+        t0, t1, t2 = torque
         dt = h / substeps
         half = 0.5 * dt
         sixth = dt / 6.0
+        s0, s1, s2 = sigma
+        w0, w1, w2 = omega
         for _ in range(substeps):
-            s1, w1 = f(sigma, omega, torque)
-            sa = (sigma[0] + half * s1[0], sigma[1] + half * s1[1], sigma[2] + half * s1[2])
-            wa = (omega[0] + half * w1[0], omega[1] + half * w1[1], omega[2] + half * w1[2])
-            s2, w2 = f(sa, wa, torque)
-            sa = (sigma[0] + half * s2[0], sigma[1] + half * s2[1], sigma[2] + half * s2[2])
-            wa = (omega[0] + half * w2[0], omega[1] + half * w2[1], omega[2] + half * w2[2])
-            s3, w3 = f(sa, wa, torque)
-            sa = (sigma[0] + dt * s3[0], sigma[1] + dt * s3[1], sigma[2] + dt * s3[2])
-            wa = (omega[0] + dt * w3[0], omega[1] + dt * w3[1], omega[2] + dt * w3[2])
-            s4, w4 = f(sa, wa, torque)
-            sigma = shadow_t((sigma[0] + sixth * (s1[0] + 2.0 * (s2[0] + s3[0]) + s4[0]),
-                              sigma[1] + sixth * (s1[1] + 2.0 * (s2[1] + s3[1]) + s4[1]),
-                              sigma[2] + sixth * (s1[2] + 2.0 * (s2[2] + s3[2]) + s4[2])))
-            omega = (omega[0] + sixth * (w1[0] + 2.0 * (w2[0] + w3[0]) + w4[0]),
-                     omega[1] + sixth * (w1[1] + 2.0 * (w2[1] + w3[1]) + w4[1]),
-                     omega[2] + sixth * (w1[2] + 2.0 * (w2[2] + w3[2]) + w4[2]))
-        return sigma, omega
+            a0, a1, a2, a3, a4, a5 = _derivative(J, Ji, s0, s1, s2, w0, w1, w2, t0, t1, t2)
+            b0, b1, b2, b3, b4, b5 = _derivative(
+                J, Ji, s0 + half * a0, s1 + half * a1, s2 + half * a2,
+                w0 + half * a3, w1 + half * a4, w2 + half * a5, t0, t1, t2)
+            c0, c1, c2, c3, c4, c5 = _derivative(
+                J, Ji, s0 + half * b0, s1 + half * b1, s2 + half * b2,
+                w0 + half * b3, w1 + half * b4, w2 + half * b5, t0, t1, t2)
+            d0, d1, d2, d3, d4, d5 = _derivative(
+                J, Ji, s0 + dt * c0, s1 + dt * c1, s2 + dt * c2,
+                w0 + dt * c3, w1 + dt * c4, w2 + dt * c5, t0, t1, t2)
+            s0, s1, s2 = shadow_t((s0 + sixth * (a0 + 2.0 * (b0 + c0) + d0),
+                                   s1 + sixth * (a1 + 2.0 * (b1 + c1) + d1),
+                                   s2 + sixth * (a2 + 2.0 * (b2 + c2) + d2)))
+            w0, w1, w2 = (w0 + sixth * (a3 + 2.0 * (b3 + c3) + d3),
+                          w1 + sixth * (a4 + 2.0 * (b4 + c4) + d4),
+                          w2 + sixth * (a5 + 2.0 * (b5 + c5) + d5))
+        return (s0, s1, s2), (w0, w1, w2)
 
     def step(self, sigma, omega, u, d=(0.0, 0.0, 0.0), h=0.01, substeps=1):
         """
