@@ -19,7 +19,9 @@ clock value of a /clock message. That is the same in a lockstep ROS run and a he
 run, and does not depend on delivery order. A message without a header (the
 controller's status) gets its receive time on the recorder's clock (sim time under
 ``use_sim_time``), as ``ros2 bag record`` stamps every message; so do the
-controller's unstamped signals (std_msgs Float64 / Bool / String).
+controller's unstamped signals (std_msgs Float64 / Bool / String) and /diagnostics
+(its header stamp is wall time, which would put it decades after a lockstep run's
+sim-time messages and stretch the bag's duration accordingly).
 """
 from dataclasses import dataclass
 import os
@@ -39,8 +41,8 @@ class Topic:
     One recorded topic.
 
     ``name`` as the nodes publish it (relative names take the namespace), ``msgtype`` the
-    ROS 2 type name, ``stamped`` whether the message starts with a std_msgs/Header (or is
-    a rosgraph_msgs/Clock): its stamp is then the bag timestamp.
+    ROS 2 type name, ``stamped`` whether the message's std_msgs/Header stamp (or a
+    rosgraph_msgs/Clock's clock) is the bag timestamp (else: the receive time).
     """
 
     name: str
@@ -79,7 +81,9 @@ TOPICS = (
     Topic('controller/attitude_error', VEC, True),
     Topic('controller/rate_error', VEC, True),
     Topic('controller/cap_reason', 'std_msgs/msg/String', False),
-    Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', True),
+    # stamped on each node's wall clock (1 Hz, also while sim time is paused): at its
+    # header stamp a lockstep bag (sim time from 0) would span decades
+    Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', False),
 )
 
 TOPIC_NAMES = tuple(t.name for t in TOPICS)

@@ -179,6 +179,11 @@ def test_ros_bag_topics_types_metadata(runs):
     for topic in LOOP:       # what the loop's publishers offer: reliable
         offered = meta[topic]['topic_metadata']['offered_qos_profiles']
         assert offered and all(q['reliability'] == 'reliable' for q in offered), offered
+    # the bag spans the run's sim time (0 .. N h), /diagnostics (wall-clock header
+    # stamps) included: it is at its receive time on the recorder's sim clock
+    times = [t for entries in msgs.values() for t, _, _ in entries]
+    assert 0 <= min(times) and max(times) <= N * H_NS, (min(times), max(times))
+    assert info['duration']['nanoseconds'] <= N * H_NS, info['duration']
 
 
 def test_ros_bag_is_the_whole_run(runs):

@@ -17,7 +17,7 @@ the loop (a lockstep plant's initial state, published as the plant starts, may b
 missing).
 
 Bag timestamps: the header stamp (see :mod:`attitude_ftc.bag`), the receive time on the
-node clock for messages without a header.
+node clock for messages without a header and for /diagnostics (wall-clock stamps).
 
 The bag is closed (metadata.yaml written) and the process exits with status 0 on
 SIGINT / SIGTERM, and once the publishers of ``until_topic`` (default truth/attitude:
