@@ -5,11 +5,13 @@ The attitude loop as separate node processes, for ros2 launch.
         [namespace:=sc1] [realtime:=true] [record:=run1]
 
 Starts plant, estimator, controller (and the reference for a tracking scenario) with
-share/attitude_ftc/config/<scenario>.yaml, and the recorder when ``record`` is set. The
+share/attitude_ftc/config/<scenario>.yaml (each node its section, whatever the namespace:
+launch_plan.params_text), and the recorder when ``record`` is set. The
 launch ends when the plant process exits (at the scenario's duration). What is started
 with which parameters is decided by attitude_ftc.nodes.launch_plan.
 """
 import os
+import tempfile
 
 from ament_index_python.packages import get_package_share_directory
 from attitude_ftc.nodes import launch_plan
@@ -32,8 +34,14 @@ def _nodes(context):
     config = os.path.join(get_package_share_directory(launch_plan.PACKAGE), 'config')
     actions = []
     for p in plans:
-        parameters = ([os.path.join(config, p.params_file)] if p.params_file else []) + \
-            ([p.overrides] if p.overrides else [])
+        text = launch_plan.params_text(p, config)   # the node's section, any namespace
+        files = []
+        if text is not None:
+            with tempfile.NamedTemporaryFile('w', prefix='attitude_ftc_%s_' % p.name,
+                                             suffix='.yaml', delete=False) as f:
+                f.write(text)
+            files.append(f.name)
+        parameters = files + ([p.overrides] if p.overrides else [])
         node = Node(package=launch_plan.PACKAGE, executable=p.executable, name=p.name,
                     namespace=p.namespace, parameters=parameters, output='screen')
         actions.append(node)

@@ -9,6 +9,7 @@ plan's arguments with the plan's defaults. A real ``launch`` run of the file hap
 only where the launch package is importable.
 """
 import ast
+import json
 import os
 from pathlib import Path
 import re
@@ -18,6 +19,7 @@ import sys
 from attitude_ftc.nodes import launch_plan
 from attitude_ftc.nodes.defaults import CONFIG_FILES
 import pytest
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = ROOT / 'launch' / 'attitude_loop.launch.py'
@@ -85,6 +87,34 @@ def test_existing_bag_folder_is_refused(tmp_path):
         launch_plan.plan(record=str(tmp_path / 'run1'))
 
 
+@pytest.mark.parametrize('scenario', sorted(CONFIG_FILES))
+def test_params_text_is_the_nodes_section_for_any_namespace(scenario):
+    file_data = yaml.safe_load((ROOT / 'config' / launch_plan.config_file(scenario))
+                               .read_text())
+    for n in launch_plan.plan(scenario, namespace='sat1', record='bag'):
+        text = launch_plan.params_text(n, str(ROOT / 'config'))
+        if n.params_file is None:
+            assert text is None and n.executable == 'recorder'
+            continue
+        assert yaml.safe_load(text) == {'/**/' + n.name: file_data['/' + n.name]}
+
+
+@pytest.mark.ros
+def test_params_text_reaches_a_node_in_a_namespace(ros, tmp_path):
+    from attitude_ftc.nodes.plant import Plant
+    # fig2_disturbance's plant: d = [1, 1, 1] N m (config/fig2_disturbance.yaml), not
+    # the default zero disturbance
+    plant_plan, = [n for n in launch_plan.plan('fig2_disturbance', namespace='sat1')
+                   if n.name == 'plant']
+    path = tmp_path / 'plant.yaml'
+    path.write_text(launch_plan.params_text(plant_plan, str(ROOT / 'config')))
+    ctx = ros.context(['--ros-args', '--params-file', str(path), '-r', '__ns:=/sat1'])
+    plant = ros.add(ros.executor(ctx), Plant(context=ctx))
+    assert plant.get_fully_qualified_name() == '/sat1/plant'
+    assert list(plant.get_parameter('disturbance').value) == [1.0, 1.0, 1.0]
+    assert plant.get_parameter('use_sim_time').value is True
+
+
 def test_every_executable_is_a_console_script():
     scripts = _console_scripts()
     plans = [launch_plan.plan(s, record='') for s in CONFIG_FILES]
@@ -133,7 +163,8 @@ def test_real_launch_of_fig3_tracking_ends_with_the_plant(ros_install, tmp_path)
             'from launch.launch_description_sources import PythonLaunchDescriptionSource; '
             'ls = launch.LaunchService(); ls.include_launch_description('
             'IncludeLaunchDescription(PythonLaunchDescriptionSource(sys.argv[1]), '
-            'launch_arguments={"scenario": "fig3_tracking", "record": sys.argv[2]}.items()));'
+            'launch_arguments={"scenario": "fig3_tracking", "namespace": "sat1", '
+            '"record": sys.argv[2]}.items()));'
             ' sys.exit(ls.run())')
     bag = tmp_path / 'bag'
     r = subprocess.run([sys.executable, '-c', code,
@@ -143,3 +174,12 @@ def test_real_launch_of_fig3_tracking_ends_with_the_plant(ros_install, tmp_path)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert 'duration reached at t=30.000' in r.stdout + r.stderr
     assert (bag / 'metadata.yaml').is_file()
+    # in the namespace, every node has its section of config/fig3_tracking.yaml: the
+    # controller tracks (its default mode is not track)
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    with open(bag / 'bag.mcap', 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        modes = {json.loads(msg.data)['mode'] for _, _, _, msg in
+                 reader.iter_decoded_messages(topics=['/sat1/controller/status'])}
+    assert modes == {'track'}, modes

@@ -18,6 +18,12 @@ The launch arguments (strings, as launch passes them):
 
 Nodes: plant, estimator, controller, and the reference only when the scenario's
 controller mode is 'track'.
+
+Parameters: the config files name the nodes /plant, /estimator, ... (the global
+namespace, as ``ros2 run`` and ``sim`` use them), a key rcl does not match for a node in
+a namespace (/sat1/plant). The launch hands each node :func:`params_text` instead: its
+section of the file under the key ``/**/<name>``, which matches the node in any
+namespace.
 """
 from dataclasses import dataclass, field
 import os
@@ -87,6 +93,21 @@ def config_file(scenario):
         raise ValueError('unknown scenario %r; choose from: %s' % (
             scenario, ', '.join(CONFIG_FILES)))
     return scenario + '.yaml'
+
+
+def params_text(node, config_dir):
+    """
+    Return the params file (YAML text) of ``node``, None if it has no params file.
+
+    ``node``'s section of ``config_dir``/``node.params_file``, keyed ``/**/<name>``.
+    """
+    if not node.params_file:
+        return None
+    import yaml
+    with open(os.path.join(config_dir, node.params_file)) as f:
+        data = yaml.safe_load(f)
+    section = data.get('/' + node.name, {}).get('ros__parameters', {})
+    return yaml.safe_dump({'/**/' + node.name: {'ros__parameters': section}})
 
 
 def plan(scenario=DEFAULTS['scenario'], namespace=DEFAULTS['namespace'],
