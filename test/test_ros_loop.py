@@ -434,6 +434,28 @@ def test_realtime_plant_running_forever_keeps_no_history(ros, tmp_path):
     assert np.all(np.diff(traj['t_ns']) > 0)
 
 
+def test_lockstep_plant_running_forever_keeps_no_history(ros, tmp_path):
+    """
+    In lockstep too a plant running forever keeps no history.
+
+    duration 0 and no record_path in lockstep (``sim -p duration:=0.0``): the loop runs
+    many times faster than real time, so a kept history would grow by thousands of
+    states a second; setting record_path at run time starts it at the current state.
+    """
+    path = str(CONFIG / 'fig1_regulation.yaml')
+    ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'duration:=0.0'])
+    ex = ros.executor(ctx)
+    plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
+    ros.spin_until(ex, lambda: plant.k >= 10, what='10 lockstep steps')
+    assert len(plant.trajectory()['t']) == 0 and len(plant.trajectory()['u']) == 0
+    plant.set_parameters([Parameter('record_path', value=str(tmp_path / 'rec.npz'))])
+    k0 = plant.k
+    ros.spin_until(ex, lambda: plant.k >= k0 + 5, what='5 more lockstep steps')
+    traj = plant.trajectory()
+    assert len(traj['t']) == plant.k - k0 + 1 and len(traj['u']) == plant.k - k0
+    assert np.all(np.diff(traj['t_ns']) == 10_000_000)  # control_period 0.01 s (config)
+
+
 def test_namespace_moves_the_whole_loop(ros, tmp_path):
     """
     A namespace moves the whole loop.

@@ -23,8 +23,10 @@ the state to the clock's now (the elapsed time, at most 5 periods; late ticks co
 with the latest torque received held (zero torque, counted, if that torque is older than
 ``torque_timeout``), and stamps it with that time. /diagnostics reports ``torque_age_*``
 (p50 / p99 / max in ms over the last 6000 torques: arrival time - stamp, i.e. from the
-estimator's sample to the actuator). Running forever (duration 0) without a
-``record_path``, it keeps no trajectory history (memory stays bounded).
+estimator's sample to the actuator).
+
+Running forever (duration 0) without a ``record_path``, the plant (lockstep or real
+time) keeps no trajectory history: memory stays bounded.
 
 The ``plant`` process exits (status 0) once the plant has reached its duration, after
 its final state has been acknowledged by the reliable subscribers (at most 1 s): a
@@ -143,8 +145,8 @@ class Plant(Node):
                          'startup_repeats': 0}
         self._history = []              # (ns, sigma, omega) per state; u per step
         self._u_history = []
-        # A real-time plant that runs forever (duration 0) without a record_path keeps no
-        # history: it would grow without bound (trajectory() is then empty).
+        # A plant that runs forever (duration 0) without a record_path keeps no history:
+        # it would grow without bound (trajectory() is then empty).
         self._keep_history = self._wants_history(v)
         self._k0 = 0                    # step at which the history starts
         self._torque_age = RollingStats()   # real time: torque stamp -> its arrival
@@ -186,11 +188,11 @@ class Plant(Node):
 
     # -- parameters ---------------------------------------------------------------------
     def _wants_history(self, v):
-        return bool(self._lockstep or v['duration'] > 0.0 or v['record_path'])
+        return bool(v['duration'] > 0.0 or v['record_path'])
 
     def _apply(self, v, changed):
         keep = self._wants_history(v)
-        if keep != self._keep_history:  # real time: recording switched on or off
+        if keep != self._keep_history:  # duration or record_path switched on or off
             self._keep_history = keep
             self._history, self._u_history, self._k0 = [], [], self.k
             if keep and self.t0_ns is not None:
@@ -358,8 +360,8 @@ class Plant(Node):
     # -- output -------------------------------------------------------------------------
     def trajectory(self):
         """dict of numpy arrays: t (N+1,), sigma (N+1, 3), omega (N+1, 3) of the states
-        published, u (N, 3) of the torques held over each period (empty for a real-time
-        plant without duration and record_path, which keeps no history)."""
+        published, u (N, 3) of the torques held over each period (empty for a plant
+        without duration and record_path, which keeps no history)."""
         t = np.array([h[0] for h in self._history], dtype=np.int64)
         return {
             't_ns': t,
