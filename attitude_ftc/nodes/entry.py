@@ -3,19 +3,28 @@ Process entry points: rclpy.init / spin / try_shutdown around one or more nodes.
 
 Start-up errors (a params file that cannot be parsed, a parameter of the wrong type or
 out of range, a configuration the core rejects) are reported as one line on stderr,
-without a traceback, and the process exits with status 2. Ctrl-C (SIGINT/SIGTERM, via
-rclpy's signal handlers) ends the process quietly with status 0.
+without a traceback, and the process exits with status 2.
+
+Ctrl-C (SIGINT) and SIGTERM end the process quietly with status 0. The process handles
+them itself instead of with rclpy's signal handlers, which shut the context down at
+once, while a callback may still be publishing: the EventsExecutor then logs "Failed to
+publish: publisher's context is invalid" with a C++ stack. Here a signal only ends the
+spin; the executor stops between two callbacks, then the nodes are destroyed and the
+context is shut down. Further signals while the process ends are ignored.
 """
 import os
+import signal
 import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from .params import StartupError
 
 EXIT_BAD_PARAMS = 2
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def make_executor(context=None):
@@ -62,6 +71,17 @@ def spin(executor, future=None, period=1.0):
                 raise
 
 
+def _stop_on_signals(end):
+    """Complete ``end`` on the first SIGINT / SIGTERM and ignore the ones after it."""
+    def handler(signum, frame):
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
+        if not end.done():
+            end.set_result(signum)
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, handler)
+
+
 def _fail(prog, what, exc):
     text = str(exc).strip().splitlines()
     print('%s: %s: %s' % (prog, what, text[0] if text else type(exc).__name__),
@@ -79,7 +99,7 @@ def run(factories, args=None, prog=None, until=None):
     """
     prog = prog or os.path.basename(sys.argv[0] or 'attitude_ftc')
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # rcl argument / params-file parse errors
         return _fail(prog, 'cannot start (bad --ros-args or params file?)', exc)
     nodes = []
@@ -93,8 +113,12 @@ def run(factories, args=None, prog=None, until=None):
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
+        end = Future()          # completed by a stop signal or by ``until``
+        _stop_on_signals(end)
         future = until(nodes) if until is not None else None
-        spin(executor, future)
+        if future is not None:
+            future.add_done_callback(lambda f: end.done() or end.set_result(None))
+        spin(executor, end, period=0.25)
     except StartupError as exc:
         status = _fail(prog, 'invalid parameters', exc)
     except (KeyboardInterrupt, ExternalShutdownException):
