@@ -238,6 +238,8 @@ class Controller(Node):
         self._pub_u = self.startup.create_publisher(Vector3Stamped, 'cmd/torque', qos.LOOP)
         self._torque_msg = Vector3Stamped()
         self._torque_msg.header.frame_id = 'body'
+        # its parts, looked up once (the message is filled in place, never replaced)
+        self._torque_parts = (self._torque_msg.header.stamp, self._torque_msg.vector)
         # an in-process observer of every control update, called with (stamp ns,
         # ControlOutput) after the torque is published (sim's summary), or None
         self.update_hook = None
@@ -381,8 +383,9 @@ class Controller(Node):
         t = grid_seconds(ns - self._armed_ns, self._h_ns, self._h)
         out = self._ctrl.update_t(t, sigma, omega, ref)
         msg = self._torque_msg          # filled in place: publish serialises it at once
-        set_stamp(msg.header.stamp, ns)
-        vec_to_msg(out.u, msg.vector)
+        stamp, vector = self._torque_parts
+        set_stamp(stamp, ns)
+        vec_to_msg(out.u, vector)
         self._last_torque = msg
         self.last_output = out
         self.counters['updates'] += 1

@@ -250,6 +250,11 @@ class Estimator(Node):
         self._last_ns = None            # stamp of the last estimate
         self._cache = None              # (att, rate) messages of the last estimate
         self._msgs = (QuaternionStamped(), Vector3Stamped())
+        # their parts, looked up once (the messages are filled in place, never replaced)
+        self._out = (self._msgs[0].header, self._msgs[1].header, self._msgs[0].header.stamp,
+                     self._msgs[1].header.stamp, self._msgs[0].quaternion,
+                     self._msgs[1].vector)
+        self._frames = ['', '']         # frame ids of the published pair
         # real time: newest truth (stamp ns, parts, monotonic arrival ns), the truth stamp
         # sampled by the last tick, the timer's last tick (monotonic ns), and statistics
         self._latest = None
@@ -394,11 +399,17 @@ class Estimator(Node):
         # the published pair is filled in place (publish serialises it at once); it is
         # also the cache a repeated truth stamp is answered with
         att, rate = self._msgs
-        set_stamp(att.header.stamp, ns, rate.header.stamp)
-        att.header.frame_id = att_in.header.frame_id
-        rate.header.frame_id = rate_in.header.frame_id
-        sigma_to_quat_msg(s_est, att.quaternion)
-        vec_to_msg(w_est, rate.vector)
+        att_header, rate_header, att_stamp, rate_stamp, att_q, rate_v = self._out
+        set_stamp(att_stamp, ns, rate_stamp)
+        frames = self._frames
+        frame = att_in.header.frame_id
+        if frame != frames[0]:
+            att_header.frame_id = frames[0] = frame
+        frame = rate_in.header.frame_id
+        if frame != frames[1]:
+            rate_header.frame_id = frames[1] = frame
+        sigma_to_quat_msg(s_est, att_q)
+        vec_to_msg(w_est, rate_v)
         self._last_ns = ns
         self._cache = (att, rate)
         self.counters['estimates'] += 1
