@@ -11,7 +11,13 @@ once, while a callback may still be publishing: the EventsExecutor then logs "Fa
 publish: publisher's context is invalid" with a C++ stack. Here a signal only ends the
 spin; the executor stops between two callbacks, then the nodes are destroyed and the
 context is shut down. Further signals while the process ends are ignored.
+
+Once the nodes are made, the process collects its start-up garbage and freezes what is
+left (``gc.freeze``: the modules, the nodes and the core's tables are never garbage), so
+that a full collection while the loop runs scans only the objects made since, not the
+whole start-up heap (about 10 ms a collection, one per 30 s lockstep run of Fig. 4).
 """
+import gc
 import os
 import signal
 import sys
@@ -118,6 +124,8 @@ def run(factories, args=None, prog=None, until=None):
         future = until(nodes) if until is not None else None
         if future is not None:
             future.add_done_callback(lambda f: end.done() or end.set_result(None))
+        gc.collect()
+        gc.freeze()
         spin(executor, end, period=0.25)
     except StartupError as exc:
         status = _fail(prog, 'invalid parameters', exc)

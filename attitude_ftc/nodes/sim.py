@@ -17,13 +17,9 @@ deliveries would cost every lockstep step (the reference/* topics then do not ex
 Without it the controller refuses a later change of ``mode`` to ``track`` (run ``sim``
 with ``mode: track``, or a separate ``reference`` node).
 
-Once the nodes are made, the process collects its start-up garbage and freezes what is
-left (``gc.freeze``: the modules, nodes and the core's tables are never garbage): a full
-collection while the loop runs then scans only the objects made since, not the whole
-start-up heap (about 10 ms a collection, one per 30 s lockstep run of Fig. 4). The
-heap is unfrozen once the summary is printed.
+Like every executable of the package, it freezes its start-up heap before it spins
+(see :func:`attitude_ftc.nodes.entry.run`).
 """
-import gc
 import sys
 import time
 
@@ -134,10 +130,6 @@ def _until_done(nodes):
     done = None
     if plant.get_parameter('duration').value > 0.0:
         done = SummaryCollector(plant, controller).done
-        # the loop is over: later collections may scan (and free) the start-up heap again
-        done.add_done_callback(lambda _: gc.unfreeze())
-    gc.collect()
-    gc.freeze()
     return done
 
 
