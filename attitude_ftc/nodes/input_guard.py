@@ -32,7 +32,10 @@ rate) the first part of a stamp wins. A quaternion within the tolerance is used 
 normalisation (the conversion normalises anyway; it is counted above 1e-6 only).
 
 Each (topic, fault) pair logs at most one warning per ``throttle_s`` (5 s) of wall time,
-with the number of messages suppressed since the last one. The counters are in the
+with the number of messages suppressed since the last one. A duplicate is counted but
+logged at debug level only: the lockstep protocol repeats samples on purpose (the
+start-up repeater, a plant's republication after ``torque_timeout``), so a clean start
+would otherwise warn. The counters are in the
 node's /diagnostics (``input_<fault>``, ``inputs_rejected``, ``input_warnings``) and, for
 the controller, in its ``~/status`` JSON (``inputs``).
 
@@ -52,6 +55,8 @@ from .sync import StampSync
 
 REJECTED = ('bad_stamp', 'future_stamp', 'old_stamp', 'non_finite', 'bad_quaternion')
 KINDS = REJECTED + ('normalised', 'duplicate')
+# Counted, not warned: the lockstep protocol's own repeats.
+QUIET = frozenset(('duplicate',))
 QUAT_REJECT_TOL = 0.01      # on |q|^2 - 1, as tf2 rejects denormalised quaternions
 QUAT_COUNT_TOL = 1e-6       # below: plain round-off, used as is without counting
 REALTIME_SLACK_NS = 100_000_000
@@ -128,6 +133,9 @@ class InputGuard:
         self.counters[kind] += 1
         per = self.by_topic.setdefault(topic, dict.fromkeys(KINDS, 0))
         per[kind] += 1
+        if kind in QUIET:
+            self.node.get_logger().debug('input %s: %s %s' % (topic, _TEXT[kind], detail))
+            return
         key = (topic, kind)
         now = time.monotonic()
         w = self._warned.get(key)
