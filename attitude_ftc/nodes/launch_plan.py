@@ -27,6 +27,14 @@ from ..bag import check_path
 from ..scenarios import SCENARIOS
 
 PACKAGE = 'attitude_ftc'
+#: the plant's start_subscribers when recording: the estimator and the recorder
+START_SUBSCRIBERS = 2
+#: what the plant (but truth/attitude), the estimator and the controller publish
+PUBLISHED = ('truth/angular_velocity', '/clock', 'estimate/attitude',
+             'estimate/angular_velocity', 'cmd/torque')
+#: what the reference node publishes (track mode)
+REFERENCE_TOPICS = ('reference/attitude', 'reference/angular_velocity',
+                    'reference/angular_acceleration')
 
 
 @dataclass(frozen=True)
@@ -104,7 +112,20 @@ def plan(scenario=DEFAULTS['scenario'], namespace=DEFAULTS['namespace'],
         reason = check_path(record)
         if reason:
             raise ValueError('launch argument record: %s' % reason)
-        nodes.insert(0, NodePlan('recorder', 'recorder', namespace, None, {
-            'path': os.path.abspath(os.path.expanduser(record)),
-            'use_sim_time': lockstep}))
+        recorder = {'path': os.path.abspath(os.path.expanduser(record)),
+                    'use_sim_time': lockstep}
+        if lockstep:    # the start gate: the loop starts once the recorder is matched
+            nodes[0].overrides['start_subscribers'] = START_SUBSCRIBERS
+            recorder['wait_for'] = list(published_topics(mode))
+        nodes.insert(0, NodePlan('recorder', 'recorder', namespace, None, recorder))
     return nodes
+
+
+def published_topics(mode):
+    """
+    Return the loop topics the launched nodes publish, but truth/attitude.
+
+    The recorder of a lockstep launch waits for a publisher on each before it subscribes
+    to truth/attitude, which opens the plant's start gate.
+    """
+    return PUBLISHED + (REFERENCE_TOPICS if mode == 'track' else ())

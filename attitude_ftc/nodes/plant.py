@@ -56,6 +56,8 @@ from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
 from .startup import StartupRepeater
 
 _D = DEFAULTS['plant']
+#: how often (s, steady clock) a gated lockstep plant counts its truth/attitude readers
+GATE_POLL_S = 0.02
 
 SPECS = [
     inertia_spec(_D['inertia'], 'of the body'),
@@ -89,6 +91,11 @@ SPECS = [
     Spec('record_path', '',
          'If not empty: write the truth trajectory (t, sigma, omega, u) to this .npz '
          'file when the plant stops (duration reached) or shuts down'),
+    Spec('start_subscribers', 0,
+         'Lockstep only: publish the initial state (t = 0), and so start the loop, only '
+         'once truth/attitude has at least this many matched subscriptions (e.g. 2: the '
+         'estimator and a recorder); 0 = start at once. Ignored in real time. Start-up only',
+         range=(0, 1000), read_only=True),
     timing_record_spec('cmd/torque accepted'),
 ]
 
@@ -176,13 +183,39 @@ class Plant(Node):
                                  clock_ns=lambda: self._state_ns) if self._lockstep
                       else InputGuard(self, self._h, False))
         publish_periodically(self, self._diagnostics)
+        self._gate = None               # lockstep: timer polling the start_subscribers gate
         if self._lockstep:
             self.create_timer(min(0.05, v['torque_timeout'] / 4.0), self._watchdog,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
-            self._publish_state()
-            self.startup.sample()
+            if v['start_subscribers'] > 0:
+                self.get_logger().info('waiting for %d subscribers on %s' % (
+                    v['start_subscribers'], self._pub_att.topic_name))
+                self._gate = self.create_timer(
+                    GATE_POLL_S, self._on_gate, clock=Clock(clock_type=ClockType.STEADY_TIME))
+                self._on_gate()
+            else:
+                self._start()
         else:
             self.create_timer(self._h, self._on_tick)
+
+    def _start(self):
+        """Lockstep: publish the initial state; the loop answers it."""
+        self._publish_state()
+        self.startup.sample()
+
+    def _on_gate(self):
+        """Lockstep start gate: start once truth/attitude has start_subscribers readers."""
+        if self._gate is None:
+            return
+        count = self._pub_att.get_subscription_count()
+        if count < self._params.values['start_subscribers']:
+            return
+        self._gate.cancel()
+        self.destroy_timer(self._gate)
+        self._gate = None
+        self.get_logger().info('%d subscribers on %s: starting at t=0' % (
+            count, self._pub_att.topic_name))
+        self._start()
 
     # -- parameters ---------------------------------------------------------------------
     def _wants_history(self, v):
@@ -386,8 +419,11 @@ class Plant(Node):
         inputs, recent = self.guard.diagnostic_values()
         values.update(inputs)
         values.update(self._torque_age.values('torque_age'))
+        values['waiting_subscribers'] = self._gate is not None
         level = WARN if self.counters['torque_timeouts'] or recent else OK
-        return level, 'done' if self.done.done() else 'stepping', values
+        message = 'done' if self.done.done() else (
+            'waiting for subscribers' if self._gate is not None else 'stepping')
+        return level, message, values
 
     def close(self):
         """Called once before the node is destroyed: write the record if not yet done,

@@ -63,6 +63,11 @@ TOPICS = tuple((t.name, t.msgtype, 'sub', 'recorder.QUEUE', '',
                for t in bag_mod.TOPICS)
 
 
+#: the topic whose subscription waits for the ``wait_for`` topics: a gated lockstep plant
+#: counts its readers (start_subscribers) before it publishes the initial state
+GATED = 'truth/attitude'
+
+
 class _StringArraySpec(Spec):
     """A string-array parameter (``Spec`` types arrays of doubles only)."""
 
@@ -77,6 +82,30 @@ class _StringArraySpec(Spec):
         return tuple(str(x) for x in value)
 
 
+class _TopicListSpec(_StringArraySpec):
+    """
+    A string-array parameter whose default is empty.
+
+    rclpy types an empty list as a byte array, which a string array then does not
+    override: the descriptor allows dynamic typing, and :meth:`check` requires strings.
+    """
+
+    def descriptor(self, extra=''):
+        d = super().descriptor(extra)
+        d.dynamic_typing = True
+        return d
+
+    def normalize(self, value):
+        if isinstance(value, (list, tuple)) and all(isinstance(x, str) for x in value):
+            return tuple(value)
+        return value                    # not a list of strings: check() rejects it
+
+    def check(self, value):
+        if not isinstance(value, tuple):
+            return '%s must be a list of topic names, got %r' % (self.name, value)
+        return ''
+
+
 SPECS = [
     Spec('path', '',
          'Folder of the bag to write (rosbag2, MCAP storage); required. It must not exist, '
@@ -88,6 +117,12 @@ SPECS = [
          'Close the bag and exit once every publisher of this recorded topic, after it had '
          'one, is gone (default: the plant, which exits at its duration); empty: record '
          'until SIGINT / SIGTERM. Start-up only', read_only=True),
+    _TopicListSpec('wait_for', [],
+                     'Subscribe to truth/attitude only once each of these recorded topics '
+                     'has a matched publisher (the other topics are subscribed at once): a '
+                     'lockstep plant with start_subscribers counting the recorder starts the '
+                     'loop only then, so the bag has the run from t = 0. Default empty: '
+                     'subscribe to all at once. Start-up only', read_only=True),
     Spec('linger', 0.5,
          'After until_topic lost its publishers: close once no message arrived for this '
          'long (s, wall time; at most %g s in all)' % MAX_LINGER, range=(0.0, 10.0)),
@@ -104,6 +139,14 @@ def _build(v):
             ', '.join(unknown), ', '.join(bag_mod.TOPIC_NAMES)))
     if not v['topics']:
         raise ValueError('topics is empty: nothing to record')
+    outside = [t for t in v['wait_for'] if t not in v['topics']]
+    if outside:
+        raise ValueError('wait_for topics %s are not recorded topics' % ', '.join(outside))
+    if v['wait_for'] and GATED not in v['topics']:
+        raise ValueError('wait_for needs %s among the recorded topics' % GATED)
+    if GATED in v['wait_for']:
+        raise ValueError('wait_for cannot name %s: it is subscribed once the others are '
+                         'matched' % GATED)
     if v['until_topic'] and v['until_topic'] not in v['topics']:
         raise ValueError('until_topic %s is not one of the recorded topics'
                          % v['until_topic'])
@@ -141,17 +184,46 @@ class Recorder(Node):
         self._until = None              # its subscription
         self._last_rx = time.monotonic()
         self._subs = []
+        self._matched = []              # publishers per subscription
+        self._by_name = {}              # recorded topic -> its subscription
+        self._waiting = {}              # wait_for topic -> its subscription
+        gated = bool(v['wait_for'])
         for name in v['topics']:
-            topic = bag_mod.BY_NAME[name]
-            sub = self.create_subscription(
-                _message_class(topic.msgtype), name,
-                lambda data, t=topic, s=len(self._subs): self._on_message(t, s, data),
-                QUEUE, raw=True)
-            self._subs.append(sub)
-            if name == v['until_topic']:
-                self._until = sub
-        self._matched = [0] * len(self._subs)      # publishers per subscription
+            if not (gated and name == GATED):
+                self._subscribe(name)
+        if gated:
+            self._waiting = {n: self._by_name[n] for n in v['wait_for']}
+            self.get_logger().info('waiting for a publisher on each of %s before '
+                                   'subscribing to %s' % (', '.join(v['wait_for']), GATED))
         self.create_timer(0.1, self._watch, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if gated:
+            self._gate = self.create_timer(0.02, self._on_gate,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _subscribe(self, name):
+        topic = bag_mod.BY_NAME[name]
+        sub = self.create_subscription(
+            _message_class(topic.msgtype), name,
+            lambda data, t=topic, s=len(self._subs): self._on_message(t, s, data),
+            QUEUE, raw=True)
+        self._subs.append(sub)
+        self._by_name[name] = sub
+        self._matched.append(0)
+        if name == self._params.values['until_topic']:
+            self._until = sub
+
+    def _on_gate(self):
+        """Subscribe to truth/attitude once every wait_for topic has a matched publisher."""
+        if not self._waiting or self.bag.closed:
+            return
+        if any(s.get_publisher_count() == 0 for s in self._waiting.values()):
+            return
+        self._waiting = {}
+        self._gate.cancel()
+        self.destroy_timer(self._gate)
+        self.get_logger().info('every wait_for topic has a publisher: subscribing to %s'
+                               % GATED)
+        self._subscribe(GATED)
 
     def _on_message(self, topic, index, data):
         if self.bag.closed:
