@@ -63,9 +63,41 @@ def test_realtime_namespace_and_record(tmp_path):
     assert all(n.namespace == 'sc1' for n in nodes)
     rec = nodes[0]
     assert rec.params_file is None
+    # real time: no start gate (the plant's clock runs whoever listens)
     assert rec.overrides == {'path': str(bag), 'use_sim_time': False}
     assert launch_plan.plan(record=str(bag))[0].overrides['use_sim_time'] is True
     assert not bag.exists()             # the plan only checks the path
+
+
+def _loop_publications(executables):
+    """The loop and /clock topics the nodes' TOPICS tables say they publish."""
+    import importlib
+    out = set()
+    for exe in executables:
+        for name, _, way, profile, _, _ in importlib.import_module(
+                'attitude_ftc.nodes.' + exe).TOPICS:
+            if way == 'pub' and profile in ('LOOP', 'CLOCK'):
+                out.add(name)
+    return out
+
+
+@pytest.mark.parametrize('scenario', ['fig1_regulation', 'fig3_tracking'])
+def test_lockstep_record_gates_the_start_on_the_recorder(tmp_path, scenario):
+    nodes = launch_plan.plan(scenario, record=str(tmp_path / 'run1'))
+    by_exe = {n.executable: n for n in nodes}
+    # the plant starts once the estimator and the recorder read truth/attitude
+    assert by_exe['plant'].overrides == {'start_subscribers': 2}
+    for exe in set(by_exe) - {'plant', 'recorder'}:
+        assert by_exe[exe].overrides == {}
+    rec = by_exe['recorder'].overrides
+    # ... and the recorder subscribes truth/attitude once it has matched every other
+    # publisher of the loop the launch starts
+    want = _loop_publications(set(by_exe) - {'recorder'}) - {'truth/attitude'}
+    assert set(rec['wait_for']) == want and len(rec['wait_for']) == len(want)
+    assert ('reference/attitude' in want) == (scenario == 'fig3_tracking')
+    assert {'truth/angular_velocity', '/clock', 'estimate/attitude',
+            'estimate/angular_velocity', 'cmd/torque'} <= want
+    assert rec['use_sim_time'] is True
 
 
 @pytest.mark.parametrize('values, says', [
