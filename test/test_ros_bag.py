@@ -17,10 +17,11 @@ import sys
 import time
 
 from attitude_ftc.bag import BY_NAME
+from attitude_ftc.nodes import launch_plan
 from attitude_ftc.quaternion import from_mrp_t
 from attitude_ftc.scenarios import SCENARIOS
 from attitude_ftc.simulate import simulate
-from conftest import ParamClient, Processes, RosSession
+from conftest import Processes
 import numpy as np
 import pytest
 import yaml
@@ -70,33 +71,26 @@ def runs(ros_install, tmp_path_factory):
     """
     d = tmp_path_factory.mktemp('bags')
     procs = Processes(ros_install, d)
-    session = RosSession()
     try:
-        rec = procs.start('recorder', '--ros-args', '-p', 'path:=%s' % (d / 'ros'),
-                          '-p', 'use_sim_time:=true')
-        # A passive recorder has what is published after it matched a publisher (as ros2
-        # bag record), and discovery of a new process can take seconds. So the loop is
-        # held at t = 0 until the recorder has matched every publisher: the controller
-        # starts in 'track' mode without a reference node (it answers no estimate; the
-        # plant publishes the state again every torque_timeout, the estimator its
-        # estimate), then is switched to 'regulate': it arms at the next estimate, t = 0,
-        # and the run is the Fig. 1 run.
+        # The start gate (what the launch file does with record:=): the plant publishes
+        # its initial state only once truth/attitude has 2 readers (the estimator and
+        # the recorder), and the recorder reads truth/attitude only once it has matched
+        # a publisher of every other topic of the loop. The plant starts first, the
+        # recorder last: whatever the order and however slow discovery is, the bag has
+        # the run from t = 0.
         args = ['--ros-args', '--params-file', ros_install.config('fig1_regulation')]
         record = str(d / 'plant.npz')
-        loop = [procs.start('estimator', *args),
-                procs.start('controller', *(args + ['-p', 'mode:=track'])),
-                procs.start('plant', *(args + ['-p', 'record_path:=%s' % record]))]
-        wait_for('the recorder to match every publisher of the loop', lambda: all(
-            '%s: 1 publisher' % t in procs.log(rec) for t in LOOP + (
-                '/clock', '/controller/status')), 120.0, procs)
-        ctx = session.context()
-        ex = session.executor(ctx)
-        result, = ParamClient(session, ex, ctx, '/controller').set(mode='regulate')
-        assert result.successful, result.reason
+        loop = [procs.start('plant', *(args + ['-p', 'record_path:=%s' % record,
+                                               '-p', 'start_subscribers:=2'])),
+                procs.start('controller', *args),
+                procs.start('estimator', *args)]
+        wait = '[%s]' % ', '.join("'%s'" % t for t in launch_plan.published_topics('regulate'))
+        rec = procs.start('recorder', '--ros-args', '-p', 'path:=%s' % (d / 'ros'),
+                          '-p', 'use_sim_time:=true', '-p', 'wait_for:=%s' % wait)
         wait_for('the recorder to exit after the plant', lambda: rec.poll() is not None,
                  300.0, procs)
-        plant_rc = loop[2].wait(60)
-        for p in loop[:2]:
+        plant_rc = loop[0].wait(60)
+        for p in loop[1:]:
             procs.stop(p)
         log = procs.log(rec)
         headless = subprocess.run(
@@ -107,10 +101,9 @@ def runs(ros_install, tmp_path_factory):
                'plant': dict(np.load(record)), 'ros': read_bag(d / 'ros'),
                'headless_run': headless, 'headless': read_bag(d / 'headless'),
                'res': simulate(SCENARIOS['fig1_regulation'], sampled=True),
-               'logs': procs.logs()}
+               'logs': procs.logs(), 'plant_log': procs.log(loop[0])}
     finally:
         procs.stop_all()
-        session.close()
 
 
 def test_processes_exit_by_themselves(runs):
@@ -119,6 +112,16 @@ def test_processes_exit_by_themselves(runs):
     assert 'Traceback' not in runs['logs']
     summary = [line for line in runs['rec_log'].splitlines() if line.startswith('recorder: bag ')]
     assert len(summary) == 1 and '/truth/attitude' in summary[0], runs['rec_log']
+
+
+def test_start_gate_is_logged_once(runs):
+    plant, rec = runs['plant_log'], runs['rec_log']
+    assert plant.count('waiting for 2 subscribers on /truth/attitude') == 1, plant
+    assert plant.count('subscribers on /truth/attitude: starting at t=0') == 1, plant
+    assert rec.count('waiting for a publisher on each of truth/angular_velocity, /clock, '
+                     'estimate/attitude, estimate/angular_velocity, cmd/torque before '
+                     'subscribing to truth/attitude') == 1, rec
+    assert rec.count('subscribing to truth/attitude') == 2, rec     # the wait and its end
 
 
 def test_headless_bag_is_the_lockstep_loop_on_the_wire(runs):
