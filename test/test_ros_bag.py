@@ -319,3 +319,72 @@ def test_simulate_bag_refuses_a_bad_path_before_the_run(tmp_path, case):
     line = _one_line_exit_2(r)
     assert line.startswith('python -m attitude_ftc.simulate: error: --bag: ')
     assert r.stdout == ''               # refused before the run
+
+
+def test_plant_start_gate_holds_t0_until_the_second_subscriber(ros_install, ros_processes,
+                                                                ros):
+    """
+    A plant with start_subscribers=2 and only the estimator reading truth/attitude.
+
+    It publishes nothing (so no state beyond t = 0) however long the rest of the loop is
+    up: checked once every other publisher of the loop has matched this test's readers
+    and the plant has since reported twice on /diagnostics that it is waiting. A second
+    truth/attitude reader then opens the gate and the whole run follows, from t = 0.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from attitude_ftc.nodes import qos
+    from attitude_ftc.nodes.recorder import QUEUE
+    n = 100                             # duration 1 s / h (config/fig1_regulation.yaml)
+    args = ['--ros-args', '--params-file', ros_install.config('fig1_regulation')]
+    plant = ros_processes.start('plant', *(args + ['-p', 'start_subscribers:=2',
+                                                   '-p', 'duration:=1.0']))
+    ros_processes.start('estimator', *args)
+    ros_processes.start('controller', *args)
+    ctx = ros.context()
+    ex = ros.executor(ctx)
+    node = ros.add(ex, Node('gate_probe', context=ctx))
+    got = collections.defaultdict(list)
+
+    def keep(topic):
+        return lambda m: got[topic].append(
+            m.clock.sec * 1_000_000_000 + m.clock.nanosec if topic == '/clock'
+            else stamp(m))
+
+    subs = [node.create_subscription(Vector3Stamped, t, keep(t), QUEUE)
+            for t in ('truth/angular_velocity', 'estimate/angular_velocity', 'cmd/torque')]
+    subs += [node.create_subscription(QuaternionStamped, 'estimate/attitude',
+                                      keep('estimate/attitude'), QUEUE),
+             node.create_subscription(Clock, '/clock', keep('/clock'), QUEUE)]
+    waiting = []
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name == '/plant':
+                v = {kv.key: kv.value for kv in st.values}
+                waiting.append((v['waiting_subscribers'], v['steps'], v['t']))
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, qos.MONITOR)
+    ros.spin_until(ex, lambda: all(s.get_publisher_count() >= 1 for s in subs)
+                   and node.count_subscribers('/truth/attitude') == 1, 120.0,
+                   'every loop publisher to match and the estimator to read truth/attitude')
+    del waiting[:]
+    ros.spin_until(ex, lambda: len(waiting) >= 2, 120.0,
+                   'two /diagnostics reports of the waiting plant')
+    assert all(w == ('true', '0', '0.000000') for w in waiting), waiting
+    # nothing beyond t = 0 went out (in fact nothing at all: the gate is closed)
+    assert all(s == 0 for stamps in got.values() for s in stamps), dict(got)
+    assert 'waiting for 2 subscribers on /truth/attitude' in ros_processes.log(plant)
+
+    node.create_subscription(QuaternionStamped, 'truth/attitude',
+                             keep('truth/attitude'), QUEUE)
+    ros.spin_until(ex, lambda: n * H_NS in got['cmd/torque'] or plant.poll() is not None,
+                   300.0, 'the loop to run to its duration once the gate opened')
+    assert plant.wait(60) == 0, ros_processes.logs()
+    ros.spin_until(ex, lambda: n * H_NS in got['truth/attitude'], 60.0,
+                   'the final state on truth/attitude')
+    for topic in ('truth/attitude', 'truth/angular_velocity', 'estimate/attitude', '/clock'):
+        assert sorted(set(got[topic])) == [k * H_NS for k in range(n + 1)], topic
+    assert ros_processes.log(plant).count('starting at t=0') == 1
