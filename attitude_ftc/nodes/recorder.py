@@ -90,6 +90,9 @@ class _TopicListSpec(_StringArraySpec):
     override: the descriptor allows dynamic typing, and :meth:`check` requires strings.
     """
 
+    def constraints(self):
+        return 'names of recorded topics (of topics), but %s' % GATED
+
     def descriptor(self, extra=''):
         d = super().descriptor(extra)
         d.dynamic_typing = True
