@@ -1,4 +1,5 @@
-"""``plant``: the rigid spacecraft (Eqs. 2 and 8), integrated by the core's RigidBody.
+"""
+``plant``: the rigid spacecraft (Eqs. 2 and 8), integrated by the core's RigidBody.
 
 Publishes truth/attitude (QuaternionStamped, body w.r.t. inertial) and
 truth/angular_velocity (Vector3Stamped, rad/s, body), stamped with the time of the state;
@@ -18,6 +19,13 @@ publishes the current state again (all nodes de-duplicate by stamp); while no es
 subscribes or no controller publishes yet it counts and logs that it is waiting
 (``unconnected``). A missing node never hangs the loop silently.
 
+Start gate (lockstep only): with ``start_subscribers`` N > 0 the initial state is
+published only once truth/attitude has at least N matched subscriptions (polled every
+``GATE_POLL_S`` on the steady clock; logged once when it waits and once when it starts;
+/diagnostics ``waiting_subscribers``). Until then nothing of the loop flows, so a
+recorder counted in N (with its ``wait_for``) cannot miss the start of the run. In real
+time the plant runs on its clock whoever listens, and the parameter is ignored.
+
 lockstep = false (real time): a timer every control period on the node clock advances
 the state to the clock's now (the elapsed time, at most 5 periods; late ticks counted)
 with the latest torque received held (zero torque, counted, if that torque is older than
@@ -34,26 +42,26 @@ import os
 import signal
 import time
 
-import numpy as np
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from ..control import saturate_t
-from ..dynamics import RigidBody
-from ..quaternion import wire_t
 from . import qos
 from .conversions import period_ns, set_stamp, sigma_to_quat_msg, vec_to_msg
 from .defaults import DEFAULTS
-from .diagnostics import OK, WARN, RollingStats, TimingRecord, publish_periodically
+from .diagnostics import OK, publish_periodically, RollingStats, TimingRecord, WARN
 from .entry import run
 from .input_guard import InputGuard, reader_qos
-from .params import (INF, ParamGlue, Spec, control_period_spec, inertia_spec,
-                     lockstep_spec, node_options, timing_record_spec)
+from .params import (control_period_spec, inertia_spec, INF, lockstep_spec, node_options,
+                     ParamGlue, Spec, timing_record_spec)
 from .startup import StartupRepeater
+from ..control import saturate_t
+from ..dynamics import RigidBody
+from ..quaternion import wire_t
 
 _D = DEFAULTS['plant']
 #: how often (s, steady clock) a gated lockstep plant counts its truth/attitude readers
@@ -124,8 +132,11 @@ TOPICS = (
 
 
 class Plant(Node):
-    """The rigid body node. kwargs go to rclpy.node.Node (context, parameter_overrides,
-    cli_args, namespace, ...)."""
+    """
+    The rigid body node.
+
+    kwargs go to rclpy.node.Node (context, parameter_overrides, cli_args, namespace, ...).
+    """
 
     def __init__(self, **kwargs):
         super().__init__('plant', **node_options(kwargs))
@@ -273,8 +284,11 @@ class Plant(Node):
         self._step(u)
 
     def _on_tick(self):
-        """Real-time mode: advance to the node clock's now with the latest torque held
-        (the elapsed time, at most 5 control periods per tick: late ticks are counted)."""
+        """
+        Advance to the node clock's now with the latest torque held (real time).
+
+        By the elapsed time, at most 5 control periods per tick: late ticks are counted.
+        """
         if self.done.done():
             return
         now = self.get_clock().now().nanoseconds
@@ -298,8 +312,12 @@ class Plant(Node):
         self._step(u, min(dt, 5.0 * self._h), now)
 
     def _step(self, u, h=None, state_ns=None):
-        """Hold u (+ d) over h (default: the control period) and publish the new state,
-        stamped state_ns (default: one period later)."""
+        """
+        Hold u (+ d) over h and publish the new state.
+
+        h defaults to the control period; the state is stamped state_ns (default: one
+        period later).
+        """
         v = self._params.values
         u, saturated = saturate_t(u, v['torque_limit'])   # actuator saturation, on the norm
         if saturated:
@@ -352,11 +370,14 @@ class Plant(Node):
             self._pub_rate.publish(rate)
 
     def _watchdog(self):
-        """Lockstep: no torque for the current state within torque_timeout. While the
-        loop is not connected yet (no truth subscriber or no cmd/torque publisher) the
-        plant just waits (counted as ``unconnected``: the start-up repeater hands the
-        state to whoever joins); otherwise it counts a timeout, warns and publishes the
-        state again."""
+        """
+        Handle a lockstep period without a torque for the current state (torque_timeout).
+
+        While the loop is not connected yet (no truth subscriber or no cmd/torque
+        publisher) the plant just waits (counted as ``unconnected``: the start-up
+        repeater hands the state to whoever joins); otherwise it counts a timeout, warns
+        and publishes the state again.
+        """
         if self.done.done() or self._last_pub is None:
             return
         now = time.monotonic()
@@ -390,9 +411,13 @@ class Plant(Node):
 
     # -- output -------------------------------------------------------------------------
     def trajectory(self):
-        """dict of numpy arrays: t (N+1,), sigma (N+1, 3), omega (N+1, 3) of the states
-        published, u (N, 3) of the torques held over each period (empty for a real-time
-        plant without duration and record_path, which keeps no history)."""
+        """
+        Return the trajectory as a dict of numpy arrays.
+
+        t (N+1,), sigma (N+1, 3), omega (N+1, 3) of the states published, u (N, 3) of the
+        torques held over each period (empty for a real-time plant without duration and
+        record_path, which keeps no history).
+        """
         t = np.array([h[0] for h in self._history], dtype=np.int64)
         return {
             't_ns': t,
@@ -426,8 +451,11 @@ class Plant(Node):
         return level, message, values
 
     def close(self):
-        """Called once before the node is destroyed: write the record if not yet done,
-        and the timing record."""
+        """
+        Write the record if not yet done, and the timing record.
+
+        Called once before the node is destroyed.
+        """
         if not self.done.done():
             self._write_record()
         else:                       # the final state reaches the subscribers before exit

@@ -12,9 +12,12 @@ as they are (``raw=True`` subscriptions: no deserialise / serialise round trip);
 topic enters the bag with its first message, with the QoS its publishers offer.
 
 Subscriptions are RELIABLE, VOLATILE, KEEP_LAST 10000 (:data:`QUEUE`). The recorder has
-what is published after it matched a publisher (as ``ros2 bag record``): start it before
-the loop (a lockstep plant's initial state, published as the plant starts, may be
-missing).
+what is published after it matched a publisher (as ``ros2 bag record``). With
+``wait_for`` (topics), it subscribes to every recorded topic but truth/attitude at once,
+and to truth/attitude only when each ``wait_for`` topic has a matched publisher (the
+subscriptions' publisher counts, polled on the steady clock; logged once): a lockstep
+plant with ``start_subscribers`` counting the recorder publishes its initial state only
+then, so the bag has the run from t = 0 (the launch file's ``record:=`` does this).
 
 Bag timestamps: the header stamp (see :mod:`attitude_ftc.bag`), the receive time on the
 node clock for messages without a header.
@@ -121,11 +124,11 @@ SPECS = [
          'one, is gone (default: the plant, which exits at its duration); empty: record '
          'until SIGINT / SIGTERM. Start-up only', read_only=True),
     _TopicListSpec('wait_for', [],
-                     'Subscribe to truth/attitude only once each of these recorded topics '
-                     'has a matched publisher (the other topics are subscribed at once): a '
-                     'lockstep plant with start_subscribers counting the recorder starts the '
-                     'loop only then, so the bag has the run from t = 0. Default empty: '
-                     'subscribe to all at once. Start-up only', read_only=True),
+                   'Subscribe to truth/attitude only once each of these recorded topics '
+                   'has a matched publisher (the other topics are subscribed at once): a '
+                   'lockstep plant with start_subscribers counting the recorder starts the '
+                   'loop only then, so the bag has the run from t = 0. Default empty: '
+                   'subscribe to all at once. Start-up only', read_only=True),
     Spec('linger', 0.5,
          'After until_topic lost its publishers: close once no message arrived for this '
          'long (s, wall time; at most %g s in all)' % MAX_LINGER, range=(0.0, 10.0)),
