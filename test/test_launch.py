@@ -70,7 +70,7 @@ def test_realtime_namespace_and_record(tmp_path):
 
 
 def _loop_publications(executables):
-    """The loop and /clock topics the nodes' TOPICS tables say they publish."""
+    """Return the loop and /clock topics the nodes' TOPICS tables say they publish."""
     import importlib
     out = set()
     for exe in executables:

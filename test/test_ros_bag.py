@@ -321,8 +321,8 @@ def test_simulate_bag_refuses_a_bad_path_before_the_run(tmp_path, case):
     assert r.stdout == ''               # refused before the run
 
 
-def test_plant_start_gate_holds_t0_until_the_second_subscriber(ros_install, ros_processes,
-                                                                ros):
+def test_plant_start_gate_holds_t0_until_the_second_subscriber(
+        ros_install, ros_processes, ros):
     """
     A plant with start_subscribers=2 and only the estimator reading truth/attitude.
 
