@@ -371,8 +371,11 @@ def test_plant_start_gate_holds_t0_until_the_second_subscriber(
                    and node.count_subscribers('/truth/attitude') == 1, 120.0,
                    'every loop publisher to match and the estimator to read truth/attitude')
     del waiting[:]
-    ros.spin_until(ex, lambda: len(waiting) >= 2, 120.0,
-                   'two /diagnostics reports of the waiting plant')
+    # (or, should the gate leak, the loop stepping or the plant exiting: failed at once)
+    ros.spin_until(ex, lambda: len(waiting) >= 2 or plant.poll() is not None or any(
+        s > 0 for stamps in got.values() for s in stamps), 120.0,
+        'two /diagnostics reports of the waiting plant')
+    assert plant.poll() is None, ros_processes.logs()
     assert all(w == ('true', '0', '0.000000') for w in waiting), waiting
     # nothing beyond t = 0 went out (in fact nothing at all: the gate is closed)
     assert all(s == 0 for stamps in got.values() for s in stamps), dict(got)
