@@ -14,7 +14,11 @@ The launch arguments (strings, as launch passes them):
 * ``realtime``: false (default) runs lockstep sim time; true sets lockstep:=false and
   use_sim_time:=false on every node.
 * ``record``: a bag path (a new folder): the ``recorder`` is started first, writing it;
-  empty: no bag.
+  empty: no bag. In lockstep the start is gated so that the bag has the run from t = 0:
+  the plant gets ``start_subscribers`` = :data:`START_SUBSCRIBERS` (the estimator and
+  the recorder read truth/attitude) and the recorder ``wait_for`` = every other topic
+  the launched nodes publish (:func:`published_topics`): it reads truth/attitude, which
+  opens the gate, only once it has matched all their publishers.
 
 Nodes: plant, estimator, controller, and the reference only when the scenario's
 controller mode is 'track'.

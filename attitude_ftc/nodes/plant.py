@@ -207,6 +207,9 @@ class Plant(Node):
             else:
                 self._start()
         else:
+            if v['start_subscribers'] > 0:
+                self.get_logger().info('start_subscribers applies in lockstep only: '
+                                       'ignored in real time')
             self.create_timer(self._h, self._on_tick)
 
     def _start(self):
