@@ -38,6 +38,7 @@ import time
 
 from rcl_interfaces.msg import ParameterType
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                        ReliabilityPolicy)
@@ -193,6 +194,20 @@ class Recorder(Node):
         self._matched = []              # publishers per subscription
         self._by_name = {}              # recorded topic -> its subscription
         self._waiting = {}              # wait_for topic -> its subscription
+        try:
+            self._start(v)
+        except BaseException as exc:   # noqa: B902 (rclpy's RCLError is not public API)
+            # SIGINT / SIGTERM during start-up (a KeyboardInterrupt, or the context shut
+            # down between two subscriptions): the process is stopping. The bag is
+            # closed here (run() closes only the nodes it got); start-up ends as a
+            # shutdown.
+            if not isinstance(exc, KeyboardInterrupt) and self.context.ok():
+                raise
+            self.close()
+            raise ExternalShutdownException() from None
+
+    def _start(self, v):
+        """Subscribe to the recorded topics (but truth/attitude with wait_for)."""
         gated = bool(v['wait_for'])
         for name in v['topics']:
             if not (gated and name == GATED):
