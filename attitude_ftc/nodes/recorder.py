@@ -20,7 +20,7 @@ plant with ``start_subscribers`` counting the recorder publishes its initial sta
 then, so the bag has the run from t = 0 (the launch file's ``record:=`` does this).
 
 Bag timestamps: the header stamp (see :mod:`attitude_ftc.bag`), the receive time on the
-node clock for messages without a header.
+node clock for messages without a header and for /diagnostics (wall-clock stamps).
 
 The bag is closed (metadata.yaml written) and the process exits with status 0 on
 SIGINT / SIGTERM, and once the publishers of ``until_topic`` (default truth/attitude:
