@@ -17,10 +17,11 @@ import sys
 import time
 
 from attitude_ftc.bag import BY_NAME
+from attitude_ftc.nodes import launch_plan
 from attitude_ftc.quaternion import from_mrp_t
 from attitude_ftc.scenarios import SCENARIOS
 from attitude_ftc.simulate import simulate
-from conftest import ParamClient, Processes, RosSession
+from conftest import Processes
 import numpy as np
 import pytest
 import yaml
@@ -70,33 +71,26 @@ def runs(ros_install, tmp_path_factory):
     """
     d = tmp_path_factory.mktemp('bags')
     procs = Processes(ros_install, d)
-    session = RosSession()
     try:
-        rec = procs.start('recorder', '--ros-args', '-p', 'path:=%s' % (d / 'ros'),
-                          '-p', 'use_sim_time:=true')
-        # A passive recorder has what is published after it matched a publisher (as ros2
-        # bag record), and discovery of a new process can take seconds. So the loop is
-        # held at t = 0 until the recorder has matched every publisher: the controller
-        # starts in 'track' mode without a reference node (it answers no estimate; the
-        # plant publishes the state again every torque_timeout, the estimator its
-        # estimate), then is switched to 'regulate': it arms at the next estimate, t = 0,
-        # and the run is the Fig. 1 run.
+        # The start gate (what the launch file does with record:=): the plant publishes
+        # its initial state only once truth/attitude has 2 readers (the estimator and
+        # the recorder), and the recorder reads truth/attitude only once it has matched
+        # a publisher of every other topic of the loop. The plant starts first, the
+        # recorder last: whatever the order and however slow discovery is, the bag has
+        # the run from t = 0.
         args = ['--ros-args', '--params-file', ros_install.config('fig1_regulation')]
         record = str(d / 'plant.npz')
-        loop = [procs.start('estimator', *args),
-                procs.start('controller', *(args + ['-p', 'mode:=track'])),
-                procs.start('plant', *(args + ['-p', 'record_path:=%s' % record]))]
-        wait_for('the recorder to match every publisher of the loop', lambda: all(
-            '%s: 1 publisher' % t in procs.log(rec) for t in LOOP + (
-                '/clock', '/controller/status')), 120.0, procs)
-        ctx = session.context()
-        ex = session.executor(ctx)
-        result, = ParamClient(session, ex, ctx, '/controller').set(mode='regulate')
-        assert result.successful, result.reason
+        loop = [procs.start('plant', *(args + ['-p', 'record_path:=%s' % record,
+                                               '-p', 'start_subscribers:=2'])),
+                procs.start('controller', *args),
+                procs.start('estimator', *args)]
+        wait = '[%s]' % ', '.join("'%s'" % t for t in launch_plan.published_topics('regulate'))
+        rec = procs.start('recorder', '--ros-args', '-p', 'path:=%s' % (d / 'ros'),
+                          '-p', 'use_sim_time:=true', '-p', 'wait_for:=%s' % wait)
         wait_for('the recorder to exit after the plant', lambda: rec.poll() is not None,
                  300.0, procs)
-        plant_rc = loop[2].wait(60)
-        for p in loop[:2]:
+        plant_rc = loop[0].wait(60)
+        for p in loop[1:]:
             procs.stop(p)
         log = procs.log(rec)
         headless = subprocess.run(
@@ -107,10 +101,9 @@ def runs(ros_install, tmp_path_factory):
                'plant': dict(np.load(record)), 'ros': read_bag(d / 'ros'),
                'headless_run': headless, 'headless': read_bag(d / 'headless'),
                'res': simulate(SCENARIOS['fig1_regulation'], sampled=True),
-               'logs': procs.logs()}
+               'logs': procs.logs(), 'plant_log': procs.log(loop[0])}
     finally:
         procs.stop_all()
-        session.close()
 
 
 def test_processes_exit_by_themselves(runs):
@@ -119,6 +112,16 @@ def test_processes_exit_by_themselves(runs):
     assert 'Traceback' not in runs['logs']
     summary = [line for line in runs['rec_log'].splitlines() if line.startswith('recorder: bag ')]
     assert len(summary) == 1 and '/truth/attitude' in summary[0], runs['rec_log']
+
+
+def test_start_gate_is_logged_once(runs):
+    plant, rec = runs['plant_log'], runs['rec_log']
+    assert plant.count('waiting for 2 subscribers on /truth/attitude') == 1, plant
+    assert plant.count('subscribers on /truth/attitude: starting at t=0') == 1, plant
+    assert rec.count('waiting for a publisher on each of truth/angular_velocity, /clock, '
+                     'estimate/attitude, estimate/angular_velocity, cmd/torque before '
+                     'subscribing to truth/attitude') == 1, rec
+    assert rec.count('subscribing to truth/attitude') == 2, rec     # the wait and its end
 
 
 def test_headless_bag_is_the_lockstep_loop_on_the_wire(runs):
@@ -321,3 +324,75 @@ def test_simulate_bag_refuses_a_bad_path_before_the_run(tmp_path, case):
     line = _one_line_exit_2(r)
     assert line.startswith('python -m attitude_ftc.simulate: error: --bag: ')
     assert r.stdout == ''               # refused before the run
+
+
+def test_plant_start_gate_holds_t0_until_the_second_subscriber(
+        ros_install, ros_processes, ros):
+    """
+    A plant with start_subscribers=2 and only the estimator reading truth/attitude.
+
+    It publishes nothing (so no state beyond t = 0) however long the rest of the loop is
+    up: checked once every other publisher of the loop has matched this test's readers
+    and the plant has since reported twice on /diagnostics that it is waiting. A second
+    truth/attitude reader then opens the gate and the whole run follows, from t = 0.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from attitude_ftc.nodes import qos
+    from attitude_ftc.nodes.recorder import QUEUE
+    n = 100                             # duration 1 s / h (config/fig1_regulation.yaml)
+    args = ['--ros-args', '--params-file', ros_install.config('fig1_regulation')]
+    plant = ros_processes.start('plant', *(args + ['-p', 'start_subscribers:=2',
+                                                   '-p', 'duration:=1.0']))
+    ros_processes.start('estimator', *args)
+    ros_processes.start('controller', *args)
+    ctx = ros.context()
+    ex = ros.executor(ctx)
+    node = ros.add(ex, Node('gate_probe', context=ctx))
+    got = collections.defaultdict(list)
+
+    def keep(topic):
+        return lambda m: got[topic].append(
+            m.clock.sec * 1_000_000_000 + m.clock.nanosec if topic == '/clock'
+            else stamp(m))
+
+    subs = [node.create_subscription(Vector3Stamped, t, keep(t), QUEUE)
+            for t in ('truth/angular_velocity', 'estimate/angular_velocity', 'cmd/torque')]
+    subs += [node.create_subscription(QuaternionStamped, 'estimate/attitude',
+                                      keep('estimate/attitude'), QUEUE),
+             node.create_subscription(Clock, '/clock', keep('/clock'), QUEUE)]
+    waiting = []
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name == '/plant':
+                v = {kv.key: kv.value for kv in st.values}
+                waiting.append((v['waiting_subscribers'], v['steps'], v['t']))
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, qos.MONITOR)
+    ros.spin_until(ex, lambda: all(s.get_publisher_count() >= 1 for s in subs)
+                   and node.count_subscribers('/truth/attitude') == 1, 120.0,
+                   'every loop publisher to match and the estimator to read truth/attitude')
+    del waiting[:]
+    # (or, should the gate leak, the loop stepping or the plant exiting: failed at once)
+    ros.spin_until(ex, lambda: len(waiting) >= 2 or plant.poll() is not None or any(
+        s > 0 for stamps in got.values() for s in stamps), 120.0,
+        'two /diagnostics reports of the waiting plant')
+    assert plant.poll() is None, ros_processes.logs()
+    assert all(w == ('true', '0', '0.000000') for w in waiting), waiting
+    # nothing beyond t = 0 went out (in fact nothing at all: the gate is closed)
+    assert all(s == 0 for stamps in got.values() for s in stamps), dict(got)
+    assert 'waiting for 2 subscribers on /truth/attitude' in ros_processes.log(plant)
+
+    node.create_subscription(QuaternionStamped, 'truth/attitude',
+                             keep('truth/attitude'), QUEUE)
+    ros.spin_until(ex, lambda: n * H_NS in got['cmd/torque'] or plant.poll() is not None,
+                   300.0, 'the loop to run to its duration once the gate opened')
+    assert plant.wait(60) == 0, ros_processes.logs()
+    ros.spin_until(ex, lambda: n * H_NS in got['truth/attitude'], 60.0,
+                   'the final state on truth/attitude')
+    for topic in ('truth/attitude', 'truth/angular_velocity', 'estimate/attitude', '/clock'):
+        assert sorted(set(got[topic])) == [k * H_NS for k in range(n + 1)], topic
+    assert ros_processes.log(plant).count('starting at t=0') == 1

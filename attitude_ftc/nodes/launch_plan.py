@@ -14,7 +14,11 @@ The launch arguments (strings, as launch passes them):
 * ``realtime``: false (default) runs lockstep sim time; true sets lockstep:=false and
   use_sim_time:=false on every node.
 * ``record``: a bag path (a new folder): the ``recorder`` is started first, writing it;
-  empty: no bag.
+  empty: no bag. In lockstep the start is gated so that the bag has the run from t = 0:
+  the plant gets ``start_subscribers`` = :data:`START_SUBSCRIBERS` (the estimator and
+  the recorder read truth/attitude) and the recorder ``wait_for`` = every other topic
+  the launched nodes publish (:func:`published_topics`): it reads truth/attitude, which
+  opens the gate, only once it has matched all their publishers.
 
 Nodes: plant, estimator, controller, and the reference only when the scenario's
 controller mode is 'track'.
@@ -33,6 +37,14 @@ from ..bag import check_path
 from ..scenarios import SCENARIOS
 
 PACKAGE = 'attitude_ftc'
+#: the plant's start_subscribers when recording: the estimator and the recorder
+START_SUBSCRIBERS = 2
+#: what the plant (but truth/attitude), the estimator and the controller publish
+PUBLISHED = ('truth/angular_velocity', '/clock', 'estimate/attitude',
+             'estimate/angular_velocity', 'cmd/torque')
+#: what the reference node publishes (track mode)
+REFERENCE_TOPICS = ('reference/attitude', 'reference/angular_velocity',
+                    'reference/angular_acceleration')
 
 
 @dataclass(frozen=True)
@@ -125,7 +137,20 @@ def plan(scenario=DEFAULTS['scenario'], namespace=DEFAULTS['namespace'],
         reason = check_path(record)
         if reason:
             raise ValueError('launch argument record: %s' % reason)
-        nodes.insert(0, NodePlan('recorder', 'recorder', namespace, None, {
-            'path': os.path.abspath(os.path.expanduser(record)),
-            'use_sim_time': lockstep}))
+        recorder = {'path': os.path.abspath(os.path.expanduser(record)),
+                    'use_sim_time': lockstep}
+        if lockstep:    # the start gate: the loop starts once the recorder is matched
+            nodes[0].overrides['start_subscribers'] = START_SUBSCRIBERS
+            recorder['wait_for'] = list(published_topics(mode))
+        nodes.insert(0, NodePlan('recorder', 'recorder', namespace, None, recorder))
     return nodes
+
+
+def published_topics(mode):
+    """
+    Return the loop topics the launched nodes publish, but truth/attitude.
+
+    The recorder of a lockstep launch waits for a publisher on each before it subscribes
+    to truth/attitude, which opens the plant's start gate.
+    """
+    return PUBLISHED + (REFERENCE_TOPICS if mode == 'track' else ())
