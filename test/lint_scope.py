@@ -12,9 +12,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1]
 
 # Still to be brought through ament_flake8 and ament_pep257 (paths in the package).
-PENDING = (
-    'attitude_ftc/nodes/plant.py',
-)
+PENDING = ()
 
 
 # Written by builds and runs, never committed (.gitignore), never linted.

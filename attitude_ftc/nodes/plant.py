@@ -23,8 +23,13 @@ Start gate (lockstep only): with ``start_subscribers`` N > 0 the initial state i
 published only once truth/attitude has at least N matched subscriptions (polled every
 ``GATE_POLL_S`` on the steady clock; logged once when it waits and once when it starts;
 /diagnostics ``waiting_subscribers``). Until then nothing of the loop flows, so a
-recorder counted in N (with its ``wait_for``) cannot miss the start of the run. In real
-time the plant runs on its clock whoever listens, and the parameter is ignored.
+recorder counted in N (with its ``wait_for``) cannot miss the start of the run. Nor
+can it fall behind and lose samples later: a gated plant waits every ``ACK_EVERY``
+steps until its truth publishers' readers have acknowledged everything published so
+far (``wait_for_all_acked``, at most ``ACK_TIMEOUT_S``; a timeout is counted in
+``ack_timeouts`` and the loop goes on), so no reader lags more than that many steps,
+far fewer than the publishers' history (``qos.LOOP_HISTORY``). In real time the plant
+runs on its clock whoever listens, and the parameter is ignored.
 
 lockstep = false (real time): a timer every control period on the node clock advances
 the state to the clock's now (the elapsed time, at most 5 periods; late ticks counted)
@@ -68,6 +73,9 @@ from ..quaternion import wire_t
 _D = DEFAULTS['plant']
 #: how often (s, steady clock) a gated lockstep plant counts its truth/attitude readers
 GATE_POLL_S = 0.02
+# A gated (recorded) lockstep plant waits for its readers' acknowledgements this often.
+ACK_EVERY = 50
+ACK_TIMEOUT_S = 10.0
 
 SPECS = [
     inertia_spec(_D['inertia'], 'of the body'),
@@ -160,7 +168,7 @@ class Plant(Node):
         self.counters = {'steps': 0, 'torque_timeouts': 0, 'stale_torques': 0,
                          'bad_torques': 0, 'republished': 0, 'unconnected': 0,
                          'late_ticks': 0, 'saturated': 0, 'repeated_torques': 0,
-                         'startup_repeats': 0}
+                         'startup_repeats': 0, 'ack_timeouts': 0}
         self._history = []              # (ns, sigma, omega) per state; u per step
         self._u_history = []
         # A plant that runs forever (duration 0) without a record_path keeps no history:
@@ -197,6 +205,8 @@ class Plant(Node):
                       else InputGuard(self, self._h, False))
         publish_periodically(self, self._diagnostics)
         self._gate = None               # lockstep: timer polling the start_subscribers gate
+        self._ack_every = (ACK_EVERY if self._lockstep and v['start_subscribers'] > 0
+                           else 0)
         if self._lockstep:
             self.create_timer(min(0.05, v['torque_timeout'] / 4.0), self._watchdog,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -344,6 +354,8 @@ class Plant(Node):
             self._finish()
 
     def _publish_state(self):
+        if self._ack_every and self.k and self.k % self._ack_every == 0:
+            self._wait_acked()
         ns = self._state_ns
         att, rate = self._att_msg, self._rate_msg
         set_stamp(att.header.stamp, ns, rate.header.stamp, self._clock_msg.clock)
@@ -358,6 +370,13 @@ class Plant(Node):
         self._last_pub = time.monotonic()
         self._state_msgs = (self._clock_msg if self._pub_clock is not None else None,
                             att, rate)
+
+    def _wait_acked(self):
+        """Wait until the truth readers have acknowledged every state published."""
+        timeout = Duration(seconds=ACK_TIMEOUT_S)
+        for pub in (self._pub_att, self._pub_rate):
+            if not pub.wait_for_all_acked(timeout):
+                self.counters['ack_timeouts'] += 1
 
     def _send_state(self, key):
         """
