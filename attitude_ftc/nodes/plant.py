@@ -20,7 +20,8 @@ subscribes or no controller publishes yet it counts and logs that it is waiting
 (``unconnected``). A missing node never hangs the loop silently.
 
 Start gate (lockstep only): with ``start_subscribers`` N > 0 the initial state is
-published only once truth/attitude has at least N matched subscriptions (polled every
+published only once truth/attitude and truth/angular_velocity have at least N matched
+subscriptions each (polled every
 ``GATE_POLL_S`` on the steady clock; logged once when it waits and once when it starts;
 /diagnostics ``waiting_subscribers``). Until then nothing of the loop flows, so a
 recorder counted in N (with its ``wait_for``) cannot miss the start of the run. Nor
@@ -74,7 +75,7 @@ _D = DEFAULTS['plant']
 #: how often (s, steady clock) a gated lockstep plant counts its truth/attitude readers
 GATE_POLL_S = 0.02
 # A gated (recorded) lockstep plant waits for its readers' acknowledgements this often.
-ACK_EVERY = 50
+ACK_EVERY = 500
 ACK_TIMEOUT_S = 10.0
 
 SPECS = [
@@ -230,10 +231,11 @@ class Plant(Node):
         self.startup.sample()
 
     def _on_gate(self):
-        """Lockstep start gate: start once truth/attitude has start_subscribers readers."""
+        """Lockstep start gate: start once both truth topics have start_subscribers readers."""
         if self._gate is None:
             return
-        count = self._pub_att.get_subscription_count()
+        count = min(self._pub_att.get_subscription_count(),
+                    self._pub_rate.get_subscription_count())
         if count < self._params.values['start_subscribers']:
             return
         self._gate.cancel()

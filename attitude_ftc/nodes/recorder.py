@@ -18,6 +18,12 @@ and to truth/attitude only when each ``wait_for`` topic has a matched publisher 
 subscriptions' publisher counts, polled on the steady clock; logged once): a lockstep
 plant with ``start_subscribers`` counting the recorder publishes its initial state only
 then, so the bag has the run from t = 0 (the launch file's ``record:=`` does this).
+The ``wait_for`` topics and truth/attitude are then read TRANSIENT_LOCAL
+(:data:`QUEUE_HISTORY`): they are the loop's own publishers, which keep a history
+(``qos.LOOP_HISTORY``), so a publisher that matches the recorder's reader a little later
+than the reader matched it still delivers what it published meanwhile (a VOLATILE
+reader would miss it). A VOLATILE publisher on such a topic is incompatible with it:
+``wait_for`` is for a loop of this package's nodes.
 
 Bag timestamps: the header stamp (see :mod:`attitude_ftc.bag`), the receive time on the
 node clock for messages without a header and for /diagnostics (wall-clock stamps).
@@ -57,6 +63,10 @@ MAX_LINGER = 60.0
 QUEUE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                    reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE)
+#: The ``wait_for`` topics' and truth/attitude's, when gated: the same, TRANSIENT_LOCAL.
+QUEUE_HISTORY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 # Topics of the node, in the nodes' TOPICS format (name as created, type, pub/sub, QoS
@@ -226,12 +236,17 @@ class Recorder(Node):
         sub = self.create_subscription(
             _message_class(topic.msgtype), name,
             lambda data, t=topic, s=len(self._subs): self._on_message(t, s, data),
-            QUEUE, raw=True)
+            QUEUE_HISTORY if self._history_topic(name) else QUEUE, raw=True)
         self._subs.append(sub)
         self._by_name[name] = sub
         self._matched.append(0)
         if name == self._params.values['until_topic']:
             self._until = sub
+
+    def _history_topic(self, name):
+        """Return True if ``name`` is read TRANSIENT_LOCAL (a gated run's loop topics)."""
+        wait_for = self._params.values['wait_for']
+        return bool(wait_for) and (name in wait_for or name == GATED)
 
     def _on_gate(self):
         """Subscribe to truth/attitude once every wait_for topic has a matched publisher."""
