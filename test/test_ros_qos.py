@@ -7,7 +7,10 @@ participant, as a separate process would have). They feed the controller and the
 real-time plant, listen to every topic of a running loop as ``ros2 topic echo`` does,
 join a waiting lockstep plant late, and read the graph as ``ros2 topic info -v`` does.
 """
+import json
 from pathlib import Path
+import subprocess
+import sys
 import time
 
 from attitude_ftc.nodes import qos
@@ -268,13 +271,42 @@ def test_graph_shows_no_transient_local_subscription(ros, lockstep):
     spin_all([ex, uex], lambda: nodes[0].k > 10, 'the loop stepping')
 
 
-def test_late_default_qos_subscriber_gets_the_pending_initial_state(ros):
+# A plain rclpy subscriber with default QoS, in a process of its own (as ``ros2 topic
+# echo`` is): it prints the stamps (ns) it received on each topic as one JSON line once
+# it has one on every topic.
+LATE_SUBSCRIBER = """
+import json, sys, time
+import rclpy
+from rclpy.node import Node
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
+from rosgraph_msgs.msg import Clock
+
+def ns(s):
+    return s.sec * 1000000000 + s.nanosec
+
+rclpy.init()
+node = Node('late_estimator')
+got = {'truth/attitude': [], 'truth/angular_velocity': [], '/clock': []}
+node.create_subscription(QuaternionStamped, 'truth/attitude',
+                         lambda m: got['truth/attitude'].append(ns(m.header.stamp)), 10)
+node.create_subscription(Vector3Stamped, 'truth/angular_velocity',
+                         lambda m: got['truth/angular_velocity'].append(ns(m.header.stamp)), 10)
+node.create_subscription(Clock, '/clock', lambda m: got['/clock'].append(ns(m.clock)), 10)
+deadline = time.monotonic() + float(sys.argv[1])
+while not all(got.values()) and time.monotonic() < deadline:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print(json.dumps(got), flush=True)
+"""
+
+
+def test_late_default_qos_subscriber_gets_the_pending_initial_state(ros, tmp_path):
     """
     Hand a waiting lockstep plant's initial state to a late default-QoS subscriber.
 
     The plant alone publishes its initial state before anyone listens (it reports
-    waiting for the loop); a volatile subscriber that joins afterwards still receives
-    the state of t = 0 (the start-up repeater), on both truth topics and /clock.
+    waiting for the loop); a volatile subscriber that joins afterwards, in another
+    process, still receives the state of t = 0 (the start-up repeater), on both truth
+    topics and /clock.
     """
     ctx = ros.context(['--ros-args', '-p', 'use_sim_time:=true',
                        '-p', 'torque_timeout:=0.05'])
@@ -282,14 +314,18 @@ def test_late_default_qos_subscriber_gets_the_pending_initial_state(ros):
     plant = ros.add(ex, Plant(context=ctx))
     ros.spin_until(ex, lambda: plant.counters['unconnected'] >= 2,
                    what='the plant waiting for the loop')
-    node, uex = user(ros, 'late_estimator')
-    got = {'truth/attitude': [], 'truth/angular_velocity': [], '/clock': []}
-    node.create_subscription(QuaternionStamped, 'truth/attitude', lambda m: got[
-        'truth/attitude'].append(stamp_ns(m.header.stamp)), 10)
-    node.create_subscription(Vector3Stamped, 'truth/angular_velocity', lambda m: got[
-        'truth/angular_velocity'].append(stamp_ns(m.header.stamp)), 10)
-    node.create_subscription(ClockMsg, '/clock', lambda m: got['/clock'].append(
-        stamp_ns(m.clock)), 10)
-    spin_all([ex, uex], lambda: all(got.values()), 'the t = 0 state on every topic')
+    script = tmp_path / 'late_subscriber.py'
+    script.write_text(LATE_SUBSCRIBER)
+    proc = subprocess.Popen([sys.executable, str(script), '120'], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        ros.spin_until(ex, lambda: proc.poll() is not None, timeout=180.0,
+                       what='the late subscriber to finish')
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    out = proc.stdout.read()
+    got = json.loads(out.strip().splitlines()[-1])
+    assert all(got.values()), 'nothing on some topic within 120 s: %s' % out
     assert all(set(v) == {0} for v in got.values()), got
     assert plant.k == 0 and plant.counters['startup_repeats'] >= 1
