@@ -30,7 +30,7 @@ Monitoring topics (status, /diagnostics) are reliable volatile with a deeper que
 """
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-LOOP_HISTORY = 100
+LOOP_HISTORY = 1000
 # Reader queue of a loop input (input_guard.reader_qos keeps at least its INPUT_DEPTH).
 INPUT_DEPTH = 16
 
