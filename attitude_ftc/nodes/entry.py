@@ -111,6 +111,8 @@ def run(factories, args=None, prog=None, until=None):
     nodes = []
     executor = None
     status = 0
+    end = Future()              # completed by a stop signal or by ``until``
+    _stop_on_signals(end)       # before the nodes exist: a signal during start-up too
     try:
         for factory in factories:
             node = factory()
@@ -119,8 +121,6 @@ def run(factories, args=None, prog=None, until=None):
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
-        end = Future()          # completed by a stop signal or by ``until``
-        _stop_on_signals(end)
         future = until(nodes) if until is not None else None
         if future is not None:
             future.add_done_callback(lambda f: end.done() or end.set_result(None))
