@@ -177,7 +177,9 @@ def test_controller_publishes_only_finite_bounded_torques(ros, mode, lockstep):
     ros.nodes.append(ctl)               # never spun: the fuzz calls its callbacks
     callbacks = {s.topic_name[len(FUZZ_NS) + 1:]: s.callback for s in ctl.subscriptions
                  if s.topic_name.startswith(FUZZ_NS + '/')}
-    watchdog, = [t.callback for t in ctl.timers if t.timer_period_ns == 50_000_000]
+    # the stale watchdog (real time only: in lockstep nothing goes stale, docs/FAULTS.md)
+    watchdogs = [t.callback for t in ctl.timers if t.timer_period_ns == 50_000_000]
+    assert len(watchdogs) == (0 if lockstep else 1), watchdogs
     clock = ctl.get_clock()             # sim time, moved by the fuzz (as /clock would)
 
     def set_clock():
@@ -234,7 +236,8 @@ def test_controller_publishes_only_finite_bounded_torques(ros, mode, lockstep):
                 out += deliver(callbacks['estimate/attitude'], _quat_msg(stamp, q[0]))
                 out += deliver(callbacks['estimate/angular_velocity'], _vec_msg(stamp, v[0]))
             elif kind == 'watchdog':
-                out += deliver(watchdog)
+                for watchdog in watchdogs:
+                    out += deliver(watchdog)
             elif kind == 'clock':
                 NOW[0] += v
                 set_clock()

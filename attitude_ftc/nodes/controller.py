@@ -16,8 +16,10 @@ gets the same torque again, older stamps are ignored; the first torque also goes
 again to subscriptions matched after it was published, until the next estimate
 (``startup_repeats``, see :mod:`.startup`). lockstep = false: the newest
 reference is used with each estimate, and an estimate older than stale_timeout (node
-clock) is not acted on. In both modes a watchdog publishes zero torque once if no
-estimate arrived for stale_timeout (node clock) and reports it in the status.
+clock) is not acted on, and a watchdog publishes zero torque once if no estimate arrived
+for stale_timeout (node clock) and reports it in the status. Lockstep has no watchdog:
+sim time only advances when the loop closes, so no estimate goes stale (the plant holds
+the state and publishes it again, docs/FAULTS.md).
 
 Plottable signals: one typed topic per quantity of a control update under ``~/``
 (``mu``, ``mu_dot``, ``t_go``, ``lyapunov``, ``attitude_error_norm``, ``rate_error_norm``,
@@ -121,8 +123,9 @@ SPECS = [
          "time kappa t_f or when the FFT heuristic fires (the paper's Practical "
          'Considerations); status handover_time'),
     Spec('stale_timeout', _D['stale_timeout'],
-         'An estimate older than this (s, node clock) is stale: zero torque, reported '
-         'in the status; 0 disables', range=(0.0, INF)),
+         'Real time: an estimate older than this (s, node clock) is stale: zero torque, '
+         'reported in the status; 0 disables (unused in lockstep: nothing goes stale)',
+         range=(0.0, INF)),
     lockstep_spec(_D['lockstep'], 'true: one torque per estimate (track mode: per estimate '
                   '+ reference of the same stamp); false: newest reference, stale '
                   'estimates dropped'),
@@ -219,7 +222,7 @@ class Controller(Node):
                          'watchdog_zero': 0, 'startup_repeats': 0}
         self._last_ns = None
         self._last_torque = None
-        self._last_rx = None            # node-clock ns of the last estimate
+        self._last_rx = None            # real time: node-clock ns of the last estimate
         self._stale = False
         self._est_pending = {}          # lockstep track: ns -> (sigma, omega)
         self._ref_by_ns = {}            # lockstep track: ns -> reference
@@ -252,7 +255,10 @@ class Controller(Node):
         self.guard.subscribe_synced('reference', REFERENCE_TOPICS, self._on_reference,
                                     qos.reader(self._lockstep))
         self.create_service(Trigger, '~/start', self._on_start)
-        self.create_timer(0.05, self._watchdog)
+        if not self._lockstep:
+            # real time only: a timer on the node clock costs the executor work at every
+            # /clock message in lockstep, where nothing can go stale
+            self.create_timer(0.05, self._watchdog)
         publish_periodically(self, self._diagnostics)
 
     # -- parameters ---------------------------------------------------------------------
@@ -299,8 +305,9 @@ class Controller(Node):
 
     def _on_estimate(self, ns, parts):
         self._rx_mono = time.monotonic_ns()
-        self._last_rx = self.get_clock().now().nanoseconds
-        self.guard.note_clock(self._last_rx)     # the guard then needs no reading of its own
+        if not self._lockstep:          # the arrival time, for the stale rules
+            self._last_rx = self.get_clock().now().nanoseconds
+            self.guard.note_clock(self._last_rx)  # the guard then needs no reading of its own
         if self._stale:                 # data is back: a new maneuver from the current state
             self._stale = False
             self._arm_pending = 'estimates resumed after a stale period'
