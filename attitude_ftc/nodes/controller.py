@@ -49,8 +49,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from . import qos
-from .conversions import (grid_seconds, msg_to_vec, ns_to_sec, ns_to_stamp, period_ns,
-                          quat_msg_to_sigma, set_stamp, vec_to_msg)
+from .conversions import grid_seconds, ns_to_sec, ns_to_stamp, period_ns, set_stamp, vec_to_msg
 from .defaults import DEFAULTS
 from .diagnostics import OK, publish_periodically, RollingStats, TimingRecord, WARN
 from .entry import run
@@ -61,6 +60,7 @@ from .signals import ControllerSignals
 from .startup import StartupRepeater
 from .sync import REFERENCE_TOPICS, STATE_TOPICS
 from ..control import ControllerConfig, FiniteTimeController, MODES, MU_CAPS, saturate_t
+from ..quaternion import to_mrp_t
 
 _D = DEFAULTS['controller']
 
@@ -285,8 +285,8 @@ class Controller(Node):
     # -- inputs -----------------------------------------------------------------------
     def _on_reference(self, ns, parts):
         try:
-            ref = (quat_msg_to_sigma(parts[0].quaternion), msg_to_vec(parts[1].vector),
-                   msg_to_vec(parts[2].vector))
+            # the components as the guard checked them (finite)
+            ref = (to_mrp_t(parts[0][1]), parts[1][1], parts[2][1])
         except ValueError:
             self.counters['bad_input'] += 1
             return
@@ -326,8 +326,8 @@ class Controller(Node):
                 self.counters['stale'] += 1
                 return
         try:
-            sigma = quat_msg_to_sigma(parts[0].quaternion)
-            omega = msg_to_vec(parts[1].vector)
+            sigma = to_mrp_t(parts[0][1])   # the components as the guard checked them
+            omega = parts[1][1]
         except ValueError:
             self.counters['bad_input'] += 1
             return

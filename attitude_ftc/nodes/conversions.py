@@ -6,11 +6,9 @@ of the body frame with respect to the inertial frame; angular velocities, angula
 accelerations and torques are body-frame components in rad/s, rad/s^2 and N m. Stamps
 are the time of the state a message carries, as integer nanoseconds.
 """
-import math
-
 from builtin_interfaces.msg import Time as TimeMsg
 
-from ..quaternion import from_mrp_t, to_mrp_t
+from ..quaternion import from_mrp_t
 
 NS_PER_S = 1_000_000_000
 
@@ -65,16 +63,6 @@ def sigma_to_quat_msg(sigma, msg):
     return msg
 
 
-def quat_msg_to_sigma(msg):
-    """
-    Return the MRP tuple (|sigma| <= 1) of a geometry_msgs/Quaternion.
-
-    MRP tuple (|sigma| <= 1) of a geometry_msgs/Quaternion (normalised first);
-    ValueError if it is not finite or zero.
-    """
-    return to_mrp_t((msg.x, msg.y, msg.z, msg.w))
-
-
 def grid_seconds(delta_ns, h_ns, h):
     """
     Seconds of an integer-ns time difference for the core.
@@ -91,11 +79,3 @@ def grid_seconds(delta_ns, h_ns, h):
 def vec_to_msg(v, msg):
     msg.x, msg.y, msg.z = float(v[0]), float(v[1]), float(v[2])
     return msg
-
-
-def msg_to_vec(msg):
-    """(x, y, z) floats of a geometry_msgs/Vector3; ValueError if any is not finite."""
-    v = (msg.x, msg.y, msg.z)
-    if not (math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])):
-        raise ValueError('vector must be finite, got %r' % (v,))
-    return v

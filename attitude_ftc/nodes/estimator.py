@@ -47,8 +47,7 @@ from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 from rclpy.node import Node
 
 from . import qos
-from .conversions import (grid_seconds, msg_to_vec, period_ns, quat_msg_to_sigma, set_stamp,
-                          sigma_to_quat_msg, vec_to_msg)
+from .conversions import grid_seconds, period_ns, set_stamp, sigma_to_quat_msg, vec_to_msg
 from .defaults import DEFAULTS
 from .diagnostics import OK, publish_periodically, RollingStats, TimingRecord, WARN
 from .entry import run
@@ -58,6 +57,7 @@ from .startup import StartupRepeater
 from .sync import STATE_TOPICS
 from ..estimators import MekfEstimator, PaperNoiseEstimator
 from ..mekf import MekfConfig
+from ..quaternion import to_mrp_t
 from ..sensors import GyroConfig, StarTrackerConfig
 
 _D = DEFAULTS['estimator']
@@ -385,10 +385,9 @@ class Estimator(Node):
             if ns < self._last_ns:
                 self.counters['out_of_order'] += 1
                 return
-        att_in, rate_in = parts
+        (att_in, q), (rate_in, omega) = parts     # components as the guard checked them
         try:
-            sigma = quat_msg_to_sigma(att_in.quaternion)
-            omega = msg_to_vec(rate_in.vector)
+            sigma = to_mrp_t(q)
         except ValueError:
             self.counters['bad_truth'] += 1
             return

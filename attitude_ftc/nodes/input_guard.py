@@ -122,7 +122,12 @@ class InputGuard:
         if tolerance_ns is None:
             tolerance_ns = h_ns if lockstep else h_ns + REALTIME_SLACK_NS
         self.tolerance_ns = int(tolerance_ns)
-        self._clock_ns = clock_ns or (lambda: node.get_clock().now().nanoseconds or None)
+        if clock_ns is None:
+            now = node.get_clock().now      # the node's clock object is never replaced
+
+            def clock_ns():
+                return now().nanoseconds or None
+        self._clock_ns = clock_ns
         self._newest_ns = None       # newest time seen (an older /clock never lowers it)
         self._last_ns = {}           # topic -> stamp of the last accepted message
         self._warned = {}            # (topic, kind) -> [monotonic time, suppressed]
@@ -155,16 +160,8 @@ class InputGuard:
         if stamp.nanosec >= NS_PER_S:
             return None, 'bad_stamp'
         ns = stamp_ns(stamp)
-        # The node's clock is read only when the newest time known so far does not
-        # already clear the stamp (it never decreases, so a stamp within the tolerance of
-        # it is not in the future): in lockstep every other sample, not per message.
-        newest = self._newest_ns
-        if newest is None or ns > newest + self.tolerance_ns:
-            now = self._clock_ns()
-            if now is not None and (newest is None or now > newest):
-                self._newest_ns = newest = now
-            if newest is not None and ns > newest + self.tolerance_ns:
-                return ns, 'future_stamp'
+        if not self._cleared(ns) and self._newest_ns is not None:
+            return ns, 'future_stamp'
         last = self._last_ns.get(topic)
         if last is not None:
             if ns < last:
@@ -172,6 +169,23 @@ class InputGuard:
             if ns == last:
                 return ns, 'duplicate'
         return ns, ''
+
+    def _cleared(self, ns):
+        """
+        Whether stamp ``ns`` is within the tolerance of the newest time the node has seen.
+
+        The node's clock is read only when the newest time known so far does not already
+        clear the stamp (it never decreases, so a stamp within the tolerance of it is not
+        in the future): in lockstep every other sample, not per message. False also while
+        the node has no clock (the future-stamp rule is then skipped).
+        """
+        newest = self._newest_ns
+        if newest is not None and ns <= newest + self.tolerance_ns:
+            return True
+        now = self._clock_ns()
+        if now is not None and (newest is None or now > newest):
+            self._newest_ns = newest = now
+        return newest is not None and ns <= newest + self.tolerance_ns
 
     def note_clock(self, now_ns):
         """Take a reading of the node's clock the node made itself (0: no clock yet)."""
@@ -190,40 +204,45 @@ class InputGuard:
 
     def check_ns(self, topic, msg):
         """
-        Check ``msg`` as :meth:`check` does; return (verdict, stamp in integer ns).
+        Check ``msg`` as :meth:`check` does; return (verdict, stamp ns, components).
 
-        The stamp is None for an invalid one (``bad_stamp``).
+        The stamp is None for an invalid one (``bad_stamp``). The components are the
+        payload's floats as checked: (x, y, z, w) of a quaternion (normalised if it was),
+        (x, y, z) of a vector, finite; None for a rejected message. A node takes them
+        from here instead of reading the message again.
         """
         # The usual message (valid stamp, newer than the last one of the topic and within
-        # the tolerance of the newest time already known, finite, |q|^2 within
-        # QUAT_COUNT_TOL of 1) passes this short test with the outcome of the rules
-        # below (no counter, no clock reading, no normalisation: only the topic's last
-        # stamp moves on); every other message goes through all the rules.
+        # the tolerance of the newest time known, finite, |q|^2 within QUAT_COUNT_TOL of
+        # 1) passes this short test with the outcome of the rules below (no counter, no
+        # normalisation: only the topic's last stamp moves on); every other message goes
+        # through all the rules. The clock is read as in the stamp rule: only when the
+        # newest time already known does not clear the stamp.
         stamp = msg.header.stamp
         nanosec = stamp.nanosec
         ns = stamp.sec * NS_PER_S + nanosec
-        newest = self._newest_ns
         last = self._last_ns.get(topic)
-        if nanosec < NS_PER_S and newest is not None and last is not None and \
-                last < ns <= newest + self.tolerance_ns:
-            if isinstance(msg, QuaternionStamped):
-                q = msg.quaternion
-                x, y, z, w = q.x, q.y, q.z, q.w
-                # NaN and Inf fail this test too
-                clean = abs(x * x + y * y + z * z + w * w - 1.0) <= QUAT_COUNT_TOL
-            else:
-                v = msg.vector
-                # 0 for finite components; NaN for NaN, Inf (and for a sum that
-                # overflows, which the rules below then accept)
-                clean = (v.x + v.y + v.z) * 0.0 == 0.0
-            if clean:
-                self._last_ns[topic] = ns
-                return 'new', ns
+        if nanosec < NS_PER_S and last is not None and last < ns:
+            newest = self._newest_ns
+            if (newest is not None and ns <= newest + self.tolerance_ns) or self._cleared(ns):
+                if isinstance(msg, QuaternionStamped):
+                    q = msg.quaternion
+                    v = x, y, z, w = q.x, q.y, q.z, q.w
+                    # NaN and Inf fail this test too
+                    clean = abs(x * x + y * y + z * z + w * w - 1.0) <= QUAT_COUNT_TOL
+                else:
+                    q = msg.vector
+                    v = x, y, z = q.x, q.y, q.z
+                    # 0 for finite components; NaN for NaN, Inf (and for a sum that
+                    # overflows, which the rules below then accept)
+                    clean = (x + y + z) * 0.0 == 0.0
+                if clean:
+                    self._last_ns[topic] = ns
+                    return 'new', ns, v
         ns, verdict = self._stamp(topic, stamp)
         if verdict and verdict != 'duplicate':
             self._count(topic, verdict, 't=%.9f s' % (ns / NS_PER_S) if ns is not None
                         else '')
-            return '', ns
+            return '', ns, None
         isfinite = math.isfinite
         if isinstance(msg, QuaternionStamped):
             q = msg.quaternion
@@ -235,20 +254,21 @@ class InputGuard:
             finite = isfinite(v[0]) and isfinite(v[1]) and isfinite(v[2])
         if not finite:
             self._count(topic, 'non_finite', repr(v))
-            return '', ns
+            return '', ns, None
         if len(v) == 4:
             n2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3]
             if not abs(n2 - 1.0) <= QUAT_REJECT_TOL:
                 self._count(topic, 'bad_quaternion', '|q| = %.6g' % math.sqrt(n2))
-                return '', ns
+                return '', ns, None
             if abs(n2 - 1.0) > QUAT_COUNT_TOL:
                 n = math.sqrt(n2)
-                q.x, q.y, q.z, q.w = v[0] / n, v[1] / n, v[2] / n, v[3] / n
+                v = (v[0] / n, v[1] / n, v[2] / n, v[3] / n)
+                q.x, q.y, q.z, q.w = v
                 self._count(topic, 'normalised', '|q| = %.6g' % n)
         if verdict == 'duplicate':
             self._count(topic, 'duplicate', 't=%.9f s' % (ns / NS_PER_S))
         self._last_ns[topic] = ns
-        return verdict or 'new', ns
+        return verdict or 'new', ns, v
 
     def check_stamp(self, topic, stamp):
         """Stamp rules only (e.g. /clock): (ok, ns, duplicate)."""
@@ -267,8 +287,9 @@ class InputGuard:
         Subscribe ``prefix``/<name> for each (type, name) in ``topics``, paired by stamp.
 
         Subscribe ``prefix``/<name> for each (type, name) in ``topics``; ``callback(ns,
-        messages)`` once all messages of a stamp are in, every message checked first
-        (first part of a stamp wins). Returns the sync object.
+        parts)`` once all messages of a stamp are in, every message checked first (first
+        part of a stamp wins), each part a (message, components) pair of a message and
+        the components the check returned. Returns the sync object.
         """
         sync = FirstWinsSync(len(topics), callback)
         for i, (msg_type, name) in enumerate(topics):
@@ -282,9 +303,9 @@ class InputGuard:
         check = self.check_ns
 
         def on_msg(m):
-            verdict, ns = check(topic, m)
+            verdict, ns, v = check(topic, m)
             if verdict:
-                put(index, ns, m)
+                put(index, ns, (m, v))
 
         return on_msg
 

@@ -277,12 +277,10 @@ class Plant(Node):
     def _on_torque(self, msg):
         if self.done.done():
             return
-        verdict, ns = self.guard.check_ns('cmd/torque', msg)
+        verdict, ns, u = self.guard.check_ns('cmd/torque', msg)    # u: finite
         if not verdict:             # rejected (counted, throttled warning): last good u
             self.counters['bad_torques'] += 1
             return
-        v = msg.vector              # finite: the guard checked it
-        u = (v.x, v.y, v.z)
         if not self._lockstep:
             if verdict == 'duplicate':  # the same command again: not a fresh one
                 return
