@@ -44,6 +44,7 @@ import math
 import time
 
 from geometry_msgs.msg import Vector3Stamped
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -246,7 +247,13 @@ class Controller(Node):
         # an in-process observer of every control update, called with (stamp ns,
         # ControlOutput) after the torque is published (sim's summary), or None
         self.update_hook = None
-        self._pub_status = self.create_publisher(String, '~/status', qos.MONITOR)
+        # ~/status is serialised only while it has subscribers: their count follows the
+        # matched events and is read again from the graph at each (re)arming, as the
+        # signals' (a count read per update costs more than the rest of the update's glue)
+        self._status_subs = 0
+        self._pub_status = self.create_publisher(
+            String, '~/status', qos.MONITOR, event_callbacks=PublisherEventCallbacks(
+                matched=self._on_status_matched))
         self.signals = ControllerSignals(self)
         # every input message is checked first (NaN/Inf, quaternion norm, stamps)
         self.guard = InputGuard(self, self._h, self._lockstep)
@@ -384,6 +391,7 @@ class Controller(Node):
             self.counters['rearms'] += 1
             self._sat_n = self._upd_n = 0
             self.signals.armed()
+            self._status_subs = self._pub_status.get_subscription_count()
             self.get_logger().info('maneuver armed at t=%.3f s (%s)' % (
                 self.armed_at, self._arm_pending))
             self._arm_pending = None
@@ -444,10 +452,13 @@ class Controller(Node):
         return d
 
     def _publish_status(self, t, out):
-        if self._pub_status.get_subscription_count() == 0:
+        if not self._status_subs:
             return
         self._pub_status.publish(String(data=json.dumps(_json_safe(self.status(t, out)),
                                                         allow_nan=False)))
+
+    def _on_status_matched(self, info):
+        self._status_subs = info.current_count
 
     def _watchdog(self):
         timeout = self._params.values['stale_timeout']
