@@ -273,7 +273,10 @@ class Estimator(Node):
         self._pub_rate = pub(Vector3Stamped, 'estimate/angular_velocity', qos.LOOP)
         # every truth message is checked first (NaN/Inf, quaternion norm, stamps)
         self.guard = InputGuard(self, self._h, self._lockstep)
-        self.guard.subscribe_synced('truth', STATE_TOPICS, self._on_truth,
+        # lockstep: each truth pair is estimated as it completes; real time: kept for the
+        # sampling timer
+        self.guard.subscribe_synced('truth', STATE_TOPICS,
+                                    self._process if self._lockstep else self._on_truth,
                                     qos.reader(self._lockstep, sensor=True))
         self._truth_timeout_ns = int(v['truth_timeout'] * 1e9)
         self._misaligned = 0
@@ -302,19 +305,17 @@ class Estimator(Node):
 
     # -- loop ---------------------------------------------------------------------------
     def _on_truth(self, ns, parts):
-        if not self._lockstep:
-            now = time.monotonic_ns()
-            if self._latest is not None:
-                self._truth_dt = now - self._latest[2]
-            self._latest = (ns, parts, now)
-            self._truths += 1
-            # (not on the very first arrivals: they are late while the processes start)
-            if self._align_pending and self._truths > ALIGN_AFTER and self._aligner is None:
-                # sample half a period after this arrival from now on: a one-shot timer
-                # restarts the periodic one then (rcl timers keep the phase of their start)
-                self._aligner = self.create_timer(0.5 * self._h, self._on_align)
-            return
-        self._process(ns, parts)
+        """Keep the newest truth for the next tick (real time)."""
+        now = time.monotonic_ns()
+        if self._latest is not None:
+            self._truth_dt = now - self._latest[2]
+        self._latest = (ns, parts, now)
+        self._truths += 1
+        # (not on the very first arrivals: they are late while the processes start)
+        if self._align_pending and self._truths > ALIGN_AFTER and self._aligner is None:
+            # sample half a period after this arrival from now on: a one-shot timer
+            # restarts the periodic one then (rcl timers keep the phase of their start)
+            self._aligner = self.create_timer(0.5 * self._h, self._on_align)
 
     def _on_align(self):
         self._aligner.cancel()

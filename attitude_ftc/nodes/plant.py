@@ -196,6 +196,9 @@ class Plant(Node):
         self._att_msg.header.frame_id = 'inertial'
         self._rate_msg = Vector3Stamped()
         self._rate_msg.header.frame_id = 'body'
+        # their parts, looked up once (the messages are filled in place, never replaced)
+        self._parts = (self._att_msg.header.stamp, self._rate_msg.header.stamp,
+                       self._clock_msg.clock, self._att_msg.quaternion, self._rate_msg.vector)
         self._sub_torque = self.create_subscription(Vector3Stamped, 'cmd/torque',
                                                     self._on_torque,
                                                     reader_qos(qos.reader(self._lockstep)))
@@ -358,11 +361,12 @@ class Plant(Node):
             self._wait_acked()
         ns = self._state_ns
         att, rate = self._att_msg, self._rate_msg
-        set_stamp(att.header.stamp, ns, rate.header.stamp, self._clock_msg.clock)
+        att_stamp, rate_stamp, clock_stamp, att_q, rate_v = self._parts
+        set_stamp(att_stamp, ns, rate_stamp, clock_stamp)
         if self._pub_clock is not None:
             self._pub_clock.publish(self._clock_msg)
-        sigma_to_quat_msg(self.sigma, att.quaternion)
-        vec_to_msg(self.omega, rate.vector)
+        sigma_to_quat_msg(self.sigma, att_q)
+        vec_to_msg(self.omega, rate_v)
         if self._keep_history and len(self._history) == self.k - self._k0:
             self._history.append((ns, self.sigma, self.omega))
         self._pub_att.publish(att)
