@@ -32,11 +32,11 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from attitude_ftc.nodes import qos  # noqa: I100 (after benchlib: the repository path)
-from attitude_ftc.nodes.input_guard import reader_qos
 
 H_NS = 10_000_000
 NS_PER_S = 1_000_000_000
 SIM_TIME = [Parameter('use_sim_time', value=True)]
+READER = qos.reader(lockstep=True)      # the package's lockstep subscriptions
 
 
 class FloorPlant(Node):
@@ -56,7 +56,7 @@ class FloorPlant(Node):
         self._pub_rate = self.create_publisher(Vector3Stamped, 'truth/angular_velocity',
                                                qos.LOOP)
         self.create_subscription(Vector3Stamped, 'cmd/torque', self._on_torque,
-                                 reader_qos(qos.LOOP))
+                                 READER)
         # as the package's plant: a steady-clock watchdog publishes the state again if no
         # torque came within 0.5 s (start-up in any order)
         self._last_pub = 0.0
@@ -103,7 +103,7 @@ class _Pair(Node):
                 if self._got[1 - i] == key:
                     self.on_pair(s)
 
-            self.create_subscription(typ, prefix + '/' + topic, cb, reader_qos(qos.LOOP))
+            self.create_subscription(typ, prefix + '/' + topic, cb, READER)
 
 
 class FloorEstimator(_Pair):

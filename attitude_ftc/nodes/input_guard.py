@@ -48,7 +48,6 @@ import math
 import time
 
 from geometry_msgs.msg import QuaternionStamped
-from rclpy.qos import QoSProfile
 
 from .conversions import NS_PER_S, stamp_ns
 from .sync import StampSync
@@ -60,20 +59,6 @@ QUIET = frozenset(('duplicate',))
 QUAT_REJECT_TOL = 0.01      # on |q|^2 - 1, as tf2 rejects denormalised quaternions
 QUAT_COUNT_TOL = 1e-6       # below: plain round-off, used as is without counting
 REALTIME_SLACK_NS = 100_000_000
-# Reader queue of a guarded input: with KEEP_LAST 1 a burst of rejected messages (a rogue
-# publisher) would displace the real sample from the queue before the guard sees it.
-INPUT_DEPTH = 16
-
-
-def reader_qos(profile):
-    """
-    Return ``profile`` with a reader queue of at least INPUT_DEPTH samples.
-
-    ``profile`` with a reader queue of at least INPUT_DEPTH samples (the loop's
-    readers are volatile: see qos.py).
-    """
-    return QoSProfile(history=profile.history, depth=max(profile.depth, INPUT_DEPTH),
-                      reliability=profile.reliability, durability=profile.durability)
 
 
 _TEXT = {
@@ -295,7 +280,7 @@ class InputGuard:
         for i, (msg_type, name) in enumerate(topics):
             topic = prefix + '/' + name
             on_msg = self._synced_callback(topic, i, sync.put)
-            self.node.create_subscription(msg_type, topic, on_msg, reader_qos(qos_profile))
+            self.node.create_subscription(msg_type, topic, on_msg, qos_profile)
         return sync
 
     def _synced_callback(self, topic, index, put):

@@ -63,7 +63,7 @@ from .conversions import period_ns, set_stamp, sigma_to_quat_msg, vec_to_msg
 from .defaults import DEFAULTS
 from .diagnostics import OK, publish_periodically, RollingStats, TimingRecord, WARN
 from .entry import run
-from .input_guard import InputGuard, reader_qos
+from .input_guard import InputGuard
 from .params import (control_period_spec, inertia_spec, INF, lockstep_spec, node_options,
                      ParamGlue, Spec, timing_record_spec)
 from .startup import StartupRepeater
@@ -201,7 +201,7 @@ class Plant(Node):
                        self._clock_msg.clock, self._att_msg.quaternion, self._rate_msg.vector)
         self._sub_torque = self.create_subscription(Vector3Stamped, 'cmd/torque',
                                                     self._on_torque,
-                                                    reader_qos(qos.reader(self._lockstep)))
+                                                    qos.reader(self._lockstep))
         # cmd/torque is checked first (NaN/Inf, stamps): lockstep, no torque newer than
         # the state; real time, at most one period + 0.1 s newer than the wall clock
         self.guard = (InputGuard(self, self._h, True, tolerance_ns=0,

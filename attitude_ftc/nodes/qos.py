@@ -31,7 +31,9 @@ Monitoring topics (status, /diagnostics) are reliable volatile with a deeper que
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 LOOP_HISTORY = 1000
-# Reader queue of a loop input (input_guard.reader_qos keeps at least its INPUT_DEPTH).
+# Reader queue of a loop input (every one is checked by the input guard): with KEEP_LAST 1
+# a burst of rejected messages (a rogue publisher) would displace the real sample from the
+# queue before the guard sees it.
 INPUT_DEPTH = 16
 
 LOOP = QoSProfile(

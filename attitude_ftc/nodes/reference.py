@@ -28,7 +28,7 @@ from .conversions import ns_to_stamp, sigma_to_quat_msg, vec_to_msg
 from .defaults import DEFAULTS
 from .diagnostics import OK, publish_periodically, WARN
 from .entry import run
-from .input_guard import InputGuard, reader_qos
+from .input_guard import InputGuard
 from .params import control_period_spec, inertia_spec, lockstep_spec, node_options, ParamGlue, Spec
 from .startup import StartupRepeater
 from ..reference import HoldReference, TorqueFreeReference
@@ -101,7 +101,7 @@ class Reference(Node):
                                 clock_ns=lambda: None)
         if self._lockstep:
             self.create_subscription(ClockMsg, '/clock', self._on_clock,
-                                     reader_qos(qos.reader(self._lockstep)))
+                                     qos.reader(self._lockstep))
         else:
             self.create_timer(v['control_period'],
                               lambda: self._tick(self.get_clock().now().nanoseconds))
