@@ -24,12 +24,9 @@ def ns_to_stamp(ns):
     return msg
 
 
-def set_stamp(msg, ns, *more):
-    """Set builtin_interfaces/Time messages in place to integer nanoseconds."""
-    sec, nanosec = divmod(int(ns), NS_PER_S)
-    msg.sec, msg.nanosec = sec, nanosec
-    for m in more:
-        m.sec, m.nanosec = sec, nanosec
+def set_stamp(msg, ns):
+    """Set a builtin_interfaces/Time message in place to integer nanoseconds."""
+    msg.sec, msg.nanosec = divmod(int(ns), NS_PER_S)
     return msg
 
 

@@ -249,11 +249,11 @@ class Estimator(Node):
                          'missed_ticks': 0, 'realigned': 0, 'startup_repeats': 0}
         self._last_ns = None            # stamp of the last estimate
         self._cache = None              # (att, rate) messages of the last estimate
-        self._msgs = (QuaternionStamped(), Vector3Stamped())
-        # their parts, looked up once (the messages are filled in place, never replaced)
-        self._out = (self._msgs[0].header, self._msgs[1].header, self._msgs[0].header.stamp,
-                     self._msgs[1].header.stamp, self._msgs[0].quaternion,
-                     self._msgs[1].vector)
+        self._msgs = att, rate = (QuaternionStamped(), Vector3Stamped())
+        # their parts, looked up once (the messages are filled in place, never replaced);
+        # the pair shares one stamp object (publish serialises each message at once)
+        rate.header.stamp = att.header.stamp
+        self._out = (att.header, rate.header, att.header.stamp, att.quaternion, rate.vector)
         self._frames = ['', '']         # frame ids of the published pair
         # real time: newest truth (stamp ns, parts, monotonic arrival ns), the truth stamp
         # sampled by the last tick, the timer's last tick (monotonic ns), and statistics
@@ -399,8 +399,8 @@ class Estimator(Node):
         # the published pair is filled in place (publish serialises it at once); it is
         # also the cache a repeated truth stamp is answered with
         att, rate = self._msgs
-        att_header, rate_header, att_stamp, rate_stamp, att_q, rate_v = self._out
-        set_stamp(att_stamp, ns, rate_stamp)
+        att_header, rate_header, stamp, att_q, rate_v = self._out
+        set_stamp(stamp, ns)
         frames = self._frames
         frame = att_in.header.frame_id
         if frame != frames[0]:

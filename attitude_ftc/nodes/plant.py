@@ -196,9 +196,12 @@ class Plant(Node):
         self._att_msg.header.frame_id = 'inertial'
         self._rate_msg = Vector3Stamped()
         self._rate_msg.header.frame_id = 'body'
-        # their parts, looked up once (the messages are filled in place, never replaced)
-        self._parts = (self._att_msg.header.stamp, self._rate_msg.header.stamp,
-                       self._clock_msg.clock, self._att_msg.quaternion, self._rate_msg.vector)
+        # their parts, looked up once (the messages are filled in place, never replaced);
+        # the three share one stamp object: one update stamps all of them (publish
+        # serialises each message at once)
+        stamp = self._att_msg.header.stamp
+        self._rate_msg.header.stamp = self._clock_msg.clock = stamp
+        self._parts = (stamp, self._att_msg.quaternion, self._rate_msg.vector)
         self._sub_torque = self.create_subscription(Vector3Stamped, 'cmd/torque',
                                                     self._on_torque,
                                                     qos.reader(self._lockstep))
@@ -361,8 +364,8 @@ class Plant(Node):
             self._wait_acked()
         ns = self._state_ns
         att, rate = self._att_msg, self._rate_msg
-        att_stamp, rate_stamp, clock_stamp, att_q, rate_v = self._parts
-        set_stamp(att_stamp, ns, rate_stamp, clock_stamp)
+        stamp, att_q, rate_v = self._parts
+        set_stamp(stamp, ns)
         if self._pub_clock is not None:
             self._pub_clock.publish(self._clock_msg)
         sigma_to_quat_msg(self.sigma, att_q)
