@@ -83,35 +83,42 @@ def compose_t(s1, s2):
     never below 1/2 of that sum: we evaluate whichever is larger. That choice also
     returns the short-rotation set, |sigma_3| <= 1, directly.
     """
-    n1 = dot(s1, s1)
-    n2 = dot(s2, s2)
-    d = dot(s1, s2)
+    # vec3.dot / cross written out on the components (the same operations in the same
+    # order: the same bits; this runs every sample of a noisy or tracking run)
+    a0, a1, a2 = s1
+    b0, b1, b2 = s2
+    n1 = a0 * a0 + a1 * a1 + a2 * a2
+    n2 = b0 * b0 + b1 * b1 + b2 * b2
+    d = a0 * b0 + a1 * b1 + a2 * b2
     den = 1.0 + n1 * n2 - 2.0 * d
     alt = n1 + 2.0 * d + n2            # |s1 + s2|^2 = den of the shadow branch * |s2|^2
-    c = cross(s2, s1)
+    c0 = b1 * a2 - b2 * a1             # s2 x s1
+    c1 = b2 * a0 - b0 * a2
+    c2 = b0 * a1 - b1 * a0
+    p = 1.0 - n1
     if isinstance(den, np.ndarray):
         use_alt = alt > den
         # shadow branch with s2' = -s2/n2:  numerator*n2 = -(n2-1) s2 ... expanded below
-        num_a = ((1.0 - n1) * s2[0] + (1.0 - n2) * s1[0] + 2.0 * c[0],
-                 (1.0 - n1) * s2[1] + (1.0 - n2) * s1[1] + 2.0 * c[1],
-                 (1.0 - n1) * s2[2] + (1.0 - n2) * s1[2] + 2.0 * c[2])
-        num_b = (-(1.0 - n1) * s2[0] + (n2 - 1.0) * s1[0] - 2.0 * c[0],
-                 -(1.0 - n1) * s2[1] + (n2 - 1.0) * s1[1] - 2.0 * c[1],
-                 -(1.0 - n1) * s2[2] + (n2 - 1.0) * s1[2] - 2.0 * c[2])
+        q = 1.0 - n2
+        num_a = (p * b0 + q * a0 + 2.0 * c0, p * b1 + q * a1 + 2.0 * c1,
+                 p * b2 + q * a2 + 2.0 * c2)
+        q = n2 - 1.0
+        num_b = (-p * b0 + q * a0 - 2.0 * c0, -p * b1 + q * a1 - 2.0 * c1,
+                 -p * b2 + q * a2 - 2.0 * c2)
         r_a = 1.0 / np.where(use_alt, 1.0, den)
         r_b = 1.0 / np.where(use_alt, alt, 1.0)
         return tuple(np.where(use_alt, num_b[i] * r_b, num_a[i] * r_a) for i in range(3))
     if den >= alt:
         r = 1.0 / den
-        return (((1.0 - n1) * s2[0] + (1.0 - n2) * s1[0] + 2.0 * c[0]) * r,
-                ((1.0 - n1) * s2[1] + (1.0 - n2) * s1[1] + 2.0 * c[1]) * r,
-                ((1.0 - n1) * s2[2] + (1.0 - n2) * s1[2] + 2.0 * c[2]) * r)
+        q = 1.0 - n2
+        return ((p * b0 + q * a0 + 2.0 * c0) * r, (p * b1 + q * a1 + 2.0 * c1) * r,
+                (p * b2 + q * a2 + 2.0 * c2) * r)
     # Eq. 5 with s2 -> -s2/n2, numerator and denominator multiplied by n2:
     # num = (1 - n1)(-s2) + (n2 - 1) s1 + 2 (-s2) x s1 ,  den = |s1 + s2|^2
     r = 1.0 / alt
-    return ((-(1.0 - n1) * s2[0] + (n2 - 1.0) * s1[0] - 2.0 * c[0]) * r,
-            (-(1.0 - n1) * s2[1] + (n2 - 1.0) * s1[1] - 2.0 * c[1]) * r,
-            (-(1.0 - n1) * s2[2] + (n2 - 1.0) * s1[2] - 2.0 * c[2]) * r)
+    q = n2 - 1.0
+    return ((-p * b0 + q * a0 - 2.0 * c0) * r, (-p * b1 + q * a1 - 2.0 * c1) * r,
+            (-p * b2 + q * a2 - 2.0 * c2) * r)
 
 
 def relative_t(sigma, sigma_d):
