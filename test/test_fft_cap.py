@@ -1,5 +1,5 @@
 """The FFT noise detector against the formula of its docstring, decision by decision."""
-from attitude_ftc.fft_cap import FFTCapDetector
+from attitude_ftc.fft_cap import FFTCapDetector, QUIET_MARGIN
 import numpy as np
 import pytest
 
@@ -90,3 +90,49 @@ def test_reset_starts_a_fresh_window():
     det.reset()
     assert not det.fired[0]
     assert [det.update(float(v)) for v in white] == [None] * 7 + [True]
+
+
+def smooth_windows(rng, window, fs, count):
+    """Yield |omega|-like windows: slow trends with noise from none to dominant, offsets."""
+    t = np.arange(window) / fs
+    for i in range(count):
+        trend = (rng.uniform(0.0, 0.2) * np.exp(-rng.uniform(0.0, 2.0) * t)
+                 + rng.uniform(0.0, 0.05) * np.sin(2 * np.pi * rng.uniform(0.0, 2.0) * t))
+        offset = 10.0 ** rng.uniform(-6, 1) if i % 3 else 0.0
+        noise = 10.0 ** rng.uniform(-9, -1) * rng.standard_normal(window)
+        yield np.abs(offset + trend + noise)
+    # degenerate windows: constant, one ulp apart, all zero, a huge offset
+    yield np.full(window, 0.05)
+    yield 0.05 + np.spacing(0.05) * rng.integers(0, 2, window)
+    yield np.zeros(window)
+    yield 1e6 + 1e-9 * rng.standard_normal(window)
+
+
+@pytest.mark.parametrize('window,split_hz', [(256, 10.0), (64, 10.0), (31, 3.0),
+                                             (100, 45.0), (256, 0.2)])
+def test_quiet_window_bound_decides_as_the_transform(window, split_hz):
+    """
+    Windows the bound skips are windows the transform would not fire on, by a margin.
+
+    For each window the detector's single-run path (with the bound) and the plain formula
+    decide alike, and wherever the bound skipped the transform, the transform's own band
+    energies put E_low above E_high by at least most of QUIET_MARGIN of their sum.
+    """
+    fs = 100.0
+    rng = np.random.default_rng(window + int(10 * split_hz))
+    ref = Reference(window, split_hz, fs)
+    skipped = 0
+    for x in smooth_windows(rng, window, fs, 300):
+        det = FFTCapDetector(window, split_hz, fs)
+        ref.ring[:], ref.n, ref.fired = 0.0, 0, False
+        for v in x:
+            assert det.update(float(v)) == ref.update(float(v))
+        if det.skipped:
+            skipped += 1
+            p = np.abs(np.fft.rfft(x - x.mean())) ** 2
+            lo, hi = p[ref.low].sum(), p[ref.high].sum()
+            assert lo - hi >= 0.5 * QUIET_MARGIN * (lo + hi), (lo, hi)
+    if ref.low.any():           # the bound was exercised (smooth windows are common)
+        assert skipped >= 30, skipped
+    else:                       # no low band (split below the first bin): every window
+        assert skipped <= 1     # with energy can fire; only the all-zero one is skipped
