@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from .mrp import shadow_t
-from .vec3 import as_tuple, atan2, cos, dot, sin, sqrt
+from .vec3 import as_tuple, atan2, cos, sin, sqrt
 
 
 def mul_t(p, q):
@@ -79,9 +79,10 @@ def log_t(q):
 
 def from_mrp_t(sigma):
     """Quaternion with w >= 0 of an MRP with |sigma| <= 1."""
-    s2 = dot(sigma, sigma)
-    r = 1.0 / (1.0 + s2)
-    return (2.0 * sigma[0] * r, 2.0 * sigma[1] * r, 2.0 * sigma[2] * r, (1.0 - s2) * r)
+    s0, s1, s2 = sigma
+    n2 = s0 * s0 + s1 * s1 + s2 * s2        # vec3.dot written out (same bits)
+    r = 1.0 / (1.0 + n2)
+    return (2.0 * s0 * r, 2.0 * s1 * r, 2.0 * s2 * r, (1.0 - n2) * r)
 
 
 def _mrp_of(x, y, z, w, n):

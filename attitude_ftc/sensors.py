@@ -120,16 +120,17 @@ class NoiseModel:
 
     def measure_t(self, sigma, omega):
         """Return the next sample's (sigma_meas, omega_meas) of the true (sigma, omega)."""
-        if self.perfect:
+        a, r = self.attitude_std, self.rate_std
+        if a == 0.0 and r == 0.0:           # perfect (the property, inlined)
             return sigma, omega
         k = self._k
         if k == self.CHUNK:
             self._refill()
             k = 0
         self._k = k + 1
-        if self.attitude_std > 0.0:
+        if a > 0.0:
             sigma = compose_t(self._dsigma[k], sigma)
-        if self.rate_std > 0.0:
+        if r > 0.0:
             dw = self._domega[k]
             omega = (omega[0] + dw[0], omega[1] + dw[1], omega[2] + dw[2])
         return sigma, omega

@@ -417,7 +417,8 @@ class Controller(Node):
         self.signals.publish(ns, out)
         if self.update_hook is not None:
             self.update_hook(ns, out)
-        self._publish_status(ns_to_sec(ns), out)
+        if self._status_subs:
+            self._publish_status(ns_to_sec(ns), out)
 
     def status(self, t=None, out=None):
         """Return the status dict (also published as JSON on ~/status)."""
@@ -452,8 +453,6 @@ class Controller(Node):
         return d
 
     def _publish_status(self, t, out):
-        if not self._status_subs:
-            return
         self._pub_status.publish(String(data=json.dumps(_json_safe(self.status(t, out)),
                                                         allow_nan=False)))
 
