@@ -23,7 +23,7 @@ from attitude_ftc.nodes.controller import Controller
 from attitude_ftc.nodes.plant import Plant
 from fault_matrix import record
 from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
-from hypothesis import given, HealthCheck, settings
+from hypothesis import example, given, HealthCheck, settings
 from hypothesis import strategies as st
 import pytest
 from rclpy.node import Node
@@ -205,6 +205,13 @@ def test_controller_publishes_only_finite_bounded_torques(ros, mode, lockstep):
               suppress_health_check=[HealthCheck.function_scoped_fixture,
                                      HealthCheck.too_slow])
     @given(st.lists(EVENT, min_size=1, max_size=40))
+    # first, a clean sample (estimate and reference of the current stamp): the drawn lists
+    # rarely close a lockstep tracking update (tens of torques in 200 examples, sometimes
+    # none), so without it the check below that torques were checked at all could fail by
+    # chance
+    @example([('both', ('step', 0),
+               ((0.1, -0.2, 0.3, 0.9273618495495703), (0.0, 0.0, 0.0, 1.0)),
+               ((0.01, -0.02, 0.03), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))])
     def run(events):
         n_status = len(probe.statuses)
         checked = []                    # (torque, the limit in force when published)
@@ -302,6 +309,9 @@ def test_plant_applies_only_finite_bounded_torques(ros, lockstep):
     @given(st.lists(st.tuples(st.one_of(STAMP, st.just(None)), VEC,
                               st.booleans()),
                     min_size=1, max_size=30))
+    # first, two clean torques of the current state (in real time the first tick only
+    # starts the plant's clock): at least one step whatever is drawn after them
+    @example([(None, (0.1, -0.2, 0.3), True), (None, (0.1, -0.2, 0.3), True)])
     def run(events):
         for stamp, v, ticks in events:
             stamp = _resolve(('step', 0) if stamp is None else stamp, plant.now_ns)
