@@ -16,16 +16,29 @@ ROS fixtures:
 * ``ros_processes`` -- starts installed executables, and stops (SIGINT, then SIGKILL)
   every one of them when the test ends, passed or failed.
 """
+import atexit
 import fcntl
 import os
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import sys
 import tempfile
 import time
 
+from hypothesis import settings as hypothesis_settings
 import pytest
+
+# Property tests: no example database and the same examples on every run (a failure
+# reproduces; nothing depends on the draw). The cache Hypothesis keeps besides (the
+# constants it collects from the code under test, ./.hypothesis by default) goes to a
+# temporary directory of this run, removed at exit: nothing is written in the checkout.
+_HYPOTHESIS_DIR = tempfile.mkdtemp(prefix='attitude_ftc_hypothesis_')
+os.environ.setdefault('HYPOTHESIS_STORAGE_DIRECTORY', _HYPOTHESIS_DIR)
+atexit.register(shutil.rmtree, _HYPOTHESIS_DIR, True)
+hypothesis_settings.register_profile('attitude_ftc', database=None, derandomize=True)
+hypothesis_settings.load_profile('attitude_ftc')
 
 DOMAINS = range(1, 102)     # 0..101 keep clear of the ephemeral ports; 0 is everyone's
 
