@@ -24,7 +24,10 @@ first difference d_n = x_n - x_(n-1) has |D_k|^2 = 4 sin^2(pi k / N) |X_k|^2, so
 with k_h the lowest bin of the high band. While N sum d^2 <= 2 s^2 (N sum x^2 - |X_0|^2)
 (1 - QUIET_MARGIN), E_high <= (1 - QUIET_MARGIN) (E_low + E_high) / 2: E_low exceeds
 E_high by QUIET_MARGIN of the band energy, far more than the transform's round-off (a
-relative 1e-14 here), so the transform could not fire and is not computed. A smooth
+relative 1e-14 here), so the transform could not fire and is not computed. The bound is
+only used while |X_0|^2 (round-off, the mean being removed) is at most half of
+N sum x^2, so that the band energy is not itself round-off (a constant window goes to the
+transform). A smooth
 |omega| (the maneuver, before noise dominates) passes this test most of the time (for
 Fig. 4 about 85 % of the updates with a full window); the decisions are those of the
 transform (test/test_fft_cap.py compares them sample by sample, and a batch, which
