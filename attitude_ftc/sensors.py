@@ -120,9 +120,9 @@ class NoiseModel:
 
     def measure_t(self, sigma, omega):
         """Return the next sample's (sigma_meas, omega_meas) of the true (sigma, omega)."""
-        a, r = self.attitude_std, self.rate_std
-        if a == 0.0 and r == 0.0:           # perfect (the property, inlined)
+        if self.perfect:
             return sigma, omega
+        a, r = self.attitude_std, self.rate_std
         k = self._k
         if k == self.CHUNK:
             self._refill()
