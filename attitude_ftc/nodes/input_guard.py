@@ -207,7 +207,7 @@ class InputGuard:
         ns = stamp.sec * NS_PER_S + nanosec
         last = self._last_ns.get(topic)
         if nanosec < NS_PER_S and last is not None and last < ns:
-            newest = self._newest_ns
+            newest = self._newest_ns       # _cleared's first test, inline: the usual case
             if (newest is not None and ns <= newest + self.tolerance_ns) or self._cleared(ns):
                 if isinstance(msg, QuaternionStamped):
                     q = msg.quaternion
