@@ -293,12 +293,15 @@ class FiniteTimeController:
         out.u = np.array(out.u)
         return out
 
-    def update_t(self, t, sigma, omega, ref=None):
+    def update_t(self, t, sigma, omega, ref=None, h_w=None):
         """
         Compute the torque for the measured state at time t (the same t for every run).
 
         ``sigma``, ``omega`` and ``ref`` = (sigma_d, omega_d, omega_d_dot) or None are tuples of
-        floats (one run) or of arrays over the runs (a batch).
+        floats (one run) or of arrays over the runs (a batch). ``h_w``: the reaction wheels'
+        angular momentum [N m s, body axes] from the wheel speed measurements
+        (:meth:`attitude_ftc.wheels.WheelArray.momentum_t`), for the gyroscopic term of the
+        law; None (the ideal torque actuator) leaves the arithmetic as it is without wheels.
         """
         if self.t0 is None:
             self.arm(t)
@@ -323,6 +326,8 @@ class FiniteTimeController:
         if ref is not None:
             for v in ref:
                 tot = tot + v[0] + v[1] + v[2]
+        if h_w is not None:
+            tot = tot + h_w[0] + h_w[1] + h_w[2]
         if one:
             ok = math.isfinite(tot)
             if not ok:
@@ -337,10 +342,10 @@ class FiniteTimeController:
         out.evaluated = ok
         if pd is True or pd is False:
             u, ds, dw = law_t(g, 'pd' if pd else c.mode, c.pd_K, c.pd_P, sigma, omega, ref,
-                              mu, mu_dot)
+                              mu, mu_dot, h_w)
         else:                           # a batch in which only some runs handed over
-            u, ds, dw = law_t(g, c.mode, c.pd_K, c.pd_P, sigma, omega, ref, mu, mu_dot)
-            u_pd = law_t(g, 'pd', c.pd_K, c.pd_P, sigma, omega, ref, mu, mu_dot)[0]
+            u, ds, dw = law_t(g, c.mode, c.pd_K, c.pd_P, sigma, omega, ref, mu, mu_dot, h_w)
+            u_pd = law_t(g, 'pd', c.pd_K, c.pd_P, sigma, omega, ref, mu, mu_dot, h_w)[0]
             u = tuple(np.where(pd, a, b) for a, b in zip(u_pd, u))
         if ok is not True:
             ds = tuple(np.where(ok, x, 0.0) for x in ds)

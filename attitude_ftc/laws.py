@@ -52,13 +52,17 @@ class LawGains:
         self.K = tuple(K)                                                      # Eq. 35
 
 
-def _backstepping_t(g, ds, dw, omega, mu, mu_dot, trans=None, cwdd=None):
+def _backstepping_t(g, ds, dw, omega, mu, mu_dot, trans=None, cwdd=None, h_w=None):
     """
     Compute the backstepping torque of Eq. 35, or of Eq. 51 (corrected) when tracking.
 
     Eq. 35 on the errors (ds, dw) = (sigma, omega) with Eqs. 20 and 36; given the
     tracking terms trans = dw x C(ds) omega_d and cwdd = C(ds) omega_d_dot, Eq. 51
     (corrected) with Eqs. 47-50: they join omega_r_dot inside the one product with J.
+    With reaction wheels of momentum ``h_w`` (body axes), the gyroscopic term omega^* J omega
+    of Eqs. 35 and 51 becomes omega^* (J omega + h_w): the derivation of Eq. 35 with
+    J omega_dot = -omega^* (J omega + h_w) + u + d (:mod:`attitude_ftc.wheels`) cancels the
+    total angular momentum. ``h_w`` None: exactly the arithmetic of the ideal actuator.
     """
     phi = g.phi
     J = g.J
@@ -79,6 +83,8 @@ def _backstepping_t(g, ds, dw, omega, mu, mu_dot, trans=None, cwdd=None):
     h0 = J[0] * w0 + J[1] * w1 + J[2] * w2
     h1 = J[3] * w0 + J[4] * w1 + J[5] * w2
     h2 = J[6] * w0 + J[7] * w1 + J[8] * w2
+    if h_w is not None:
+        h0, h1, h2 = h0 + h_w[0], h1 + h_w[1], h2 + h_w[2]
     K = g.K
     c = 0.5 * power(mu, g.lam - 4.0)
     return (-m2 * (K[0] * e0 + K[1] * e1 + K[2] * e2) - c * ds[0] + (w1 * h2 - w2 * h1)
@@ -89,9 +95,9 @@ def _backstepping_t(g, ds, dw, omega, mu, mu_dot, trans=None, cwdd=None):
             + (J[6] * r0 + J[7] * r1 + J[8] * r2))
 
 
-def regulation_torque_t(g, sigma, omega, mu, mu_dot):
-    """Eq. 35 with Eqs. 20 and 36 (tuples in, tuple out)."""
-    return _backstepping_t(g, sigma, omega, omega, mu, mu_dot)
+def regulation_torque_t(g, sigma, omega, mu, mu_dot, h_w=None):
+    """Eq. 35 with Eqs. 20 and 36 (tuples in, tuple out); h_w: wheel momentum or None."""
+    return _backstepping_t(g, sigma, omega, omega, mu, mu_dot, h_w=h_w)
 
 
 def tracking_errors_t(sigma, omega, sigma_d, omega_d):
@@ -101,17 +107,17 @@ def tracking_errors_t(sigma, omega, sigma_d, omega_d):
     return ds, (omega[0] - wdb[0], omega[1] - wdb[1], omega[2] - wdb[2]), wdb
 
 
-def tracking_torque_t(g, sigma, omega, sigma_d, omega_d, omega_d_dot, mu, mu_dot):
+def tracking_torque_t(g, sigma, omega, sigma_d, omega_d, omega_d_dot, mu, mu_dot, h_w=None):
     """Eq. 51 (corrected) with Eqs. 47-50. Returns (u, ds, dw)."""
     ds, dw, wdb = tracking_errors_t(sigma, omega, sigma_d, omega_d)
-    return (tracking_torque_from_errors_t(g, ds, dw, omega, wdb, omega_d_dot, mu, mu_dot),
-            ds, dw)
+    return (tracking_torque_from_errors_t(g, ds, dw, omega, wdb, omega_d_dot, mu, mu_dot,
+                                          h_w), ds, dw)
 
 
-def tracking_torque_from_errors_t(g, ds, dw, omega, wdb, omega_d_dot, mu, mu_dot):
+def tracking_torque_from_errors_t(g, ds, dw, omega, wdb, omega_d_dot, mu, mu_dot, h_w=None):
     """Eq. 51 (corrected) given ds, dw, omega and w_d^B = C(ds) omega_d."""
     return _backstepping_t(g, ds, dw, omega, mu, mu_dot, cross(dw, wdb),
-                           dcm_vec_t(ds, omega_d_dot))
+                           dcm_vec_t(ds, omega_d_dot), h_w)
 
 
 def lyapunov_t(g, ds, dw, mu):
@@ -122,13 +128,17 @@ def lyapunov_t(g, ds, dw, mu):
             + 0.5 * power(mu, 4.0) * dot(we, matvec(g.J, we)))
 
 
-def pd_torque_t(J, K, P, ds, dw, omega, wdb=None, omega_d_dot=None):
+def pd_torque_t(J, K, P, ds, dw, omega, wdb=None, omega_d_dot=None, h_w=None):
     """
     Compute the MRP PD law (Basilisk MRP_Feedback with Ki = 0, no known torque).
 
-    u = -K ds - P dw + omega^* J omega (+ J (C w_d_dot - dw^* C w_d) when tracking).
+    u = -K ds - P dw + omega^* J omega (+ J (C w_d_dot - dw^* C w_d) when tracking); with
+    wheel momentum h_w, omega^* (J omega + h_w) (as MRP_Feedback with its wheel inputs).
     """
-    gyro = cross(omega, matvec(J, omega))
+    Jw = matvec(J, omega)
+    if h_w is not None:
+        Jw = (Jw[0] + h_w[0], Jw[1] + h_w[1], Jw[2] + h_w[2])
+    gyro = cross(omega, Jw)
     u = (-K * ds[0] - P * dw[0] + gyro[0],
          -K * ds[1] - P * dw[1] + gyro[1],
          -K * ds[2] - P * dw[2] + gyro[2])
@@ -140,19 +150,21 @@ def pd_torque_t(J, K, P, ds, dw, omega, wdb=None, omega_d_dot=None):
     return u
 
 
-def law_t(g, mode, pd_K, pd_P, sigma, omega, ref, mu, mu_dot):
+def law_t(g, mode, pd_K, pd_P, sigma, omega, ref, mu, mu_dot, h_w=None):
     """
     Return the torque of the selected law and the errors it acted on: (u, ds, dw).
 
     ``mode`` 'track' with a reference ``ref = (sigma_d, omega_d, omega_d_dot)``: Eq. 51;
     'pd': the PD baseline (tracking the reference if one is given); otherwise (also
-    'track' before a reference exists) Eq. 35, which holds the origin.
+    'track' before a reference exists) Eq. 35, which holds the origin. ``h_w``: the
+    reaction wheels' momentum [N m s, body axes] for the gyroscopic term, or None (ideal
+    torque actuator).
     """
     if mode == 'track' and ref is not None:
-        return tracking_torque_t(g, sigma, omega, ref[0], ref[1], ref[2], mu, mu_dot)
+        return tracking_torque_t(g, sigma, omega, ref[0], ref[1], ref[2], mu, mu_dot, h_w)
     if mode == 'pd':
         if ref is not None:
             ds, dw, wdb = tracking_errors_t(sigma, omega, ref[0], ref[1])
-            return pd_torque_t(g.J, pd_K, pd_P, ds, dw, omega, wdb, ref[2]), ds, dw
-        return pd_torque_t(g.J, pd_K, pd_P, sigma, omega, omega), sigma, omega
-    return _backstepping_t(g, sigma, omega, omega, mu, mu_dot), sigma, omega
+            return pd_torque_t(g.J, pd_K, pd_P, ds, dw, omega, wdb, ref[2], h_w), ds, dw
+        return pd_torque_t(g.J, pd_K, pd_P, sigma, omega, omega, h_w=h_w), sigma, omega
+    return _backstepping_t(g, sigma, omega, omega, mu, mu_dot, h_w=h_w), sigma, omega
