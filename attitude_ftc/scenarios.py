@@ -33,7 +33,8 @@ changes all three together.
 from dataclasses import dataclass, replace
 import math
 
-from .constants import PAPER_ATTITUDE_STD, PAPER_RATE_STD
+from .constants import (HR16_MAX_SPEED, HR16_MAX_TORQUE, HR16_SPIN_INERTIA,
+                        PAPER_ATTITUDE_STD, PAPER_RATE_STD, PYRAMID_AXES)
 from .control import ControllerConfig
 from .vec3 import mat_as_tuple
 
@@ -62,6 +63,16 @@ class Scenario:
     substeps: int = 1                            # RK4 steps per control period
     reference_inertia: tuple = None              # [kg m^2] Eq. 54 body; None: the controller's
     inertia_mismatch: bool = False               # True: plant / reference J may differ
+    # Reaction wheels (attitude_ftc.wheels); no axes: the ideal torque actuator. With
+    # wheels, inertia is the spacecraft's without the wheels' spin inertia about their axes.
+    wheel_axes: tuple = ()                       # [-] N unit spin axes, one row of 3 per wheel
+    wheel_inertia: float = 0.0                   # [kg m^2] spin inertia J_s of each wheel
+    wheel_max_torque: float = 0.0                # [N m] motor torque limit; 0: none
+    wheel_max_speed: float = 0.0                 # [rad/s] speed limit (relative); 0: none
+    wheel_friction: float = 0.0                  # [N m s/rad] viscous friction; 0: none
+    wheel_speeds0: tuple = ()                    # [rad/s] initial speeds; (): all 0
+    slew_time: float = 0.0                       # [s] > 0: track the planned eigen-axis slew
+    #                                              (attitude_ftc.plan.SlewReference) to 0
 
     def __post_init__(self):
         if self.inertia_mismatch:
@@ -97,6 +108,27 @@ class Scenario:
                             inertia=None, reference_inertia=None, inertia_mismatch=False)
 
     @property
+    def wheels(self):
+        """Return the :class:`~attitude_ftc.wheels.WheelArray`, or None (ideal actuator)."""
+        if not self.wheel_axes:
+            return None
+        from .wheels import WheelArray
+        return WheelArray(self.wheel_axes, self.wheel_inertia, self.wheel_max_torque,
+                          self.wheel_max_speed, self.wheel_friction)
+
+    @property
+    def initial_wheel_speeds(self):
+        """Return the wheels' initial speeds [rad/s] (N floats; () without wheels)."""
+        if not self.wheel_axes:
+            return ()
+        return tuple(float(x) for x in self.wheel_speeds0) or (0.0,) * len(self.wheel_axes)
+
+    @property
+    def tracking(self):
+        """Return True if the scenario tracks a reference (Eq. 54 or a planned slew)."""
+        return self.reference is not None or self.slew_time > 0.0
+
+    @property
     def noisy(self):
         return self.attitude_std > 0.0 or self.rate_std > 0.0
 
@@ -107,6 +139,9 @@ class Scenario:
 def _ctl(**kw):
     return ControllerConfig(t_f=30.0, lam=8.0, k=1.0, **kw)
 
+
+#: [s] the planner's slew time (and t_f) for rw_slew at 90 % wheel utilization
+RW_SLEW_TIME = 108.17
 
 SCENARIOS = {
     'fig1_regulation': Scenario(
@@ -125,6 +160,15 @@ SCENARIOS = {
         'fig4_noise_fft', 'Fig. 4 (FFT): noisy measurements, FFT mu cap',
         _ctl(kappa=0.995, mu_cap='fft'), attitude_std=PAPER_ATTITUDE_STD,
         rate_std=PAPER_RATE_STD),
+    # A reaction-wheel spacecraft: the paper's J and initial attitude, at rest, four HR16-50
+    # wheels in a pyramid; the planner's maneuver (python -m attitude_ftc.plan): a cycloidal
+    # eigen-axis slew of slew_time = t_f tracked with Eq. 51 (test_plan checks the numbers).
+    'rw_slew': Scenario(
+        'rw_slew', 'RW slew: pi about [1, 1, 1]/sqrt(3), 4 HR16 wheels, planned slew',
+        ControllerConfig(t_f=RW_SLEW_TIME, lam=8.0, k=1.0, kappa=0.995, mode='track'),
+        omega0=(0.0, 0.0, 0.0), duration=RW_SLEW_TIME + 10.0, slew_time=RW_SLEW_TIME,
+        wheel_axes=PYRAMID_AXES, wheel_inertia=HR16_SPIN_INERTIA,
+        wheel_max_torque=HR16_MAX_TORQUE, wheel_max_speed=HR16_MAX_SPEED),
 }
 
 

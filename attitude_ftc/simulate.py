@@ -44,7 +44,7 @@ from .vec3 import as_tuple, cross
 
 
 def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance, estimator,
-                reference, record):
+                reference, record, wheels=None):
     """
     Run the sampled-data loop over the samples i = 0..n at t = i h.
 
@@ -59,7 +59,9 @@ def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance, es
     turn: the true state, the :class:`~attitude_ftc.control.ControlOutput`, the true
     tracking errors (the state itself without a reference) and the reference attitude
     (or None). Returns the time at which the state became non-finite (every run's), or
-    None.
+    None. ``wheels``: None (the ideal torque actuator) or a
+    :class:`~attitude_ftc.wheel_loop.WheelLoop` (one run) that gives the controller the
+    wheel momentum and steps the hub + wheels plant in place of ``plant``.
     """
     d = disturbance
     update = controller.update_t
@@ -73,18 +75,22 @@ def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance, es
         if estimate is not None:
             sm, wm = estimate(t, sm, wm)
         sm = wire_t(sm)                              # the controller decodes the estimate
+        hw = () if wheels is None else (wheels.momentum_t(sigma, omega, wm),)
         if reference is not None:
             sd, wd, wdd = reference.state_t(t)
-            out = update(t, sm, wm, (wire_t(sd), wd, wdd))
+            out = update(t, sm, wm, (wire_t(sd), wd, wdd), *hw)
             ds, dw, _ = tracking_errors_t(sigma, omega, sd, wd)
         else:
-            out = update(t, sm, wm, None)
+            out = update(t, sm, wm, None, *hw)
             ds, dw = sigma, omega
         record(sigma, omega, out, ds, dw, sd)
         if i < n:
             u = out.u
-            sigma, omega = step(sigma, omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]), h,
-                                substeps)
+            if wheels is None:
+                sigma, omega = step(sigma, omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]), h,
+                                    substeps)
+            else:
+                sigma, omega = wheels.step_t(sigma, omega, u, d, h, substeps)
             tot = sigma[0] + sigma[1] + sigma[2] + omega[0] + omega[1] + omega[2]
             if not (math.isfinite(tot) if one else np.isfinite(tot).any()):
                 return t + h      # e.g. no guard at 100 Hz: the rest is undefined
@@ -92,7 +98,10 @@ def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance, es
 
 
 def reference_of(scn):
-    """Return the scenario's reference trajectory (Eq. 54, its own J), or None."""
+    """Return the scenario's reference trajectory (Eq. 54, its own J; a slew), or None."""
+    if scn.slew_time > 0.0:
+        from .plan import SlewReference
+        return SlewReference(scn.sigma0, scn.slew_time, scn.h)
     if scn.reference is None:
         return None
     return TorqueFreeReference(scn.reference_body_inertia, scn.reference[0],
@@ -159,6 +168,7 @@ class Result:
         self.guard = guard
         self.diverged = None
         self.handover_time = None      # maneuver time of the switch to PD (pd_handover)
+        self.wheels = None             # wheel_loop.WheelHistory of a reaction-wheel run
 
     def norms(self):
         return (np.linalg.norm(self.dsigma, axis=1), np.linalg.norm(self.domega, axis=1),
@@ -180,7 +190,7 @@ class Result:
 
     def tracking(self):
         """Return True when the errors are tracking errors (delta sigma, delta omega)."""
-        return self.scenario.reference is not None
+        return self.scenario.tracking
 
     def summary(self, times=None, last=10.0):
         """
@@ -286,7 +296,7 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None
     # end (a numpy row assignment per quantity and step cost more than the loop's
     # arithmetic; a new tuple per sample would cost the garbage collector).
     S, W, U, MU, V, DS, DW, SD = ([] for _ in range(8))
-    tracking = scn.reference is not None
+    tracking = scn.tracking
 
     def record(sigma, omega, out, ds, dw, sd):
         S.append(sigma)
@@ -299,10 +309,15 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None
             DW.append(dw)
             SD.append(sd)
 
+    wheels = None
+    if scn.wheels is not None:                         # reaction wheels (wheel_loop)
+        from .wheel_loop import WheelLoop
+        wheels = WheelLoop(scn, n)
     diverged = closed_loop(n, h, scn.substeps, RigidBody(scn.plant_inertia), ctl,
                            wire_t(as_tuple(scn.sigma0)),   # the plant's state is what it
                            as_tuple(scn.omega0),           # publishes
-                           as_tuple(scn.disturbance), estimator, reference_of(scn), record)
+                           as_tuple(scn.disturbance), estimator, reference_of(scn), record,
+                           wheels)
     fill = [(np.nan,) * 3] * (n + 1 - len(S))           # NaN after a divergence
     nans = [np.nan] * len(fill)
     S, W, U = (np.array(x + fill, dtype=float) for x in (S, W, U))
@@ -317,6 +332,7 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None
                  ctl.guard_result)
     res.diverged = diverged        # time at which the state became non-finite, or None
     res.handover_time = ctl.handover_time
+    res.wheels = wheels.history(n) if wheels is not None else None
     return res
 
 
