@@ -45,6 +45,10 @@ RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 # qos_overrides.<topic>.<entity>.<policy>: rclpy reads these (declared already or not)
 # when an entity is created with QoSOverridingOptions; they are left declared for it.
 QOS_OVERRIDES_PREFIX = 'qos_overrides.'
+# The declared value of a double-array parameter whose default is none (Spec.unset_default),
+# and how rcl reads YAML's null in a params file (as a string), also none
+NONE = ''
+NULLS = ('null', '~', 'Null', 'NULL')
 
 
 def node_options(kwargs):
@@ -156,6 +160,8 @@ class Spec:
             parts.append('finite double')
         if t == ParameterType.PARAMETER_DOUBLE_ARRAY:
             parts.append('%d finite doubles' % self.length if self.length else 'finite doubles')
+            if self.unset_default:
+                parts.append("'' = none (the default)")
         if self.range is not None:
             lo, hi = self.range
             parts.append('in [%s, %s]' % (lo, hi))
@@ -163,7 +169,7 @@ class Spec:
 
     def descriptor(self, extra=''):
         d = ParameterDescriptor(name=self.name, type=self.type, description=self.description,
-                                read_only=self.read_only)
+                                read_only=self.read_only, dynamic_typing=self.unset_default)
         text = self.constraints()
         if extra:
             text = (text + '; ' if text else '') + extra
@@ -177,10 +183,27 @@ class Spec:
                 d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
         return d
 
+    @property
+    def unset_default(self):
+        """
+        Whether the default is an empty double array ("none": declared as :data:`NONE`).
+
+        rclpy cannot declare an empty double array (it types [] as a byte array), and
+        rcl reads an empty YAML list as no value at all, which rclpy then refuses to
+        declare; so such a parameter is dynamically typed, '' (or YAML's null) meaning
+        none, and a value is a list of doubles. ``ros2 param dump`` writes '' and
+        loads back.
+        """
+        return self.type == ParameterType.PARAMETER_DOUBLE_ARRAY and not len(self.default)
+
     def normalize(self, value):
         """Return a plain Python value (rclpy hands out array.array for arrays)."""
         if self.type == ParameterType.PARAMETER_DOUBLE_ARRAY:
-            return tuple(float(x) for x in value)
+            if self.unset_default and (value is None or value in (NONE,) + NULLS):
+                return ()
+            if isinstance(value, (str, bool, int, float)):
+                return value            # not an array: check() rejects it
+            return tuple(float(x) if isinstance(x, float) else x for x in value)
         return value
 
     def check(self, value):
@@ -190,6 +213,9 @@ class Spec:
             if not math.isfinite(value):
                 return '%s must be a finite double, got %r' % (self.name, value)
         elif t == ParameterType.PARAMETER_DOUBLE_ARRAY:
+            if not isinstance(value, tuple) or not all(isinstance(x, float) for x in value):
+                return '%s must be a list of doubles%s, got %r' % (
+                    self.name, " or '' (none)" if self.unset_default else '', value)
             if self.length is not None and len(value) != self.length:
                 return '%s must have exactly %d elements, got %d' % (
                     self.name, self.length, len(value))
@@ -230,8 +256,9 @@ class ParamGlue:
         overrides = take_overrides(node)
         self.unknown = report_unknown(node, overrides, self.specs)
         for s in specs:
+            default = NONE if s.unset_default else s.default
             try:
-                node.declare_parameter(s.name, s.default, s.descriptor(extra.get(s.name, '')))
+                node.declare_parameter(s.name, default, s.descriptor(extra.get(s.name, '')))
             except InvalidParameterTypeException:   # e.g. `t_f: 30` for a double
                 value = overrides.get(s.name, '?')
                 hint = ''
