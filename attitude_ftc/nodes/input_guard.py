@@ -18,6 +18,8 @@ fault               rule                                                        
 ``old_stamp``       stamp older than the last accepted message of this topic    rejected
 ``non_finite``      any NaN or Inf component                                    rejected
 ``bad_quaternion``  |q|^2 outside 1 +- 0.01 (tf2's rule), or zero               rejected
+``bad_shape``       a JointState (wheels) without one value per wheel, or with  rejected
+                    joint names other than the wheels' (wheel_1 .. wheel_N)
 ``normalised``      |q|^2 - 1 within +-0.01 but beyond +-1e-6                   normalised
 ``duplicate``       the stamp of the last accepted message of this topic again  passed on
 ==================  ==========================================================  =========
@@ -52,7 +54,8 @@ from geometry_msgs.msg import QuaternionStamped
 from .conversions import NS_PER_S, stamp_ns
 from .sync import StampSync
 
-REJECTED = ('bad_stamp', 'future_stamp', 'old_stamp', 'non_finite', 'bad_quaternion')
+REJECTED = ('bad_stamp', 'future_stamp', 'old_stamp', 'non_finite', 'bad_quaternion',
+            'bad_shape')
 KINDS = REJECTED + ('normalised', 'duplicate')
 # Counted, not warned: the lockstep protocol's own repeats.
 QUIET = frozenset(('duplicate',))
@@ -67,6 +70,7 @@ _TEXT = {
     'old_stamp': 'stamp older than the last accepted one',
     'non_finite': 'non-finite components',
     'bad_quaternion': 'zero or far-from-unit quaternion',
+    'bad_shape': "not one value per wheel, or joint names other than the wheels'",
     'normalised': 'quaternion not of unit norm (normalised)',
     'duplicate': 'stamp of the last accepted message again (content ignored)',
 }
@@ -250,6 +254,33 @@ class InputGuard:
                 v = (v[0] / n, v[1] / n, v[2] / n, v[3] / n)
                 q.x, q.y, q.z, q.w = v
                 self._count(topic, 'normalised', '|q| = %.6g' % n)
+        if verdict == 'duplicate':
+            self._count(topic, 'duplicate', 't=%.9f s' % (ns / NS_PER_S))
+        self._last_ns[topic] = ns
+        return verdict or 'new', ns, v
+
+    def check_joint_ns(self, topic, msg, field, names):
+        """
+        Check a sensor_msgs/JointState whose ``field`` carries one value per joint.
+
+        The stamp rules, then the shape (``field``, e.g. 'velocity' or 'effort', has
+        exactly ``len(names)`` values; ``msg.name`` is empty or ``names`` in order), then
+        finiteness. Returns (verdict, stamp ns, values) as :meth:`check_ns` does.
+        """
+        ns, verdict = self._stamp(topic, msg.header.stamp)
+        if verdict and verdict != 'duplicate':
+            self._count(topic, verdict, 't=%.9f s' % (ns / NS_PER_S) if ns is not None
+                        else '')
+            return '', ns, None
+        v = tuple(getattr(msg, field))
+        if len(v) != len(names) or (len(msg.name) and tuple(msg.name) != tuple(names)):
+            self._count(topic, 'bad_shape', '(%d %s values for %d wheels, names %s)' % (
+                len(v), field, len(names), list(msg.name)))
+            return '', ns, None
+        isfinite = math.isfinite
+        if not all(isfinite(x) for x in v):
+            self._count(topic, 'non_finite', repr(v))
+            return '', ns, None
         if verdict == 'duplicate':
             self._count(topic, 'duplicate', 't=%.9f s' % (ns / NS_PER_S))
         self._last_ns[topic] = ns
