@@ -4,7 +4,10 @@
 Subscribes estimate/attitude + estimate/angular_velocity (paired by stamp) and, in
 'track' mode, reference/attitude + reference/angular_velocity +
 reference/angular_acceleration; publishes cmd/torque (Vector3Stamped, N m, body frame)
-stamped with the estimate's stamp t_i: the plant holds it over [t_i, t_i + h).
+stamped with the estimate's stamp t_i: the plant holds it over [t_i, t_i + h). With
+reaction wheels (``wheel_axes`` set) it also reads wheels/state (the wheel momentum h_w in
+the law) and publishes cmd/wheel_torque, the allocated wheel torques the plant then
+applies (:mod:`.wheels`).
 
 The maneuver clock (mu(t), t = 0 .. t_f) starts at the stamp of the first estimate.
 It re-arms (t = 0 at the next estimate, from the current state) on ``~/start``
@@ -50,6 +53,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from . import qos
+from . import wheels as wheels_glue
 from .conversions import grid_seconds, ns_to_sec, ns_to_stamp, period_ns, set_stamp, vec_to_msg
 from .defaults import DEFAULTS
 from .diagnostics import OK, publish_periodically, RollingStats, TimingRecord, WARN
@@ -76,7 +80,8 @@ REARM = frozenset(('t_f', 'lambda', 'k', 'kappa', 'inertia', 'guard', 'guard_mar
 LIVE = frozenset(('torque_limit', 'pd_K', 'pd_P'))
 # ROS parameter -> ControllerConfig field (all others have the same name).
 FIELD = {'lambda': 'lam'}
-NOT_CONFIG = frozenset(('stale_timeout', 'lockstep', 'timing_record_path'))
+NOT_CONFIG = frozenset(('stale_timeout', 'lockstep', 'timing_record_path')) | \
+    wheels_glue.CONTROLLER_NAMES
 # Control periods of transport delay the guard assumes in real time when guard_delay = -1:
 # the estimator's timer phase against the plant's (< 1) plus publish latency (< 1).
 REALTIME_GUARD_DELAY = 2
@@ -131,7 +136,7 @@ SPECS = [
                   '+ reference of the same stamp); false: newest reference, stale '
                   'estimates dropped'),
     timing_record_spec('torque published'),
-]
+] + wheels_glue.controller_specs()
 
 
 def make_config(v):
@@ -142,6 +147,13 @@ def make_config(v):
     cfg = ControllerConfig(**kwargs)
     cfg.validate()
     return cfg
+
+
+def _build(v):
+    """Check the values on set: build the ControllerConfig and the wheel array (ValueError)."""
+    if 'wheel_axes' in v:
+        wheels_glue.array_of(v)
+    return make_config(v)
 
 
 def _json_safe(v):
@@ -173,6 +185,10 @@ TOPICS = (
      '', 'desired angular acceleration (rad/s^2, desired frame; track mode)'),
     ('cmd/torque', 'geometry_msgs/msg/Vector3Stamped', 'pub', 'LOOP', '',
      'control torque u (N m, body frame), stamped with its estimate'),
+    ('wheels/state', 'sensor_msgs/msg/JointState', 'sub', ('INPUT', 'SENSOR_INPUT'),
+     'wheels', 'wheel speeds (velocity, rad/s) for the wheel momentum h_w of the law'),
+    ('cmd/wheel_torque', 'sensor_msgs/msg/JointState', 'pub', 'LOOP', 'wheels',
+     'effort = wheel motor torques (N m) allocated from u, stamped with its estimate'),
     ('~/status', 'std_msgs/msg/String', 'pub', 'MONITOR', '',
      'one JSON object per control update (mu, t_go, V, cap reason, counters)'),
     # the plottable signals (nodes/signals.py), published while subscribed
@@ -207,7 +223,7 @@ class Controller(Node):
 
     def __init__(self, **kwargs):
         super().__init__('controller', **node_options(kwargs))
-        self._params = ParamGlue(self, SPECS, make_config, self._apply)
+        self._params = ParamGlue(self, SPECS, _build, self._apply)
         v = self._params.values
         self.config = make_config(v)
         self._ctrl = FiniteTimeController(self.config)
@@ -261,6 +277,11 @@ class Controller(Node):
                                     qos.reader(self._lockstep, sensor=True))
         self.guard.subscribe_synced('reference', REFERENCE_TOPICS, self._on_reference,
                                     qos.reader(self._lockstep))
+        # reaction wheels (wheel_axes set): wheels/state in, cmd/wheel_torque out
+        wheels = wheels_glue.array_of(v)
+        self._wheels = (wheels_glue.ControllerWheels(self, wheels, self._lockstep,
+                                                     self._compute, 1)
+                        if wheels is not None else None)
         self.create_service(Trigger, '~/start', self._on_start)
         if not self._lockstep:
             # real time only: a timer on the node clock costs the executor work at every
@@ -323,6 +344,8 @@ class Controller(Node):
                 self.counters['repeated'] += 1
                 if self._last_torque is not None:
                     self._pub_u.publish(self._within_limit(self._last_torque))
+                    if self._wheels is not None:
+                        self._wheels.republish()
                 return
             if ns < self._last_ns:
                 self.counters['out_of_order'] += 1
@@ -372,9 +395,16 @@ class Controller(Node):
         """Publish the first torque again (start-up, see :mod:`.startup`)."""
         self.counters['startup_repeats'] += 1
         self._pub_u.publish(self._within_limit(self._last_torque))
+        if self._wheels is not None and key in (None, self._wheels.key):
+            self._wheels.republish()
 
     # -- control ------------------------------------------------------------------------
     def _compute(self, ns, sigma, omega, ref):
+        h_w = None
+        if self._wheels is not None:    # None: waits for the wheel state of this stamp
+            h_w = self._wheels.momentum(ns, sigma, omega, ref)
+            if h_w is None:
+                return
         self._last_ns = ns
         if self._ref_by_ns:
             for old in [s for s in self._ref_by_ns if s < ns]:
@@ -395,8 +425,10 @@ class Controller(Node):
             self.get_logger().info('maneuver armed at t=%.3f s (%s)' % (
                 self.armed_at, self._arm_pending))
             self._arm_pending = None
+            if self._wheels is not None:    # one warning if the wheels cannot fly it
+                self._wheels.armed(self.config, ns, sigma, omega, ref)
         t = grid_seconds(ns - self._armed_ns, self._h_ns, self._h)
-        out = self._ctrl.update_t(t, sigma, omega, ref)
+        out = self._ctrl.update_t(t, sigma, omega, ref, h_w)
         msg = self._torque_msg          # filled in place: publish serialises it at once
         stamp, vector = self._torque_parts
         set_stamp(stamp, ns)
@@ -407,6 +439,8 @@ class Controller(Node):
         self._upd_n += 1
         self._sat_n += bool(out.saturated)
         self._pub_u.publish(msg)
+        if self._wheels is not None:
+            self._wheels.publish(ns, out.u)
         self.timing.add(ns)
         if self.startup.active:
             self.startup.sample()
@@ -450,6 +484,8 @@ class Controller(Node):
         d['kappa_mu_cap'] = core['kappa_mu_cap']
         d['counters'] = dict(self.counters, saturated=core['saturated'],
                              invalid=core['invalid'])
+        if self._wheels is not None:
+            d['wheels'] = self._wheels.status()
         return d
 
     def _publish_status(self, t, out):
@@ -481,6 +517,8 @@ class Controller(Node):
         msg.header.frame_id = 'body'
         self._pub_u.publish(msg)
         self._last_torque = msg
+        if self._wheels is not None:
+            self._wheels.publish_zero(stamp)
         self.get_logger().warning('STALE: no estimate for %.3g s: zero torque published; '
                                   'the maneuver re-arms when estimates resume' % timeout,
                                   throttle_duration_sec=5.0)
@@ -492,8 +530,11 @@ class Controller(Node):
 
     def _diagnostics(self):
         st = self.status(ns_to_sec(self._last_ns) if self._last_ns is not None else None)
-        values = {k: v for k, v in st.items() if k not in ('counters', 'u', 'inputs')}
+        values = {k: v for k, v in st.items()
+                  if k not in ('counters', 'u', 'inputs', 'wheels')}
         values.update(st['counters'])
+        if 'wheels' in st:
+            values.update({k: v for k, v in st['wheels'].items() if k != 'wheel_torque'})
         inputs, recent = self.guard.diagnostic_values()
         values.update(inputs)
         values.update(self._latency.values('latency'))

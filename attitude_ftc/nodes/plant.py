@@ -3,7 +3,10 @@
 
 Publishes truth/attitude (QuaternionStamped, body w.r.t. inertial) and
 truth/angular_velocity (Vector3Stamped, rad/s, body), stamped with the time of the state;
-subscribes cmd/torque (Vector3Stamped, N m, body).
+subscribes cmd/torque (Vector3Stamped, N m, body). With reaction wheels (``wheel_axes``
+set) it steps the hub + wheels body, publishes wheels/state and subscribes
+cmd/wheel_torque instead of cmd/torque (sensor_msgs/JointState, :mod:`.wheels`): below,
+"torque" is then the wheel torque.
 
 lockstep = true (sim time): the plant owns time. It publishes /clock and the initial
 state at t = 0; then, each time cmd/torque stamped with the current state time t_i
@@ -59,6 +62,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from . import qos
+from . import wheels as wheels_glue
 from .conversions import period_ns, set_stamp, sigma_to_quat_msg, vec_to_msg
 from .defaults import DEFAULTS
 from .diagnostics import OK, publish_periodically, RollingStats, TimingRecord, WARN
@@ -116,11 +120,12 @@ SPECS = [
          'estimator and a recorder); 0 = start at once. Ignored in real time. Start-up only',
          range=(0, 1000), read_only=True),
     timing_record_spec('cmd/torque accepted'),
-]
+] + wheels_glue.plant_specs()
 
 
 def _build(v):
     RigidBody(v['inertia'])
+    wheels_glue.array_of(v)
     period_ns(v['control_period'])
     return v
 
@@ -135,8 +140,13 @@ TOPICS = (
      'true body angular velocity (rad/s, body frame)'),
     ('/clock', 'rosgraph_msgs/msg/Clock', 'pub', 'CLOCK', 'lockstep',
      'sim time: the time of the state just published'),
-    ('cmd/torque', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'INPUT', '',
+    ('cmd/torque', 'geometry_msgs/msg/Vector3Stamped', 'sub', 'INPUT', 'no wheels',
      'control torque (N m, body frame) held over [stamp, stamp + h)'),
+    ('wheels/state', 'sensor_msgs/msg/JointState', 'pub', 'LOOP', 'wheels',
+     'wheel_1..N: velocity = wheel speeds (rad/s, relative to the body) of the state, '
+     'effort = motor torques (N m) applied over the step that ended at the stamp'),
+    ('cmd/wheel_torque', 'sensor_msgs/msg/JointState', 'sub', 'INPUT', 'wheels',
+     'effort = wheel motor torque commands (N m) held over [stamp, stamp + h)'),
     ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'pub', 'MONITOR', '',
      'level, message and counters, 1 Hz wall time'),
 )
@@ -178,7 +188,7 @@ class Plant(Node):
         self._k0 = 0                    # step at which the history starts
         self._torque_age = RollingStats()   # real time: torque stamp -> its arrival
         self.timing = TimingRecord(v['timing_record_path'])
-        self._u = (0.0, 0.0, 0.0)
+        self._u = self._zero = (0.0, 0.0, 0.0)
         self._u_rx = None               # monotonic time of the last torque (real time)
         self._last_pub = None           # monotonic time of the last state publication
 
@@ -202,9 +212,21 @@ class Plant(Node):
         stamp = self._att_msg.header.stamp
         self._rate_msg.header.stamp = self._clock_msg.clock = stamp
         self._parts = (stamp, self._att_msg.quaternion, self._rate_msg.vector)
-        self._sub_torque = self.create_subscription(Vector3Stamped, 'cmd/torque',
-                                                    self._on_torque,
-                                                    qos.reader(self._lockstep))
+        # reaction wheels (wheel_axes set): their state, wheels/state, cmd/wheel_torque
+        self._wheels = None
+        wheels = wheels_glue.array_of(v)
+        if wheels is not None:
+            self._wheels = wheels_glue.PlantWheels(self, wheels, v['inertia'], self.omega,
+                                                   v['wheel_speeds0'],
+                                                   3 if self._lockstep else 2)
+            self._u = self._zero = self._wheels.zero
+            self._sub_torque = self.create_subscription(
+                wheels_glue.JointState, wheels_glue.COMMAND_TOPIC, self._on_wheel_torque,
+                qos.reader(self._lockstep))
+        else:
+            self._sub_torque = self.create_subscription(Vector3Stamped, 'cmd/torque',
+                                                        self._on_torque,
+                                                        qos.reader(self._lockstep))
         # cmd/torque is checked first (NaN/Inf, stamps): lockstep, no torque newer than
         # the state; real time, at most one period + 0.1 s newer than the wall clock
         self.guard = (InputGuard(self, self._h, True, tolerance_ns=0,
@@ -264,6 +286,8 @@ class Plant(Node):
                 self._history.append((self._state_ns, self.sigma, self.omega))
         if 'inertia' in changed:
             self._body = RigidBody(v['inertia'])
+            if self._wheels is not None:
+                self._wheels.rebuild(v['inertia'])
         self._d = v['disturbance']
         if self._done_reached() and not self.done.done():
             self._finish()
@@ -280,10 +304,19 @@ class Plant(Node):
         return duration > 0.0 and elapsed >= duration - 0.5 * self._h
 
     # -- loop -----------------------------------------------------------------------
+    def _on_wheel_torque(self, msg):
+        """cmd/wheel_torque: checked (one finite effort per wheel), then as a torque."""
+        if self.done.done():
+            return
+        self._on_checked(*self.guard.check_joint_ns(wheels_glue.COMMAND_TOPIC, msg, 'effort',
+                                                    self._wheels.wheels.names))
+
     def _on_torque(self, msg):
         if self.done.done():
             return
-        verdict, ns, u = self.guard.check_ns('cmd/torque', msg)    # u: finite
+        self._on_checked(*self.guard.check_ns('cmd/torque', msg))    # u: finite
+
+    def _on_checked(self, verdict, ns, u):
         if not verdict:             # rejected (counted, throttled warning): last good u
             self.counters['bad_torques'] += 1
             return
@@ -325,7 +358,7 @@ class Plant(Node):
         u = self._u
         if self._u_rx is None or \
                 time.monotonic() - self._u_rx > self._params.values['torque_timeout']:
-            u = (0.0, 0.0, 0.0)
+            u = self._zero
             if self._u_rx is None and self._sub_torque.get_publisher_count() == 0:
                 self.counters['unconnected'] += 1     # no controller (yet)
             else:
@@ -340,15 +373,22 @@ class Plant(Node):
         period later).
         """
         v = self._params.values
-        u, saturated = saturate_t(u, v['torque_limit'])   # actuator saturation, on the norm
-        if saturated:
-            self.counters['saturated'] += 1
-        if self._keep_history:
-            self._u_history.append(u)
         d = self._d
-        self.sigma, self.omega = self._body.step_t(
-            self.sigma, self.omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]),
-            self._h if h is None else h, v['substeps'])
+        if self._wheels is not None:    # u: the wheels' motor torque commands
+            self.sigma, self.omega = self._wheels.step_t(
+                self.sigma, self.omega, u, d, self._h if h is None else h, v['substeps'],
+                self._keep_history)
+            if self._keep_history:      # the body torque the wheels applied
+                self._u_history.append(self._wheels.body_torque())
+        else:
+            u, saturated = saturate_t(u, v['torque_limit'])   # actuator saturation (norm)
+            if saturated:
+                self.counters['saturated'] += 1
+            if self._keep_history:
+                self._u_history.append(u)
+            self.sigma, self.omega = self._body.step_t(
+                self.sigma, self.omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]),
+                self._h if h is None else h, v['substeps'])
         self.k += 1
         self._state_ns = self._state_ns + self._h_ns if state_ns is None else state_ns
         self.guard.note_clock(self._state_ns)   # the newest time its stamp rule compares with
@@ -370,10 +410,13 @@ class Plant(Node):
             self._pub_clock.publish(self._clock_msg)
         sigma_to_quat_msg(self.sigma, att_q)
         vec_to_msg(self.omega, rate_v)
-        if self._keep_history and len(self._history) == self.k - self._k0:
+        keep = self._keep_history and len(self._history) == self.k - self._k0
+        if keep:
             self._history.append((ns, self.sigma, self.omega))
         self._pub_att.publish(att)
         self._pub_rate.publish(rate)
+        if self._wheels is not None:
+            self._wheels.publish(stamp, self.omega, keep)
         self._last_pub = time.monotonic()
         self._state_msgs = (self._clock_msg if self._pub_clock is not None else None,
                             att, rate)
@@ -399,6 +442,8 @@ class Plant(Node):
             self._pub_att.publish(att)
         if key in (None, 1):
             self._pub_rate.publish(rate)
+        if self._wheels is not None and key in (None, self._wheels.key):
+            self._wheels.pub.publish(self._wheels.msg)
 
     def _watchdog(self):
         """
@@ -450,13 +495,16 @@ class Plant(Node):
         record_path, which keeps no history).
         """
         t = np.array([h[0] for h in self._history], dtype=np.int64)
-        return {
+        out = {
             't_ns': t,
             't': t / 1e9,
             'sigma': np.array([h[1] for h in self._history], dtype=float).reshape(-1, 3),
             'omega': np.array([h[2] for h in self._history], dtype=float).reshape(-1, 3),
             'u': np.array(self._u_history, dtype=float).reshape(-1, 3),
         }
+        if self._wheels is not None:
+            out.update(self._wheels.trajectory(np))
+        return out
 
     def _write_record(self):
         path = self._params.values['record_path']
@@ -464,6 +512,8 @@ class Plant(Node):
             return
         data = self.trajectory()
         data.update({k: np.int64(c) for k, c in self.counters.items()})
+        if self._wheels is not None:
+            data.update({k: np.int64(c) for k, c in self._wheels.counters().items()})
         tmp = path + '.tmp.npz'
         np.savez(tmp, **data)
         os.replace(tmp, path)
@@ -476,6 +526,8 @@ class Plant(Node):
         values.update(inputs)
         values.update(self._torque_age.values('torque_age'))
         values['waiting_subscribers'] = self._gate is not None
+        if self._wheels is not None:
+            values.update(self._wheels.counters())
         level = WARN if self.counters['torque_timeouts'] or recent else OK
         message = 'done' if self.done.done() else (
             'waiting for subscribers' if self._gate is not None else 'stepping')
@@ -490,7 +542,8 @@ class Plant(Node):
         if not self.done.done():
             self._write_record()
         else:                       # the final state reaches the subscribers before exit
-            for pub in (self._pub_att, self._pub_rate, self._pub_clock):
+            for pub in (self._pub_att, self._pub_rate, self._pub_clock,
+                        self._wheels and self._wheels.pub):
                 if pub is not None and self.context.ok():
                     pub.wait_for_all_acked(Duration(seconds=1.0))
         self.timing.write()
