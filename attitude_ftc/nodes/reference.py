@@ -9,7 +9,9 @@ with the time they describe.
 hold = false: the torque-free rigid body of Eq. 54 from sigma_d0, omega_d0 (the core's
 TorqueFreeReference on the control-period grid). hold = true: the constant target
 sigma_d0 with zero rate and acceleration (attitude hold / slew to an arbitrary
-set-point with the controller in 'track' mode).
+set-point with the controller in 'track' mode). slew_time T > 0: the planner's
+rest-to-rest eigen-axis slew from sigma_d0 to sigma = 0 in T seconds (the core's
+SlewReference, :mod:`attitude_ftc.plan`; it holds 0 after T), e.g. config/rw_slew.yaml.
 
 Reference time is the time since the first tick: in lockstep the first /clock sample
 (t = 0 of the plant), in real time the first timer tick.
@@ -29,8 +31,10 @@ from .defaults import DEFAULTS
 from .diagnostics import OK, publish_periodically, WARN
 from .entry import run
 from .input_guard import InputGuard
-from .params import control_period_spec, inertia_spec, lockstep_spec, node_options, ParamGlue, Spec
+from .params import (control_period_spec, inertia_spec, INF, lockstep_spec, node_options,
+                     ParamGlue, Spec)
 from .startup import StartupRepeater
+from ..plan import SlewReference
 from ..reference import HoldReference, TorqueFreeReference
 
 _D = DEFAULTS['reference']
@@ -48,12 +52,17 @@ SPECS = [
     control_period_spec(_D['control_period'], 'the grid step of the reference integration '
                         'and the real-time publication period'),
     Spec('substeps', _D['substeps'], 'RK4 sub-steps per grid step', range=(1, 100000)),
+    Spec('slew_time', 0.0,
+         'Slew time T (s) > 0: the planned eigen-axis slew from sigma_d0 to sigma = 0 in T '
+         '(python -m attitude_ftc.plan; overrides hold); 0 = none', range=(0.0, INF)),
     lockstep_spec(_D['lockstep'], 'true: one reference per /clock tick (sim time); false: '
                   'timer every control_period'),
 ]
 
 
 def _build(v):
+    if v.get('slew_time', 0.0) > 0.0:
+        return SlewReference(v['sigma_d0'], v['slew_time'], v['control_period'])
     if v['hold']:
         return HoldReference(v['sigma_d0'])
     return TorqueFreeReference(v['inertia'], v['sigma_d0'], v['omega_d0'],
@@ -111,7 +120,7 @@ class Reference(Node):
         self._ref = _build(v)
         self._last = None
         self.get_logger().info('reference restarted (%s)' % (
-            'hold' if v['hold'] else 'torque-free'))
+            'slew' if v['slew_time'] > 0.0 else 'hold' if v['hold'] else 'torque-free'))
 
     def reference_time(self, ns):
         """Return the reference time (s) of stamp ns (the core snaps it to its grid of h)."""
