@@ -28,6 +28,8 @@ CONFIG_FILES = {
                       'fixed kappa = 0.85 (FKM)',
     'fig4_noise_fft': 'Fig. 4 (red): noisy star tracker / gyro at 100 Hz, mu capped by the '
                       'FFT heuristic (256 samples, 10 Hz)',
+    'rw_slew': 'reaction wheels: 4 HR16-class wheels (pyramid) fly the planned slew of pi '
+               'about [1, 1, 1]/sqrt(3) from rest',
 }
 
 NODES = ('plant', 'estimator', 'controller', 'reference')
@@ -54,6 +56,8 @@ def _noise(sc):
 
 def _reference(sc):
     """(sigma_d0, omega_d0, hold) of the scenario's reference."""
+    if sc.slew_time > 0.0:             # the planned slew from the initial attitude
+        return _vec(sc.sigma0), (0.0, 0.0, 0.0), False
     if sc.reference is None:
         return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), True
     s, w = sc.reference
@@ -79,6 +83,22 @@ def controller_params(cfg):
         'pd_K': float(cfg.pd_K),
         'pd_P': float(cfg.pd_P),
     }
+
+
+def wheel_params(sc):
+    """Return the wheel parameters of the plant and the controller ({} without wheels)."""
+    if not sc.wheel_axes:
+        return {}, {}
+    ctl = {
+        'wheel_axes': tuple(float(x) for row in sc.wheel_axes for x in row),
+        'wheel_inertia': float(sc.wheel_inertia),
+        'wheel_max_torque': float(sc.wheel_max_torque),
+        'wheel_max_speed': float(sc.wheel_max_speed),
+    }
+    plant = dict(ctl, wheel_friction=float(sc.wheel_friction))
+    if sc.wheel_speeds0:
+        plant['wheel_speeds0'] = tuple(float(x) for x in sc.wheel_speeds0)
+    return plant, ctl
 
 
 def scenario_params(sc, lockstep=True):
@@ -108,6 +128,9 @@ def scenario_params(sc, lockstep=True):
     controller = dict(common, **controller_params(
         sc.controller.replace(control_period=h, guard=True)))
     controller['stale_timeout'] = STALE_TIMEOUT
+    wheels_plant, wheels_controller = wheel_params(sc)
+    plant.update(wheels_plant)
+    controller.update(wheels_controller)
     reference = dict(common, **{
         'inertia': _vec(sc.reference_body_inertia, 9),
         'sigma_d0': sigma_d0,
@@ -116,6 +139,8 @@ def scenario_params(sc, lockstep=True):
         'control_period': h,
         'substeps': int(sc.substeps),
     })
+    if sc.slew_time > 0.0:
+        reference['slew_time'] = float(sc.slew_time)
     return {'plant': plant, 'estimator': estimator, 'controller': controller,
             'reference': reference}
 

@@ -28,6 +28,9 @@ NODE_MODULES = (
 
 COMMAND = 'python -m attitude_ftc.nodes.reference_doc --write docs/REFERENCE.md'
 
+# The TOPICS rows' conditions as the table says them (others as they are).
+WHEN = {'wheels': 'wheel_axes set', 'no wheels': 'wheel_axes not set'}
+
 # Topics rclpy itself gives every node (not in the TOPICS tables).
 INFRASTRUCTURE = ('/rosout', '/parameter_events')
 
@@ -108,7 +111,7 @@ def topic_table(topics):
             '| --- | --- | --- | --- | --- | --- |']
     for name, msg_type, direction, qos_field, when, meaning in topics:
         rows.append('| `%s` | `%s` | %s | %s | %s | %s |' % (
-            name, msg_type, direction, _qos_cell(qos_field), when or 'always',
+            name, msg_type, direction, _qos_cell(qos_field), WHEN.get(when, when) or 'always',
             _cell(meaning)))
     return rows
 
