@@ -51,7 +51,7 @@ def test_default_plan_is_the_lockstep_regulation_loop():
 @pytest.mark.parametrize('scenario', sorted(CONFIG_FILES))
 def test_reference_only_for_tracking(scenario):
     names = [n.executable for n in launch_plan.plan(scenario)]
-    assert ('reference' in names) == (scenario == 'fig3_tracking')
+    assert ('reference' in names) == (scenario in ('fig3_tracking', 'rw_slew'))
 
 
 def test_realtime_namespace_and_record(tmp_path):
@@ -76,9 +76,10 @@ def _loop_publications(executables):
     import importlib
     out = set()
     for exe in executables:
-        for name, _, way, profile, _, _ in importlib.import_module(
+        for name, _, way, profile, when, _ in importlib.import_module(
                 'attitude_ftc.nodes.' + exe).TOPICS:
-            if way == 'pub' and profile in ('LOOP', 'CLOCK'):
+            # the wheel topics are not among the recorder's (attitude_ftc.bag.TOPICS)
+            if way == 'pub' and profile in ('LOOP', 'CLOCK') and when != 'wheels':
                 out.add(name)
     return out
 

@@ -27,13 +27,15 @@ def _graph(node):
     return pubs, subs
 
 
-def _rows(node, topics, lockstep):
+def _rows(node, topics, lockstep, wheels=False):
     """Return (resolved name, type, direction, QoS profile) of the rows in effect."""
     rows = []
     for name, msg_type, direction, qos_field, when, _ in topics:
-        assert when in ('', 'lockstep', 'real time'), (name, when)
+        assert when in ('', 'lockstep', 'real time', 'wheels', 'no wheels'), (name, when)
         assert direction in ('pub', 'sub'), (name, direction)
         if when == 'lockstep' and not lockstep or when == 'real time' and lockstep:
+            continue
+        if when == 'wheels' and not wheels or when == 'no wheels' and wheels:
             continue
         profile = reference_doc.qos_profile(reference_doc.qos_name(qos_field, lockstep))
         rows.append((node.resolve_topic_name(name), msg_type, direction, profile))
@@ -61,21 +63,35 @@ def _check_qos(node, rows):
                     (profile.reliability, profile.durability)))
 
 
+def _cases():
+    """(module, class, executable, wheels): with wheels too for the nodes that have them."""
+    for mod_name, class_name, exe in reference_doc.NODE_MODULES:
+        yield pytest.param(mod_name, class_name, exe, False, id=exe)
+        names = {s.name for s in reference_doc.node_specs(reference_doc.node_module(mod_name))}
+        if 'wheel_axes' in names:
+            yield pytest.param(mod_name, class_name, exe, True, id=exe + '-wheels')
+
+
 @pytest.mark.parametrize('lockstep', [True, False], ids=['lockstep', 'realtime'])
-@pytest.mark.parametrize('mod_name,class_name,exe', reference_doc.NODE_MODULES)
-def test_live_topics_equal_the_table(ros, tmp_path, mod_name, class_name, exe, lockstep):
+@pytest.mark.parametrize('mod_name,class_name,exe,wheels', list(_cases()))
+def test_live_topics_equal_the_table(ros, tmp_path, mod_name, class_name, exe, wheels,
+                                     lockstep):
     from rclpy.parameter import Parameter
     module = importlib.import_module('attitude_ftc.nodes.' + mod_name)
     ctx = ros.context()
     ex = ros.executor(ctx)
     names = {s.name for s in reference_doc.node_specs(module)}
     overrides = [Parameter('lockstep', value=lockstep)] if 'lockstep' in names else []
+    if wheels:                          # the 4-wheel pyramid of config/rw_slew.yaml
+        from attitude_ftc.constants import PYRAMID_AXES
+        overrides.append(Parameter('wheel_axes', value=[x for row in PYRAMID_AXES
+                                                        for x in row]))
     if 'path' in names:                 # the recorder's required bag folder
         overrides.append(Parameter('path', value=str(tmp_path / 'bag')))
     node = ros.add(ex, getattr(module, class_name)(
         context=ctx, namespace=NAMESPACE, parameter_overrides=overrides))
     assert node.get_fully_qualified_name() == '%s/%s' % (NAMESPACE, exe)
-    rows = _rows(node, module.TOPICS, lockstep)
+    rows = _rows(node, module.TOPICS, lockstep, wheels)
     want = _expected(rows)
     deadline = time.monotonic() + 30.0
     got = _graph(node)

@@ -46,7 +46,10 @@ def test_config_equals_scenario(name):
     assert (CONFIG / (name + '.yaml')).read_text() == defaults.params_file_text(name)
 
 
-@pytest.mark.parametrize('name', sorted(defaults.CONFIG_FILES))
+PAPER_FIGURES = sorted(n for n in defaults.CONFIG_FILES if n.startswith('fig'))
+
+
+@pytest.mark.parametrize('name', PAPER_FIGURES)
 def test_config_carries_the_papers_values(name):
     """Independent of the scenario module: the numbers printed in the paper."""
     data = _load(name)
@@ -85,6 +88,40 @@ def test_config_carries_the_papers_values(name):
         assert ref['omega_d0'] == [0.01, 0.01, 0.01]
     else:
         assert ctl['mode'] == 'regulate'
+
+
+def test_rw_slew_config_carries_the_wheels_data_sheet_values():
+    """
+    Independent of the scenario module: rw_slew's spacecraft, wheels and maneuver.
+
+    The paper's J and sigma(0) at rest; four HR16-class wheels (Honeywell HR16 data
+    sheet: 0.2 N m motor torque, 6000 rpm, 50 N m s at that speed) in the pyramid whose
+    axes are the cube's diagonals (G G^T = 4/3 I); the same wheels on the plant and the
+    controller; the controller tracks the reference's slew, whose time is t_f.
+    """
+    data = _load('rw_slew')
+    plant = data['/plant']['ros__parameters']
+    ctl = data['/controller']['ros__parameters']
+    ref = data['/reference']['ros__parameters']
+    J = [95.0, -0.69, 0.18, -0.69, 190.0, 0.12, 0.18, 0.12, 142.5]      # Eq. 53
+    assert plant['inertia'] == J and ctl['inertia'] == J
+    e = np.ones(3) / math.sqrt(3.0)
+    np.testing.assert_allclose(plant['sigma0'], e, rtol=1e-15)
+    assert plant['omega0'] == [0.0, 0.0, 0.0]
+    G = np.array(plant['wheel_axes']).reshape(4, 3).T
+    np.testing.assert_allclose(G @ G.T, 4.0 / 3.0 * np.eye(3), atol=1e-15)
+    np.testing.assert_allclose(np.abs(G), 1.0 / math.sqrt(3.0), rtol=1e-15)
+    assert plant['wheel_max_torque'] == 0.2
+    rpm = plant['wheel_max_speed'] * 60.0 / (2.0 * math.pi)
+    assert rpm == pytest.approx(6000.0, rel=1e-15)
+    assert plant['wheel_inertia'] * plant['wheel_max_speed'] == pytest.approx(50.0, rel=1e-15)
+    assert plant['wheel_friction'] == 0.0
+    for key in ('wheel_axes', 'wheel_inertia', 'wheel_max_torque', 'wheel_max_speed'):
+        assert ctl[key] == plant[key], key
+    assert ctl['mode'] == 'track' and ctl['torque_limit'] == 0.0
+    assert ref['slew_time'] == ctl['t_f'] > 0.0 and ref['hold'] is False
+    assert ref['sigma_d0'] == plant['sigma0']
+    assert plant['duration'] >= ctl['t_f'] + 5.0
 
 
 @pytest.mark.parametrize('name', sorted(defaults.CONFIG_FILES))

@@ -50,7 +50,7 @@ def bad_values(spec):
         if spec.choices or spec.name == 'mode':
             out.append(('range', 'no-such-choice'))
     elif t == ParameterType.PARAMETER_DOUBLE_ARRAY:
-        n = spec.length or len(spec.default)
+        n = spec.length or len(spec.default) or 3     # an unset array: a wheel's row
         out += [('type', ['a'] * n), ('type', 1.0), ('type', [1] * n)]
         out += [('nan', [math.nan] * n), ('inf', [1.0] * (n - 1) + [math.inf])]
         if spec.length is not None:
