@@ -350,14 +350,14 @@ def test_wheel_parameters_are_start_up_only(ros, param_client):
 
 def test_without_wheel_axes_the_nodes_have_no_wheel_topics(ros, tmp_path):
     """
-    No wheel_axes, or wheel_axes: null (as `ros2 param dump` writes an unset one): no wheels.
+    No wheel_axes, wheel_axes: '' (as `ros2 param dump` writes it) or null: no wheels.
 
     The plant subscribes cmd/torque and publishes no wheels/state; the controller has
     neither wheel topic.
     """
     path = tmp_path / 'null.yaml'
-    path.write_text('/plant:\n  ros__parameters:\n    wheel_axes: null\n'
-                    '/controller:\n  ros__parameters:\n    wheel_axes: ~\n')
+    path.write_text("/plant:\n  ros__parameters:\n    wheel_axes: ''\n"
+                    '/controller:\n  ros__parameters:\n    wheel_axes: null\n')
     for args in ([], ['--ros-args', '--params-file', str(path)]):
         ctx = ros.context(args)
         ex = ros.executor(ctx)
@@ -373,13 +373,18 @@ def test_without_wheel_axes_the_nodes_have_no_wheel_topics(ros, tmp_path):
         ros.dispose(ctx)
 
 
-def test_bad_wheel_axes_exit_2_with_one_line(ros_processes):
-    """The installed plant with rank-deficient wheel axes: one line on stderr, exit 2."""
-    p = ros_processes.start('plant', '--ros-args', '-p',
-                            'wheel_axes:=[1.0,0.0,0.0,0.0,1.0,0.0]')
+@pytest.mark.parametrize('exe,value,says', [
+    ('plant', '[1.0,0.0,0.0,0.0,1.0,0.0]', 'span the body'),
+    ('controller', '[1.0,0.0,0.0,0.0,1.0]', 'rows of 3'),
+    ('controller', '[]', 'empty list'),        # rcl reads [] as no value at all
+    ('plant', '[1,0,0,0,1,0,0,0,1]', 'list of doubles'),
+], ids=['rank_2', 'not_rows_of_3', 'empty_list', 'integers'])
+def test_bad_wheel_axes_exit_2_with_one_line(ros_processes, exe, value, says):
+    """The installed node with bad wheel axes: one line on stderr, exit 2."""
+    p = ros_processes.start(exe, '--ros-args', '-p', 'wheel_axes:=%s' % value)
     p.wait(120.0)
     log = ros_processes.log(p)
     assert p.returncode == 2, log
     assert 'Traceback' not in log
     lines = [ln for ln in log.splitlines() if ln.strip()]
-    assert len(lines) == 1 and 'span the body' in lines[0], log
+    assert len(lines) == 1 and says in lines[0], log

@@ -27,7 +27,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from .params import StartupError
+from .params import empty_list_error, StartupError
 
 EXIT_BAD_PARAMS = 2
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -115,7 +115,13 @@ def run(factories, args=None, prog=None, until=None):
     _stop_on_signals(end)       # before the nodes exist: a signal during start-up too
     try:
         for factory in factories:
-            node = factory()
+            try:
+                node = factory()
+            except ValueError as exc:   # rclpy's: an override without a value
+                error = empty_list_error(exc)
+                if error is None:
+                    raise
+                raise error from None
             if node is not None:        # a factory may decline (e.g. sim's reference)
                 nodes.append(node)
         executor = make_executor()

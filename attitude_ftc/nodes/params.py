@@ -61,6 +61,20 @@ def node_options(kwargs):
     return dict({'automatically_declare_parameters_from_overrides': True}, **kwargs)
 
 
+def empty_list_error(exc):
+    """
+    Return a :class:`StartupError` for rclpy's ValueError on an override without a value.
+
+    rcl reads an empty list (``[]`` in a params file or a ``-p``) as an override without a
+    value, and rclpy's automatic declaration of the overrides (:func:`node_options`) then
+    raises a ValueError; None for any other ValueError.
+    """
+    if 'PARAMETER_NOT_SET' not in str(exc):
+        return None
+    return StartupError("a parameter is set to an empty list ([]), which rcl reads as no "
+                        "value: leave it out (or write '' for none)")
+
+
 def take_overrides(node):
     """
     Return {name: value} of the node's parameter overrides and undeclare them again.
