@@ -17,8 +17,8 @@ returns u_s for its input torque request. Two limits then act, in this order:
   min_i u_max,i / |u_s,i| < 1, so the body torque keeps its direction and only its size is
   cut. Counted in ``n_torque_saturated``.
 
-The counters count samples (calls) at which the limit acted. ``last`` holds the binding
-wheel and limit of the last call that saturated.
+The counters count samples (calls) at which the limit acted; ``n_binding`` counts, per
+wheel, the samples at which that wheel was the binding one.
 """
 import math
 
@@ -60,6 +60,7 @@ class Allocator:
         self.n_calls = 0
         self.n_torque_saturated = 0
         self.n_speed_saturated = 0
+        self.n_binding = [0] * wheels.n       # per wheel: samples at which it bound
 
     def _rows_without(self, blocked):
         key = tuple(blocked)
@@ -108,9 +109,12 @@ class Allocator:
                 worst = um / abs(ui)
                 wheel = i
         out.torque_saturated = worst < 1.0
+        if wheel is not None:
+            self.n_binding[wheel] += 1
         if out.torque_saturated:
             self.n_torque_saturated += 1
-            u = [ui * worst for ui in u]
+            # clamped too: the scaled value may round one ulp past the limit
+            u = [min(um, max(-um, ui * worst)) for ui, um in zip(u, wh.u_max)]
         self.n_calls += 1
         out.u_s = tuple(u)
         out.scale = worst

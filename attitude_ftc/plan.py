@@ -146,7 +146,8 @@ def reference_demand(inertia, wheels, reference, t0, t1, sigma0=None, omega0=(0,
         S, W, WD = (np.array([r[k] for r in rows]) for k in range(3))
     s0 = as_tuple(S[0] if sigma0 is None else sigma0)
     w0 = as_tuple(omega0)
-    sp0 = tuple(0.0 for _ in range(wheels.n)) if speeds0 is None else as_tuple(speeds0)
+    sp0 = ((0.0,) * wheels.n if speeds0 is None
+           else tuple(float(x) for x in speeds0))
     hs0 = np.asarray(wheels.absolute_t(sp0, w0))
     H_N = C(s0).T @ (J @ np.asarray(w0) + wheels.G @ hs0)
     H_B = np.einsum('nij,j->ni', C(S), H_N) if np.any(H_N) else np.zeros_like(W)
@@ -259,7 +260,10 @@ def check_arming(config, wheels, sigma, omega, speeds, reference=None, t0=0.0):
     rest at the end (the conserved momentum). Returns (ok, message): message one line
     naming the binding wheel and limit ('' when ok).
     """
-    sigma, omega, speeds = as_tuple(sigma), as_tuple(omega), as_tuple(speeds)
+    sigma, omega = as_tuple(sigma), as_tuple(omega)
+    speeds = tuple(float(x) for x in speeds)
+    if len(speeds) != wheels.n:
+        raise ValueError('%d wheel speeds for %d wheels' % (len(speeds), wheels.n))
     J_t = mat_as_tuple(config.inertia)
     g = LawGains(J_t, config.lam, config.k, config.t_f)
     h_w = wheels.momentum_t(speeds, omega)
