@@ -288,6 +288,9 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
     if not scns:
         raise ValueError('simulate_batch needs at least one scenario')
     s0 = scns[0]
+    if s0.wheels is not None:
+        raise ValueError('the batch engine flies the ideal torque actuator; %r has reaction '
+                         'wheels (run it with python -m attitude_ftc.simulate)' % s0.name)
     for s in scns[1:]:
         for name in _SHARED:
             if getattr(s, name) != getattr(s0, name):

@@ -259,6 +259,8 @@ class Result:
         lines.append('over %s: mean |u| = %.4g N m, rms %s = %.3e, rms %s = %.3e rad/s'
                      % (window, s['mean_torque_last'], sig, s['rms_dsigma_last'],
                         om.replace(' [rad/s]', ''), s['rms_domega_last']))
+        if self.wheels is not None:
+            lines.extend(wheel_summary(self.wheels))
         b = s['below_1e-14']
         pair = '%s and %s' % (sig, om.replace(' [rad/s]', ''))
         if b is None:
@@ -266,6 +268,21 @@ class Result:
         else:
             lines.append('%s below 1e-14 from t = %.2f s on' % (pair, b))
         return '\n'.join(lines)
+
+
+def wheel_summary(w):
+    """Return the summary lines of a reaction-wheel run (a wheel_loop.WheelHistory)."""
+    pu, ps = w.peaks()
+    wh = w.wheels
+    lines = ['wheels: %s' % ', '.join(
+        '%s peak |u_s| %.4f N m, |Omega| %.1f rad/s' % (n, a, b)
+        for n, a, b in zip(w.names, pu, ps))]
+    lines.append('wheel limits %.3g N m, %.4g rad/s: allocator saturated %d samples '
+                 '(torque) and %d (speed)%s; plant limited %d'
+                 % (max(wh.u_max), max(wh.speed_max), w.n_torque_saturated,
+                    w.n_speed_saturated, ', binding %s' % w.binding if w.binding else '',
+                    w.n_plant_limited))
+    return lines
 
 
 def scenario_estimator(scn, seed=None):
@@ -492,7 +509,8 @@ def figure(results, title=None):
     """
     from matplotlib.figure import Figure
     disturbed = [r for r in results if any(x != 0.0 for x in r.scenario.disturbance)]
-    rows = 4 if disturbed else 3
+    wheeled = [r for r in results if r.wheels is not None]
+    rows = (4 if disturbed else 3) + (2 if wheeled else 0)
     fig = Figure(figsize=(7.5, 2.4 * rows + 0.9), layout='constrained')
     axes = fig.subplots(rows, 1, sharex=True)
     tracking = {r.tracking() for r in results}
@@ -532,6 +550,8 @@ def figure(results, title=None):
         ax.set_ylabel('torque components [N m]')
         ax.grid(True, which='major', alpha=0.3)
         ax.legend(fontsize=7, ncol=2, loc='upper right')
+    if wheeled:
+        wheel_panels(axes[-2:], wheeled)
     several = len({r.scenario.name for r in results}) > 1
     for res, color in zip(results, colors):
         if res.cap_time is not None:
@@ -553,6 +573,29 @@ def figure(results, title=None):
     descriptions = list(dict.fromkeys(r.scenario.description for r in results))
     fig.suptitle(title or '\n'.join(descriptions), fontsize=10)
     return fig
+
+
+def wheel_panels(axes, results):
+    """Draw the wheel speeds and motor torques of reaction-wheel runs on two axes."""
+    styles = ('-', '--', '-.', ':')
+    for j, res in enumerate(results):
+        w = res.wheels
+        for i, name in enumerate(w.names):
+            kw = dict(lw=1.0, ls=styles[j % len(styles)], color='C%d' % (i % 10),
+                      label=name if j == 0 else None)
+            axes[0].plot(res.t, w.speeds[:, i], **kw)
+            axes[1].step(res.t, w.torque[:, i], where='post', **kw)
+    wh = results[0].wheels.wheels
+    for ax, lim, what in ((axes[0], max(wh.speed_max), 'speed'),
+                          (axes[1], max(wh.u_max), 'torque')):
+        if math.isfinite(lim):
+            for sign in (1.0, -1.0):
+                ax.axhline(sign * lim, color='k', ls=':', lw=1.0,
+                           label='%s limit' % what if sign > 0 else None)
+        ax.grid(True, which='major', alpha=0.3)
+        ax.legend(fontsize=7, ncol=3, loc='upper right')
+    axes[0].set_ylabel('wheel speed [rad/s]')
+    axes[1].set_ylabel('motor torque [N m]')
 
 
 def plot(results, path, title=None):
@@ -631,6 +674,10 @@ def main(argv=None):
     end = min(s.duration for s in scns)
     if a.times and max(a.times) > end + 1e-9:
         p.error('--times %g is after the end of the run (t = %g s)' % (max(a.times), end))
+    wheeled = [s.name for s in scns if s.wheels is not None]
+    if wheeled and (a.continuous or a.both):
+        p.error('--continuous flies the ideal torque actuator; %s has reaction wheels (the '
+                'sampled loop flies them)' % wheeled[0])
     if a.bag is not None:
         if a.compare or a.continuous or a.both:
             p.error('--bag writes one sampled run: not with --compare, --continuous or '
