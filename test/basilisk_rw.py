@@ -71,7 +71,7 @@ class Spacecraft:
         self.sc = sc
         self.fac = fac
         self.t_ns = 0
-        self.sim.InitializeSimulation()
+        self.started = False
 
     def write(self, u_s):
         cmd = self.messaging.ArrayMotorTorqueMsgPayload()
@@ -85,8 +85,15 @@ class Spacecraft:
         return (np.array(st.sigma_BN), np.array(st.omega_BN_B),
                 np.array(sp.wheelSpeeds[:self.n]))
 
+    def start(self):
+        """Initialize the simulation (once, after every module is added)."""
+        if not self.started:
+            self.sim.InitializeSimulation()
+            self.started = True
+
     def advance(self, h):
         """Run Basilisk over the next h seconds with the command last written held."""
+        self.start()
         self.t_ns += self.macros.sec2nano(h)
         self.sim.ConfigureStopTime(self.t_ns)
         self.sim.ExecuteSimulation()
@@ -101,6 +108,7 @@ def drive(inertia, wheels, sigma0, omega0, speeds0, torques, h, substeps=1):
     """
     craft = Spacecraft(inertia, wheels, sigma0, omega0, speeds0, h / substeps,
                        max_torque=False)
+    craft.start()
     S, W, O = [], [], []
     for u in torques:
         s, w, o = craft.state()
@@ -116,71 +124,73 @@ def drive(inertia, wheels, sigma0, omega0, speeds0, torques, h, substeps=1):
     return np.array(S), np.array(W), np.array(O)
 
 
-def pd_loop(scn, K, P, duration, h=None):
+def pd_loop(scn, K, P, duration):
     """
-    Basilisk's PD on a wheel scenario: mrpFeedback (with the wheels) + rwMotorTorque.
+    Basilisk's own PD loop on a wheel scenario, all inside Basilisk at the scenario's rate.
 
-    Regulation to sigma = 0 from the scenario's state at 100 Hz (h = scn.h), the wheels'
-    motor torque limit applied by the effector (rwFactory's u_max), the attitude and rate
-    fed to the controller perfect. Returns dict of arrays t, sigma, omega, speeds, u_s
-    (the commanded motor torques, row i held over [t_i, t_i+1)).
+    simpleNav (no noise) -> inertial3D (target sigma_RN = 0) -> attTrackingError ->
+    mrpFeedback (K, P, no integral, controlLawType 1, with the wheels' speeds and
+    parameters) -> rwMotorTorque (all three axes) -> the reactionWheelStateEffector, whose
+    rwFactory HR16 values clip each wheel at u_max; a flight-software task at 1 / h, the
+    dynamics at h / substeps. Returns dict of arrays t, sigma, omega, speeds, u_s at
+    t_i = i h, i = 0..n - 1 (n = duration / h), u_s[i] the command computed from the state
+    at t_i and applied over [t_i, t_i+1).
+
+    Timing: in each tick the flight software runs first and reads the state the dynamics
+    wrote at the previous tick; the effector then reads the new command and the hub is
+    integrated over the step just ended. So the command the flight software computes at
+    tick i + 1 is the one for the state at t_i, applied over [t_i, t_i+1) (the package's
+    zero-order hold without delay), and what the recorders (flight-software task) see at
+    tick i + 1 is the state at t_i: the rows are shifted by one tick here.
     """
     messaging = _modules()[0]
-    from Basilisk.fswAlgorithms import mrpFeedback, rwMotorTorque
-    h = scn.h if h is None else h
+    from Basilisk.fswAlgorithms import (attTrackingError, inertial3D, mrpFeedback,
+                                        rwMotorTorque)
+    from Basilisk.simulation import simpleNav
+    h = scn.h
     wh = scn.wheels
     craft = Spacecraft(scn.plant_inertia, wh, scn.sigma0, scn.omega0,
                        scn.initial_wheel_speeds, h / scn.substeps)
+    sim = craft.sim
+    ns = craft.macros.sec2nano(h)
+    sim.fswProc = sim.CreateNewProcess('fsw', 10)      # before the dynamics in each tick
+    sim.fswProc.addTask(sim.CreateNewTask('fsw_task', ns))
+    nav = simpleNav.SimpleNav()
+    nav.scStateInMsg.subscribeTo(craft.sc.scStateOutMsg)
+    target = inertial3D.inertial3D()
+    target.sigma_R0N = [0.0, 0.0, 0.0]
+    err = attTrackingError.attTrackingError()
+    err.attNavInMsg.subscribeTo(nav.attOutMsg)
+    err.attRefInMsg.subscribeTo(target.attRefOutMsg)
     J = np.asarray(scn.plant_inertia, dtype=float).reshape(3, 3)
     spin = sum(js * np.outer(g, g) for js, g in zip(wh.Js, wh.axes))
     veh = messaging.VehicleConfigMsgPayload()
     veh.ISCPntB_B = (J + spin).ravel().tolist()
     veh_msg = messaging.VehicleConfigMsg().write(veh)
-    rw_params = messaging.RWArrayConfigMsgPayload()
-    rw_params.GsMatrix_B = wh.axes.ravel().tolist()
-    rw_params.JsList = list(wh.Js)
-    rw_params.uMax = list(wh.u_max)
-    rw_params.numRW = wh.n
-    rw_msg = messaging.RWArrayConfigMsg().write(rw_params)
+    rw_msg = craft.fac.getConfigMessage()
     ctl = mrpFeedback.mrpFeedback()
     ctl.K, ctl.P, ctl.Ki = float(K), float(P), -1.0
     ctl.controlLawType = 1
-    guid_msg = messaging.AttGuidMsg()
-    guid_msg.write(messaging.AttGuidMsgPayload())
-    speed_msg = messaging.RWSpeedMsg()
-    speed_msg.write(messaging.RWSpeedMsgPayload())
-    ctl.guidInMsg.subscribeTo(guid_msg)
+    ctl.guidInMsg.subscribeTo(err.attGuidOutMsg)
     ctl.vehConfigInMsg.subscribeTo(veh_msg)
     ctl.rwParamsInMsg.subscribeTo(rw_msg)
-    ctl.rwSpeedsInMsg.subscribeTo(speed_msg)
+    ctl.rwSpeedsInMsg.subscribeTo(craft.rw.rwSpeedOutMsg)
     alloc = rwMotorTorque.rwMotorTorque()
     alloc.controlAxes_B = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
     alloc.vehControlInMsg.subscribeTo(ctl.cmdTorqueOutMsg)
     alloc.rwParamsInMsg.subscribeTo(rw_msg)
-    for m in (ctl, alloc):
-        m.SelfInit()
-        m.Reset(0)
-    n = int(round(duration / h))
-    S, W, O, U = [], [], [], []
-    for i in range(n + 1):
-        now = int(round(i * h * 1e9))
-        s, w, o = craft.state()
-        guid = messaging.AttGuidMsgPayload()
-        guid.sigma_BR = s.tolist()
-        guid.omega_BR_B = w.tolist()
-        guid_msg.write(guid, now)
-        sp = messaging.RWSpeedMsgPayload()
-        sp.wheelSpeeds = o.tolist() + [0.0] * (36 - wh.n)
-        speed_msg.write(sp, now)
-        ctl.UpdateState(now)
-        alloc.UpdateState(now)
-        u = np.array(alloc.rwMotorTorqueOutMsg.read().motorTorque[:wh.n])
-        S.append(s)
-        W.append(w)
-        O.append(o)
-        U.append(u)
-        if i < n:
-            craft.write(u)
-            craft.advance(h)
-    return {'t': np.arange(n + 1) * h, 'sigma': np.array(S), 'omega': np.array(W),
-            'speeds': np.array(O), 'u_s': np.array(U)}
+    craft.rw.rwMotorCmdInMsg.subscribeTo(alloc.rwMotorTorqueOutMsg)
+    for prio, m in enumerate((alloc, ctl, err, target, nav)):
+        sim.AddModelToTask('fsw_task', m, prio + 1)
+    recs = (craft.sc.scStateOutMsg.recorder(ns), craft.rw.rwSpeedOutMsg.recorder(ns),
+            alloc.rwMotorTorqueOutMsg.recorder(ns))
+    for r in recs:
+        sim.AddModelToTask('fsw_task', r)
+    craft.start()
+    sim.ConfigureStopTime(craft.macros.sec2nano(duration))
+    sim.ExecuteSimulation()
+    st, sp, cmd = recs
+    return {'t': np.asarray(st.times())[1:] * 1e-9 - h,
+            'sigma': np.asarray(st.sigma_BN)[1:], 'omega': np.asarray(st.omega_BN_B)[1:],
+            'speeds': np.asarray(sp.wheelSpeeds)[1:, :wh.n],
+            'u_s': np.asarray(cmd.motorTorque)[1:, :wh.n]}

@@ -12,6 +12,10 @@ package h_s, Basilisk Omega), so each has its own truncation error, estimated by
 halving (Richardson: e = |x(h) - x(h/2)| * 16/15 for a 4th-order method), plus the round-off
 of n steps (n eps max|x| as a bound). The difference must stay within their sum, and that
 sum within 1e-9.
+
+Basilisk's own PD loop (mrpFeedback + rwMotorTorque on its wheel spacecraft, the baseline of
+docs/WHEELS.md) is checked against the package's PD mode flying the same wheels headless:
+the same law (omega x (J omega + h_w) included), allocation and plant, computed twice.
 """
 import functools
 
@@ -25,7 +29,7 @@ from attitude_ftc.simulate import simulate_sampled
 from attitude_ftc.wheels import WheeledBody
 
 pytest.importorskip('Basilisk', reason='bsk==2.12.1 is a test dependency')
-from basilisk_rw import drive  # noqa: E402 (after the skip)
+from basilisk_rw import drive, pd_loop  # noqa: E402 (after the skip)
 
 EPS = np.finfo(float).eps
 OMEGA0 = scenarios.OMEGA0                       # the paper's tumble
@@ -85,3 +89,22 @@ def test_package_equals_basilisk_on_the_same_wheel_spacecraft_and_torques():
         assert tol <= 1e-9, (name, tol)
     # the wheels did exchange momentum with the hub (speeds moved by tens of rad/s)
     assert np.abs(P1[2] - np.array(SPEEDS0)).max() > 10.0
+
+
+def test_basilisk_pd_loop_equals_the_packages_pd_mode_with_wheels():
+    scn = scenarios.get('rw_slew')
+    K, P = 0.2, 5.33                      # the baseline's gains (bench/rw_table.py)
+    bsk = pd_loop(scn, K, P, 200.0)
+    pd = scn.replace(controller=scn.controller.replace(mode='pd', pd_K=K, pd_P=P),
+                     slew_time=0.0, duration=200.0)
+    res = simulate_sampled(pd)
+    n = len(bsk['t'])
+    assert n == 20000 and bsk['t'][-1] == pytest.approx(199.99, abs=1e-9)
+    # the same command in every sample (the law, h_w and the allocation agree)...
+    assert np.abs(bsk['u_s'] - res.wheels.command[:n]).max() <= 1e-12
+    # ...and the same trajectories (bounds as in the test above: both RK4 at h)
+    assert _attitude_gap(bsk['sigma'], res.sigma[:n]) <= 1e-9
+    assert np.abs(bsk['omega'] - res.omega[:n]).max() <= 1e-9
+    assert np.abs(bsk['speeds'] - res.wheels.speeds[:n]).max() <= 1e-9
+    # a real slew: the PD turned the spacecraft most of the way and spun the wheels up
+    assert np.linalg.norm(bsk['sigma'][-1]) < 0.1 and np.abs(bsk['speeds']).max() > 20.0
