@@ -85,7 +85,7 @@ def main(argv=None):
     print('rw_slew, 100 Hz, perfect measurements; PD: %s; PD runs %g s' % (BASILISK_RW,
                                                                           a.pd_duration))
     print()
-    print('| controller | gains | |sigma| < 1e-6 from | peak wheel speed | peak motor '
+    print('| controller | gains | \\|sigma\\| < 1e-6 from | peak wheel speed | peak motor '
           'torque | motor work | samples at the torque limit |')
     print('|---|---|---|---|---|---|---|')
     for name, gains, (t6, ps, pu, work, sat) in rows:

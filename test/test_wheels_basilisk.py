@@ -108,3 +108,23 @@ def test_basilisk_pd_loop_equals_the_packages_pd_mode_with_wheels():
     assert np.abs(bsk['speeds'] - res.wheels.speeds[:n]).max() <= 1e-9
     # a real slew: the PD turned the spacecraft most of the way and spun the wheels up
     assert np.linalg.norm(bsk['sigma'][-1]) < 0.1 and np.abs(bsk['speeds']).max() > 20.0
+
+
+def test_speed_limit_acts_as_basilisks_effector():
+    # wheels just over, just under and at minus their speed limit, all asked +0.1 N m for
+    # 1 s: the one over its limit is not sped up, the others are (or slowed down), in
+    # Basilisk's reactionWheelStateEffector and in the package's plant alike
+    scn = scenarios.get('rw_slew')
+    wh = scn.wheels
+    top = wh.speed_max[0]
+    speeds0 = (top + 1.0, top - 5.0, -top - 1.0, 0.0)
+    cmd = (0.1,) * 4
+    B = drive(scn.plant_inertia, wh, (0.0,) * 3, (0.0,) * 3, speeds0, [cmd] * 100, scn.h)[2]
+    body = WheeledBody(scn.plant_inertia, wh)
+    s, w, hs = (0.0,) * 3, (0.0,) * 3, wh.absolute_t(speeds0, (0.0,) * 3)
+    for i in range(100):
+        s, w, hs, applied = body.step_t(s, w, hs, cmd, h=scn.h)
+    assert applied == (0.0, 0.1, 0.1, 0.1) and body.n_speed_limited == 100
+    P = np.array(wh.speeds_t(hs, w))
+    assert abs(P[0] - speeds0[0]) < 1e-3 and P[1] - speeds0[1] > 1.0
+    np.testing.assert_allclose(P, B[-1], rtol=0, atol=1e-9)
