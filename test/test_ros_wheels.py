@@ -388,3 +388,32 @@ def test_bad_wheel_axes_exit_2_with_one_line(ros_processes, exe, value, says):
     assert 'Traceback' not in log
     lines = [ln for ln in log.splitlines() if ln.strip()]
     assert len(lines) == 1 and says in lines[0], log
+
+
+def test_report_of_a_wheel_run_has_wheel_panels_and_lines(ros, tmp_path):
+    """
+    The report of a wheel plant's record: a wheel line in the summary, six panels.
+
+    The record the plant writes (record_path) of a 1 s rw_slew loads into the report:
+    its summary names each wheel's peaks against the limits, its plot has the wheel
+    speed and motor torque panels under the attitude ones.
+    """
+    from attitude_ftc.nodes import report
+    record = tmp_path / 'plant.npz'
+    path = str(CONFIG / 'rw_slew.yaml')
+    ctx = ros.context(['--ros-args', '--params-file', path, '-p', 'plant:duration:=1.0',
+                       '-p', 'plant:record_path:=%s' % record])
+    ex = ros.executor(ctx)
+    plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
+    ros.wait(ex, plant.done, timeout=300.0)
+    rec = report.load_record(str(record))
+    assert rec['wheel_speed'].shape == (101, 4) and rec['wheel_torque'].shape == (100, 4)
+    text = report.summary(rec, {})
+    last = text.splitlines()[-1]
+    assert last.startswith('wheels (limits 0.2 N m, 628.3 rad/s): wheel_1 peak |u_s|'), text
+    assert 'wheel_torque_limited 0' in text
+    png = report.plot(rec, {}, str(tmp_path / 'rw.png'), 'rw_slew')
+    import matplotlib.image
+    assert matplotlib.image.imread(png).shape[0] > 1200        # 13 in at 110 dpi: 6 panels
+    diff = report.compare_headless(rec, 'rw_slew')
+    assert diff == {'sigma': 0.0, 'omega': 0.0, 'wheel speed': 0.0}

@@ -4,7 +4,9 @@ Report of a loop run: controller status + the plant's trajectory -> summary, plo
 The truth trajectory comes from the plant's own record (``record_path``: every state and
 torque, nothing lost to a slow subscriber); this node adds the controller's ``status``
 stream (mu, cap reason, V) and, once the plant's record appears, prints a convergence
-summary and writes log-scale plots of |sigma|, |omega|, |u| and mu versus t.
+summary and writes log-scale plots of |sigma|, |omega|, |u| and mu versus t (and, for a
+reaction-wheel plant, the wheel speeds and motor torques against their limits, drawn by
+the headless simulator's :func:`attitude_ftc.simulate.wheel_panels`).
 
     python -m attitude_ftc.nodes.report --record out/plant.npz --out out \\
         [--name fig4_noise_fft] [--scenario fig4_noise_fft] [--ros-args ...]
@@ -93,9 +95,35 @@ def summary(rec, statuses, times=(0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 29.99), last
         if final.get('fft_time') is not None:
             lines.append('FFT heuristic fired at maneuver time %.2f s' % final['fft_time'])
     counters = {k: int(rec[k]) for k in ('steps', 'torque_timeouts', 'stale_torques',
-                                         'unconnected') if k in rec}
+                                         'unconnected', 'wheel_torque_limited',
+                                         'wheel_speed_limited') if k in rec}
     lines.append('plant: %s' % ', '.join('%s %d' % kv for kv in counters.items()))
+    if 'wheel_speed' in rec:
+        lines.append(wheel_line(rec))
     return '\n'.join(lines)
+
+
+def wheel_line(rec):
+    """One line of a wheel record: each wheel's peak |u_s| and |Omega| against the limits."""
+    pu = np.abs(rec['wheel_torque']).max(axis=0) if len(rec['wheel_torque']) else \
+        np.zeros(rec['wheel_speed'].shape[1])
+    ps = np.abs(rec['wheel_speed']).max(axis=0)
+    return 'wheels (limits %.3g N m, %.4g rad/s): %s' % (
+        np.max(rec['wheel_max_torque']), np.max(rec['wheel_max_speed']), ', '.join(
+            'wheel_%d peak |u_s| %.4f N m, |Omega| %.1f rad/s' % (i + 1, a, b)
+            for i, (a, b) in enumerate(zip(pu, ps))))
+
+
+def _wheel_run(rec):
+    """The plant's wheel record in the shape simulate.wheel_panels draws (a Result's)."""
+    from types import SimpleNamespace
+    n = rec['wheel_speed'].shape[1]
+    torque = np.vstack([rec['wheel_torque'], np.full((1, n), np.nan)])
+    wheels = SimpleNamespace(names=tuple('wheel_%d' % (i + 1) for i in range(n)),
+                             speeds=rec['wheel_speed'], torque=torque,
+                             wheels=SimpleNamespace(u_max=tuple(rec['wheel_max_torque']),
+                                                    speed_max=tuple(rec['wheel_max_speed'])))
+    return SimpleNamespace(t=rec['t'], wheels=wheels)
 
 
 def plot(rec, statuses, path, title):
@@ -103,7 +131,9 @@ def plot(rec, statuses, path, title):
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     err, t, ns, nw, tu, nu = norms(rec, statuses)
-    fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
+    wheels = 'wheel_speed' in rec
+    fig, axes = plt.subplots(6 if wheels else 4, 1, figsize=(7, 13 if wheels else 9),
+                             sharex=True)
     for ax, x, y, label in ((axes[0], t, ns, '|%ssigma|' % err),
                             (axes[1], t, nw, '|%somega| [rad/s]' % err),
                             (axes[2], tu, nu, '|u| [N m]')):
@@ -115,7 +145,10 @@ def plot(rec, statuses, path, title):
         axes[3].plot(ts, [statuses[k]['mu'] for k in sorted(statuses)], lw=0.8)
     axes[3].set_ylabel('mu')
     axes[3].grid(True, which='both', alpha=0.3)
-    axes[3].set_xlabel('t [s]')
+    if wheels:
+        from ..simulate import wheel_panels
+        wheel_panels(axes[4:], [_wheel_run(rec)])
+    axes[-1].set_xlabel('t [s]')
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -129,8 +162,12 @@ def compare_headless(rec, scenario):
     from ..simulate import simulate
     res = simulate(get(scenario), sampled=True)
     n = min(len(rec['t']), len(res.t))
-    return {k: float(np.max(np.abs(rec[k][:n] - getattr(res, k)[:n])) /
-                     np.max(np.abs(getattr(res, k)[:n]))) for k in ('sigma', 'omega')}
+    out = {k: float(np.max(np.abs(rec[k][:n] - getattr(res, k)[:n])) /
+                    np.max(np.abs(getattr(res, k)[:n]))) for k in ('sigma', 'omega')}
+    if 'wheel_speed' in rec and res.wheels is not None:
+        out['wheel speed'] = float(np.max(np.abs(rec['wheel_speed'][:n] - res.wheels.speeds[:n]))
+                                   / np.max(np.abs(res.wheels.speeds[:n])))
+    return out
 
 
 def main(argv=None):
@@ -172,8 +209,8 @@ def main(argv=None):
     print(summary(rec, node.statuses))
     if a.scenario:
         diff = compare_headless(rec, a.scenario)
-        print('largest relative difference to the headless simulation of %s: sigma %.3g, '
-              'omega %.3g' % (a.scenario, diff['sigma'], diff['omega']))
+        print('largest relative difference to the headless simulation of %s: %s' % (
+            a.scenario, ', '.join('%s %.3g' % kv for kv in diff.items())))
     os.makedirs(a.out, exist_ok=True)
     path = plot(rec, node.statuses, os.path.join(a.out, a.name + '.png'),
                 'ROS loop, separate processes, lockstep: %s' % a.name)
