@@ -37,9 +37,11 @@ from .report import summary
 
 NODE_CLASSES = (Plant, Estimator, Controller, Reference)
 
-# A run this long gets the demo's summary times (report.summary's defaults); a shorter
-# one the headless simulator's round times up to its end.
+# A run of the paper's length (30 s) gets the demo's summary times (report.summary's
+# defaults, up to DEMO_END); any other one the headless simulator's round times up to its
+# end (e.g. rw_slew's 118 s).
 DEMO_END = 29.99
+PAPER_RUN = 30.0
 # Bounded wait (wall time) for the update of the last state after the plant is done; a
 # guard against hangs only.
 DRAIN_TIMEOUT = 10.0
@@ -59,7 +61,7 @@ def create_nodes(**kwargs):
 def format_summary(rec, statuses):
     """Return the demo's summary of a plant trajectory and the controller's statuses."""
     end = float(rec['t'][-1])
-    if end >= DEMO_END:
+    if DEMO_END <= end <= PAPER_RUN + 1e-9:
         return summary(rec, statuses)
     from ..simulate import table_times
     return summary(rec, statuses, times=table_times(end))
