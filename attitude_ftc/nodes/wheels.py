@@ -56,8 +56,9 @@ COMMAND_TOPIC = 'cmd/wheel_torque'
 def _axes_spec():
     return Spec('wheel_axes', (),
                 'Reaction wheel spin axes g_i (unit vectors, body frame), one row of 3 per '
-                'wheel (3N doubles; they must span the body). Not set (or null): the ideal '
-                'torque actuator (cmd/torque). Start-up only', read_only=True)
+                "wheel (3N doubles; they must span the body). '' (the default) or null: no "
+                'wheels, the ideal torque actuator (cmd/torque). Start-up only',
+                read_only=True)
 
 
 def _common_specs(whose):
@@ -84,8 +85,8 @@ def plant_specs():
              'Viscous friction b of each wheel (N m s/rad): the net wheel torque is '
              'u_s - b Omega. Start-up only', range=(0.0, INF), read_only=True),
         Spec('wheel_speeds0', (),
-             'Initial wheel speeds relative to the body (rad/s), one per wheel; not set: '
-             'all zero. Start-up only', read_only=True),
+             "Initial wheel speeds relative to the body (rad/s), one per wheel; '' (the "
+             'default): all zero. Start-up only', read_only=True),
     ]
 
 
