@@ -581,8 +581,8 @@ def wheel_panels(axes, results):
     for j, res in enumerate(results):
         w = res.wheels
         for i, name in enumerate(w.names):
-            kw = dict(lw=1.0, ls=styles[j % len(styles)], color='C%d' % (i % 10),
-                      label=name if j == 0 else None)
+            kw = {'lw': 1.0, 'ls': styles[j % len(styles)], 'color': 'C%d' % (i % 10),
+                  'label': name if j == 0 else None}
             axes[0].plot(res.t, w.speeds[:, i], **kw)
             axes[1].step(res.t, w.torque[:, i], where='post', **kw)
     wh = results[0].wheels.wheels

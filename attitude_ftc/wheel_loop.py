@@ -38,7 +38,7 @@ class WheelHistory:
 
     @property
     def binding(self):
-        """The name of the wheel that bound most often ('' if none ever did)."""
+        """Return the name of the wheel that bound most often ('' if none ever did)."""
         if not any(self.n_binding):
             return ''
         return self.names[int(np.argmax(self.n_binding))]
@@ -88,7 +88,7 @@ class WheelLoop:
 
 def law_inside_rk4(scn, h, n, wheels=True):
     """
-    The regulation law evaluated inside a fixed-step RK4 (no zero-order hold), n steps of h.
+    Integrate the regulation law inside a fixed-step RK4 (no zero-order hold), n steps of h.
 
     The continuous-time closed loop of Eq. 35 on the ideal plant (``wheels`` False) or on
     the hub + wheels plant with unlimited wheels and the law's h_w from the wheel state

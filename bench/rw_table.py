@@ -82,8 +82,8 @@ def main(argv=None):
         rows.append(('Basilisk PD (mrpFeedback + rwMotorTorque)', 'K = %.3g N m, P = %.3g '
                      'N m s' % (K, P), metrics(r['t'], r['sigma'], r['speeds'], applied,
                                                u_max)))
-    print('rw_slew, 100 Hz, perfect measurements; PD: %s; PD runs %g s' % (BASILISK_RW,
-                                                                          a.pd_duration))
+    print('rw_slew, 100 Hz, perfect measurements; PD: %s; PD runs %g s'
+          % (BASILISK_RW, a.pd_duration))
     print()
     print('| controller | gains | \\|sigma\\| < 1e-6 from | peak wheel speed | peak motor '
           'torque | motor work | samples at the torque limit |')

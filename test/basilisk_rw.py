@@ -13,9 +13,8 @@ J + sum J_s g g^T for the package's J (which leaves the spin inertia out); the w
 the hub's centre of mass (rWB_B = 0), without friction, and the motor torque command is
 held over each control period (the message is written once per period).
 """
-import numpy as np
-
 from basilisk_pd import NEEDS_BSK
+import numpy as np
 
 BASILISK_RW = ('bsk 2.12.1, Basilisk.simulation.spacecraft + reactionWheelStateEffector '
                '(BalancedWheels), rwFactory Honeywell_HR16 values')
@@ -109,19 +108,16 @@ def drive(inertia, wheels, sigma0, omega0, speeds0, torques, h, substeps=1):
     craft = Spacecraft(inertia, wheels, sigma0, omega0, speeds0, h / substeps,
                        max_torque=False)
     craft.start()
-    S, W, O = [], [], []
-    for u in torques:
-        s, w, o = craft.state()
+    S, W, R = [], [], []
+    for u in list(torques) + [None]:
+        s, w, r = craft.state()
         S.append(s)
         W.append(w)
-        O.append(o)
-        craft.write(u)
-        craft.advance(h)
-    s, w, o = craft.state()
-    S.append(s)
-    W.append(w)
-    O.append(o)
-    return np.array(S), np.array(W), np.array(O)
+        R.append(r)
+        if u is not None:
+            craft.write(u)
+            craft.advance(h)
+    return np.array(S), np.array(W), np.array(R)
 
 
 def pd_loop(scn, K, P, duration):

@@ -6,13 +6,12 @@ minimum-norm allocation) on unsaturated requests, and against the properties the
 saturation handling promises: the body-torque direction kept, each wheel within its limit,
 speed-limited wheels not sped up, counters.
 """
-import numpy as np
-import pytest
-
 from attitude_ftc.allocation import Allocator, max_body_torque
 from attitude_ftc.constants import (HR16_MAX_SPEED, HR16_MAX_TORQUE, HR16_SPIN_INERTIA,
                                     PYRAMID_AXES)
 from attitude_ftc.wheels import WheelArray
+import numpy as np
+import pytest
 
 WHEELS = WheelArray(PYRAMID_AXES, HR16_SPIN_INERTIA, HR16_MAX_TORQUE, HR16_MAX_SPEED)
 REST = (0.0,) * 4
@@ -36,8 +35,7 @@ def test_minimum_norm_solution():
 
 
 def test_equals_basilisk_rwmotortorque():
-    pytest.importorskip('Basilisk', reason='bsk==2.12.1 is a test dependency')
-    from Basilisk.architecture import messaging
+    from Basilisk.architecture import messaging       # bsk: a test dependency, no skip
     from Basilisk.fswAlgorithms import rwMotorTorque
     params = messaging.RWArrayConfigMsgPayload()
     params.GsMatrix_B = np.array(PYRAMID_AXES).ravel().tolist()

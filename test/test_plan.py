@@ -6,11 +6,10 @@ The planner's maneuver hits no wheel limit and lands by t_f; the same maneuver 1
 saturates without NaN or divergence and is flagged at arming. The arming check and the
 command line are checked too.
 """
-import numpy as np
-import pytest
-
 from attitude_ftc import plan, scenarios
 from attitude_ftc.simulate import reference_of, simulate_sampled
+import numpy as np
+import pytest
 
 RW = scenarios.get('rw_slew')
 

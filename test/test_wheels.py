@@ -7,9 +7,6 @@ exactly, so the hub moves as the ideal-torque plant does (Fig. 1, <= 1e-12).
 """
 import math
 
-import numpy as np
-import pytest
-
 from attitude_ftc import scenarios
 from attitude_ftc.constants import (HR16_MAX_SPEED, HR16_MAX_TORQUE, HR16_SPIN_INERTIA,
                                     PAPER_INERTIA, PYRAMID_AXES)
@@ -17,13 +14,15 @@ from attitude_ftc.mrp import relative_t
 from attitude_ftc.simulate import simulate_sampled
 from attitude_ftc.wheel_loop import law_inside_rk4
 from attitude_ftc.wheels import WheelArray, WheeledBody
+import numpy as np
+import pytest
 
 J9 = tuple(x for row in PAPER_INERTIA for x in row)
 
 
 def hr16(**kw):
-    args = dict(axes=PYRAMID_AXES, inertia=HR16_SPIN_INERTIA, max_torque=HR16_MAX_TORQUE,
-                max_speed=HR16_MAX_SPEED)
+    args = {'axes': PYRAMID_AXES, 'inertia': HR16_SPIN_INERTIA,
+            'max_torque': HR16_MAX_TORQUE, 'max_speed': HR16_MAX_SPEED}
     args.update(kw)
     return WheelArray(**args)
 
@@ -36,14 +35,14 @@ def test_hr16_constants_give_50_nms_at_6000_rpm():
 
 
 @pytest.mark.parametrize('kw, words', [
-    (dict(axes=[[1, 0, 0], [0, 1, 0]]), 'rank 3'),
-    (dict(axes=[[1, 0, 0], [0, 2, 0], [0, 0, 1]]), 'unit vector'),
-    (dict(axes=[[1, 0]]), 'rows of 3'),
-    (dict(axes=[[1, 0, math.nan], [0, 1, 0], [0, 0, 1]]), 'finite'),
-    (dict(inertia=0.0), 'wheel_inertia'),
-    (dict(max_torque=-0.1), 'wheel_max_torque'),
-    (dict(max_speed=math.inf), 'wheel_max_speed'),
-    (dict(friction=[0.0, 0.1]), 'one per wheel'),
+    ({'axes': [[1, 0, 0], [0, 1, 0]]}, 'rank 3'),
+    ({'axes': [[1, 0, 0], [0, 2, 0], [0, 0, 1]]}, 'unit vector'),
+    ({'axes': [[1, 0]]}, 'rows of 3'),
+    ({'axes': [[1, 0, math.nan], [0, 1, 0], [0, 0, 1]]}, 'finite'),
+    ({'inertia': 0.0}, 'wheel_inertia'),
+    ({'max_torque': -0.1}, 'wheel_max_torque'),
+    ({'max_speed': math.inf}, 'wheel_max_speed'),
+    ({'friction': [0.0, 0.1]}, 'one per wheel'),
 ])
 def test_bad_wheel_arrays_are_refused_with_one_line(kw, words):
     with pytest.raises(ValueError, match=words) as e:
@@ -97,13 +96,14 @@ def test_internal_torques_keep_total_momentum_and_friction_spins_the_wheels_down
     s, w, hs = (0.0,) * 3, (0.0,) * 3, wf.absolute_t((300.0, 0.0, 0.0, 0.0), (0.0,) * 3)
     for i in range(1000):
         s, w, hs, _ = bf.step_t(s, w, hs, (0.0,) * 4, h=0.01)
-    assert 0.0 < wf.speeds_t(hs, w)[0] < 300.0 * math.exp(-1e-3 * 10.0 / HR16_SPIN_INERTIA
-                                                           * 0.9)
+    # at least 90 % of the decay rate b / J_s of a wheel on a fixed body, over 10 s
+    bound = 300.0 * math.exp(-0.9 * 1e-3 / HR16_SPIN_INERTIA * 10.0)
+    assert 0.0 < wf.speeds_t(hs, w)[0] < bound
 
 
 def _fig1_with_wheels():
-    return scenarios.get('fig1_regulation').replace(wheel_axes=PYRAMID_AXES,
-                                                     wheel_inertia=HR16_SPIN_INERTIA)
+    fig1 = scenarios.get('fig1_regulation')
+    return fig1.replace(wheel_axes=PYRAMID_AXES, wheel_inertia=HR16_SPIN_INERTIA)
 
 
 def _gap(S1, S2):

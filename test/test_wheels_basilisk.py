@@ -19,17 +19,14 @@ the same law (omega x (J omega + h_w) included), allocation and plant, computed 
 """
 import functools
 
-import numpy as np
-import pytest
-
 from attitude_ftc import scenarios
 from attitude_ftc.mrp import relative_t
 from attitude_ftc.quaternion import wire_t
 from attitude_ftc.simulate import simulate_sampled
 from attitude_ftc.wheels import WheeledBody
-
-pytest.importorskip('Basilisk', reason='bsk==2.12.1 is a test dependency')
-from basilisk_rw import drive, pd_loop  # noqa: E402 (after the skip)
+from basilisk_rw import drive, pd_loop
+import numpy as np
+import pytest
 
 EPS = np.finfo(float).eps
 OMEGA0 = scenarios.OMEGA0                       # the paper's tumble
@@ -49,14 +46,14 @@ def _package(scn, torques, substeps):
     s = wire_t(tuple(scn.sigma0))
     w = OMEGA0
     hs = wh.absolute_t(SPEEDS0, w)
-    S, W, O = [s], [w], [wh.speeds_t(hs, w)]
+    S, W, R = [s], [w], [wh.speeds_t(hs, w)]
     for u in torques:
         s, w, hs, applied = body.step_t(s, w, hs, tuple(u), h=scn.h, substeps=substeps)
         assert applied == tuple(u)          # no limit acts: the same torques as Basilisk's
         S.append(s)
         W.append(w)
-        O.append(wh.speeds_t(hs, w))
-    return np.array(S), np.array(W), np.array(O)
+        R.append(wh.speeds_t(hs, w))
+    return np.array(S), np.array(W), np.array(R)
 
 
 def _bsk(scn, torques, substeps):
