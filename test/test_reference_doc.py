@@ -64,7 +64,7 @@ def _check_qos(node, rows):
 
 
 def _cases():
-    """(module, class, executable, wheels): with wheels too for the nodes that have them."""
+    """Yield (module, class, executable, wheels): with wheels for the nodes that have them."""
     for mod_name, class_name, exe in reference_doc.NODE_MODULES:
         yield pytest.param(mod_name, class_name, exe, False, id=exe)
         names = {s.name for s in reference_doc.node_specs(reference_doc.node_module(mod_name))}

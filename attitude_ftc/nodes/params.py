@@ -71,7 +71,7 @@ def empty_list_error(exc):
     """
     if 'PARAMETER_NOT_SET' not in str(exc):
         return None
-    return StartupError("a parameter is set to an empty list ([]), which rcl reads as no "
+    return StartupError('a parameter is set to an empty list ([]), which rcl reads as no '
                         "value: leave it out (or write '' for none)")
 
 

@@ -115,7 +115,7 @@ def wheel_line(rec):
 
 
 def _wheel_run(rec):
-    """The plant's wheel record in the shape simulate.wheel_panels draws (a Result's)."""
+    """Return the plant's wheel record in the shape simulate.wheel_panels draws (a Result's)."""
     from types import SimpleNamespace
     n = rec['wheel_speed'].shape[1]
     torque = np.vstack([rec['wheel_torque'], np.full((1, n), np.nan)])
