@@ -178,11 +178,10 @@ class Plan:
         c = self.scenario.controller
         d = self.demand
         wh = self.scenario.wheels
+        ref = SlewReference(self.scenario.sigma0, self.T)
         lines = ['%s: eigen-axis slew of %.4g deg about [%s], cycloidal profile' % (
-                     self.scenario.name, math.degrees(SlewReference(
-                         self.scenario.sigma0, self.T).angle),
-                     ', '.join('%.4f' % x for x in SlewReference(self.scenario.sigma0,
-                                                                 self.T).axis)),
+                     self.scenario.name, math.degrees(ref.angle),
+                     ', '.join('%.4f' % x for x in ref.axis)),
                  't_f = slew time = %.2f s (wheels used to %.0f %% of their limits at most)'
                  % (self.T, 100.0 * self.utilization),
                  'gains: lambda = %g, k = %g /s, kappa = %g, mode %s (Eq. 51 from zero '

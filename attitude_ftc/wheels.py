@@ -196,6 +196,12 @@ def _axpy(x, a, y):
     return tuple(xi + a * yi for xi, yi in zip(x, y))
 
 
+def _rk4_sum(x, sixth, ka, kb, kc, kd):
+    """Return x + h/6 (k1 + 2 (k2 + k3) + k4) by components (as in RigidBody.step_t)."""
+    return tuple(xi + sixth * (a + 2.0 * (b + c) + d)
+                 for xi, a, b, c, d in zip(x, ka, kb, kc, kd))
+
+
 class WheeledBody:
     """
     The hub + N balanced wheels plant (module docstring), one spacecraft.
@@ -249,11 +255,9 @@ class WheeledBody:
                                     _axpy(hs, half, b[2]), u, d)
             e = _wheeled_derivative(J, Ji, W, _axpy(s, dt, c[0]), _axpy(w, dt, c[1]),
                                     _axpy(hs, dt, c[2]), u, d)
-            s, w, hs = (
-                tuple(x + sixth * (ka + 2.0 * (kb + kc) + kd)
-                      for x, ka, kb, kc, kd in zip(x0, a[k], b[k], c[k], e[k]))
-                for k, x0 in enumerate((s, w, hs)))
-            s = shadow_t(s)
+            s = shadow_t(_rk4_sum(s, sixth, a[0], b[0], c[0], e[0]))
+            w = _rk4_sum(w, sixth, a[1], b[1], c[1], e[1])
+            hs = _rk4_sum(hs, sixth, a[2], b[2], c[2], e[2])
         return s, w, hs, u
 
     def angular_momentum(self, sigma, omega, hs):

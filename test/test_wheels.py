@@ -10,8 +10,10 @@ import math
 from attitude_ftc import scenarios
 from attitude_ftc.constants import (HR16_MAX_SPEED, HR16_MAX_TORQUE, HR16_SPIN_INERTIA,
                                     PAPER_INERTIA, PYRAMID_AXES)
+from attitude_ftc.control import FiniteTimeController
 from attitude_ftc.mrp import relative_t
-from attitude_ftc.simulate import simulate_sampled
+from attitude_ftc.quaternion import wire_t
+from attitude_ftc.simulate import reference_of, simulate_sampled
 from attitude_ftc.wheel_loop import law_inside_rk4
 from attitude_ftc.wheels import WheelArray, WheeledBody
 import numpy as np
@@ -139,3 +141,26 @@ def test_ideal_scenarios_have_no_wheels():
     for name, scn in scenarios.SCENARIOS.items():
         if name != 'rw_slew':
             assert scn.wheels is None and scn.initial_wheel_speeds == ()
+
+
+def test_zero_wheel_momentum_is_the_ideal_actuators_arithmetic():
+    # h_w = 0 adds +0.0 to each component of J omega: the same torques, bit for bit, as
+    # without h_w and as the headless loop's, on a regulation (Eq. 35) and a tracking run
+    # (Eq. 51) of the paper (the controller sees the attitudes after the loop's quaternion
+    # round trips, as in simulate.closed_loop)
+    for name in ('fig1_regulation', 'fig3_tracking'):
+        scn = scenarios.get(name).replace(duration=3.0)
+        res = simulate_sampled(scn)
+        ref = reference_of(scn)
+        cfg = scn.controller.replace(control_period=scn.h)
+        plain, zero = FiniteTimeController(cfg), FiniteTimeController(cfg)
+        for i, t in enumerate(res.t):
+            r = None
+            if ref is not None:
+                sd, wd, wdd = ref.state_t(t)
+                r = (wire_t(sd), wd, wdd)
+            s = wire_t(wire_t(tuple(float(x) for x in res.sigma[i])))
+            w = tuple(float(x) for x in res.omega[i])
+            u = plain.update_t(t, s, w, r).u
+            assert zero.update_t(t, s, w, r, (0.0, 0.0, 0.0)).u == u
+            assert u == tuple(res.u[i])
