@@ -18,6 +18,9 @@ shows, and gives |sigma(t_f)| = 5.9e-12 in Fig. 2 where the paper reports 3.62e-
                     handles it.)
 * fig4_noise_fkm    noisy 100 Hz measurements (2 arcsec, 0.002 rad/s), fixed kappa = 0.85.
 * fig4_noise_fft    the same noise, mu capped by the FFT heuristic (256 samples, 10 Hz).
+* rw_slew           beyond the paper: the same J and sigma(0) at rest, turned by four HR16-class
+                    reaction wheels (attitude_ftc.wheels) along the planner's slew
+                    (attitude_ftc.plan), tracked with Eq. 51; docs/WHEELS.md.
 
 These names are the only names of the scenarios: the params files config/<name>.yaml, the
 launch file, scripts/demo, simulate, montecarlo and sweep all take them.
@@ -75,6 +78,11 @@ class Scenario:
     #                                              (attitude_ftc.plan.SlewReference) to 0
 
     def __post_init__(self):
+        if self.wheel_axes:                     # a bad wheel array fails here, in one line
+            n = self.wheels.n
+            if self.wheel_speeds0 and len(self.wheel_speeds0) != n:
+                raise ValueError('scenario %r: %d initial wheel speeds for %d wheels'
+                                 % (self.name, len(self.wheel_speeds0), n))
         if self.inertia_mismatch:
             return
         want = mat_as_tuple(self.controller.inertia)

@@ -164,3 +164,11 @@ def test_zero_wheel_momentum_is_the_ideal_actuators_arithmetic():
             u = plain.update_t(t, s, w, r).u
             assert zero.update_t(t, s, w, r, (0.0, 0.0, 0.0)).u == u
             assert u == tuple(res.u[i])
+
+
+def test_a_scenario_with_bad_wheels_is_refused_when_made():
+    rw = scenarios.get('rw_slew')
+    with pytest.raises(ValueError, match='unit vector'):
+        rw.replace(wheel_axes=((1.0, 1.0, 0.0),) * 4)
+    with pytest.raises(ValueError, match='3 initial wheel speeds for 4 wheels'):
+        rw.replace(wheel_speeds0=(0.0, 0.0, 0.0))
