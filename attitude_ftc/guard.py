@@ -28,6 +28,16 @@ margin 0.25: at the cap the mu^2 rate-loop gains could still grow 1.8x and the m
 attitude-loop gains 3.2x before the loop loses stability; rho there is reported). The
 controller never lets mu exceed that cap, so no kappa in (0, 1) can make the sampled loop
 diverge at the target.
+
+With the disturbance observer (:mod:`attitude_ftc.observer`, ``observer_bandwidth`` > 0)
+the loop has the observer's 9 states and the torque register it reads in it:
+:func:`observer_loop_matrix` builds that whole linear loop and ``mu_limit`` searches its
+spectral radius the same way. With the model exact (the plant's J is the controller's and
+the observer assumes the loop's delay) the loop is block triangular (separation): rho is
+max(rho without observer, exp(-omega_o h)) and mu_critical is the observer-free one; a
+plant inertia other than the controller's (``plant_inertia``) or a delay other than the
+observer's (``observer_delay``) couples them, and the same search then finds where the
+coupled loop loses stability.
 """
 import functools
 import math
@@ -35,12 +45,17 @@ import math
 import numpy as np
 
 
-def closed_loop_matrix(J, lam, k, t_f, h, mu, delay=0):
+def closed_loop_matrix(J, lam, k, t_f, h, mu, delay=0, observer_bandwidth=0.0,
+                       observer_delay=None, plant_inertia=None):
     """
     Return the discrete closed-loop matrix of the linearised ZOH loop at fixed mu.
 
     It is 6x6, or 6 (delay + 1) square with a transport delay of ``delay`` control periods.
+    With ``observer_bandwidth`` > 0 or a ``plant_inertia``: :func:`observer_loop_matrix`.
     """
+    if observer_bandwidth > 0.0 or plant_inertia is not None:
+        return observer_loop_matrix(J, lam, k, t_f, h, mu, observer_bandwidth, delay,
+                                    observer_delay, plant_inertia)
     J = np.asarray(J, dtype=float).reshape(3, 3)
     I3 = np.eye(3)
     phi = 2.0 * (lam / t_f + k)
@@ -62,10 +77,73 @@ def closed_loop_matrix(J, lam, k, t_f, h, mu, delay=0):
     return M
 
 
-def spectral_radius(J, lam, k, t_f, h, mu, delay=0):
+def _gain_matrices(J, lam, k, t_f, mu):
+    """Return A and D of the linearised law (module docstring)."""
+    I3 = np.eye(3)
+    phi = 2.0 * (lam / t_f + k)
+    K = (0.5 * k + 2.0 / t_f) * J + 0.5 * I3
+    return phi * mu ** 4 * K + 0.5 * mu ** (lam - 4.0) * I3, mu ** 2 * (K + 0.25 * phi * J)
+
+
+def observer_loop_matrix(J, lam, k, t_f, h, mu, observer_bandwidth=0.0, delay=0,
+                         observer_delay=None, plant_inertia=None):
+    """
+    Return the linearised ZOH loop at fixed mu with the disturbance observer in it.
+
+    State s_j = (sigma_j, omega_j, u_(j-1), ..., u_(j-m), p^, d^, r^) at sample j, the
+    observer's after its correction at j - 1 (m = max(delay, observer_delay + 1) torques,
+    most recent first). One sample, as :class:`attitude_ftc.observer.DisturbanceObserver`
+    and the controller compute it with the gyroscopic terms dropped (second order):
+        p^- = p^ + h (u_(j-1-d_o) + d^) + h^2/2 r^,  d^- = d^ + h r^,  nu = J omega_j - p^-
+        p^+ = p^- + l1 nu,  d^+ = d^- + l2/h nu,  r^+ = r^ + l3/h^2 nu
+        u_j = -A sigma_j - D omega_j - (d^+ + (d_o + 1/2) h r^+)
+        x_(j+1) = Phi x_j + Gamma_p u_(j-delay)
+    with Gamma_p built on ``plant_inertia`` (None: J) and d_o = ``observer_delay`` (None:
+    ``delay``, what the controller's observer assumes). ``observer_bandwidth`` 0: no
+    observer (the loop of :func:`closed_loop_matrix`, with the plant's inertia).
+    """
+    from .observer import observer_gains
+    J = np.asarray(J, dtype=float).reshape(3, 3)
+    Jp = J if plant_inertia is None else np.asarray(plant_inertia, dtype=float).reshape(3, 3)
+    Jpi = np.linalg.inv(Jp)
+    A, D = _gain_matrices(J, lam, k, t_f, mu)
+    d = int(delay)
+    obs = observer_bandwidth > 0.0
+    d_o = d if observer_delay is None else int(observer_delay)
+    m = max(d, d_o + 1 if obs else 0)
+    n = 6 + 3 * m + (9 if obs else 0)
+    eye = np.eye(n)
+
+    def rows(i):
+        return eye[i:i + 3]
+
+    sig, om = rows(0), rows(3)
+    U = [rows(6 + 3 * i) for i in range(m)]
+    u = -A @ sig - D @ om
+    if obs:
+        _, l1, l2, l3 = observer_gains(observer_bandwidth, h)
+        p, dh, r = rows(n - 9), rows(n - 6), rows(n - 3)
+        pm = p + h * (U[d_o] + dh) + 0.5 * h * h * r
+        nu = J @ om - pm
+        p_new = pm + l1 * nu
+        d_new = dh + h * r + l2 / h * nu
+        r_new = r + l3 / (h * h) * nu
+        u = u - (d_new + (d_o + 0.5) * h * r_new)
+    applied = u if d == 0 else U[d - 1]
+    blocks = [sig + 0.25 * h * om + h * h / 8.0 * Jpi @ applied, om + h * Jpi @ applied]
+    if m:
+        blocks += [u] + U[:-1]
+    if obs:
+        blocks += [p_new, d_new, r_new]
+    return np.vstack(blocks)
+
+
+def spectral_radius(J, lam, k, t_f, h, mu, delay=0, observer_bandwidth=0.0,
+                    observer_delay=None, plant_inertia=None):
     """Return rho, the spectral radius of :func:`closed_loop_matrix`."""
     return float(np.max(np.abs(np.linalg.eigvals(
-        closed_loop_matrix(J, lam, k, t_f, h, mu, delay)))))
+        closed_loop_matrix(J, lam, k, t_f, h, mu, delay, observer_bandwidth, observer_delay,
+                           plant_inertia)))))
 
 
 def _bisect(fun, lo, hi, tol=1e-6):
@@ -97,32 +175,41 @@ class GuardResult:
                 % (self.mu_critical, self.mu_cap, self.rho_cap, self.margin, self.h))
 
 
-def mu_limit(J, lam, k, t_f, h, margin=0.25, mu_max=1e6, delay=0):
+def mu_limit(J, lam, k, t_f, h, margin=0.25, mu_max=1e6, delay=0, observer_bandwidth=0.0,
+             plant_inertia=None):
     """
     Sampled-data limit on mu for control period h (s); see the module docstring.
 
     Returns a :class:`GuardResult`. ``h <= 0`` means continuous time: no limit (inf).
+    ``observer_bandwidth`` > 0: the loop with the disturbance observer in it;
+    ``plant_inertia``: a plant whose J differs from the controller's (an analysis: the
+    controller itself only knows its own J).
     Results are memoised on the arguments (the search solves ~150 6x6 eigenproblems,
     and every controller re-arm or Monte Carlo run with the same gains asks again).
     """
     key = (tuple(float(x) for x in np.asarray(J, dtype=float).reshape(9)), float(lam),
            float(k), float(t_f), float(h), float(margin), float(mu_max), int(delay))
+    if observer_bandwidth > 0.0 or plant_inertia is not None:
+        Jp = None if plant_inertia is None else tuple(
+            float(x) for x in np.asarray(plant_inertia, dtype=float).reshape(9))
+        return _mu_limit_cached(*key, float(observer_bandwidth), Jp)
     return _mu_limit_cached(*key)
 
 
 @functools.lru_cache(maxsize=256)
-def _mu_limit_cached(J9, lam, k, t_f, h, margin, mu_max, delay):
-    return _mu_limit(np.reshape(J9, (3, 3)), lam, k, t_f, h, margin, mu_max, delay)
+def _mu_limit_cached(J9, lam, k, t_f, h, margin, mu_max, delay, bandwidth=0.0, Jp9=None):
+    return _mu_limit(np.reshape(J9, (3, 3)), lam, k, t_f, h, margin, mu_max, delay,
+                     bandwidth, None if Jp9 is None else np.reshape(Jp9, (3, 3)))
 
 
-def _mu_limit(J, lam, k, t_f, h, margin, mu_max, delay):
+def _mu_limit(J, lam, k, t_f, h, margin, mu_max, delay, bandwidth=0.0, Jp=None):
     if not h > 0.0:
         return GuardResult(math.inf, math.inf, 0.0, margin, h, True)
     if not 0.0 <= margin < 1.0:
         raise ValueError('guard margin must be in [0, 1)')
 
     def rho(mu):
-        return spectral_radius(J, lam, k, t_f, h, mu, delay)
+        return spectral_radius(J, lam, k, t_f, h, mu, delay, bandwidth, None, Jp)
 
     # First instability on a geometric grid (about 2 % apart), then bisection.
     grid = np.geomspace(1.0, mu_max, 700)
