@@ -41,6 +41,7 @@ from .constants import PAPER_INERTIA
 from .dynamics import _check_inertia
 from .fft_cap import FFTCapDetector
 from .laws import law_t, LawGains, lyapunov_t
+from .observer import DisturbanceObserver
 from .schedule import CAP_REASONS, GainSchedule
 from .vec3 import as_tuple, mat_as_tuple, sqrt
 
@@ -69,6 +70,8 @@ class ControllerConfig:
     guard: bool = True                # cap mu at the sampled-data stability limit
     guard_margin: float = 0.25        # [-] fractional margin below the critical mu, [0, 1)
     guard_delay: int = 0              # [periods] transport delay the guard assumes, 0..50
+    disturbance_observer: bool = False  # estimate d and cancel it (attitude_ftc.observer)
+    observer_bandwidth: float = 2.0   # [rad/s] observer poles exp(-bandwidth h), (0, 0.5/h]
     torque_limit: float = 0.0         # [N m] limit on |u| (direction kept); 0 = none
     pd_K: float = 30.0                # [N m] PD attitude gain (mode pd)
     pd_P: float = 75.5                # [N m s] PD rate gain (mode pd)
@@ -100,6 +103,16 @@ class ControllerConfig:
         need(isinstance(self.guard_delay, int) and not isinstance(self.guard_delay, bool)
              and 0 <= self.guard_delay <= 50,
              'guard_delay must be an integer number of control periods in [0, 50]')
+        need(isinstance(self.disturbance_observer, bool),
+             'disturbance_observer must be a boolean')
+        need(_finite(self.observer_bandwidth) and self.observer_bandwidth > 0.0,
+             'observer_bandwidth must be a finite number > 0 [rad/s]')
+        if self.control_period > 0.0:
+            need(self.observer_bandwidth <= 0.5 / self.control_period,
+                 'observer_bandwidth must be <= %g rad/s (0.5 / control_period)'
+                 % (0.5 / self.control_period))
+        need(not self.disturbance_observer or self.control_period > 0.0,
+             'disturbance_observer needs a control_period > 0 (the observer is discrete)')
         need(_finite(self.torque_limit) and self.torque_limit >= 0.0,
              'torque_limit must be a finite number >= 0 [N m] (0 = no limit)')
         need(_finite(self.pd_K) and self.pd_K >= 0.0, 'pd_K must be a finite number >= 0')
@@ -211,12 +224,8 @@ class FiniteTimeController:
         c = self.config
         self.J_t = mat_as_tuple(c.inertia)
         self.gains = LawGains(self.J_t, c.lam, c.k, c.t_f)
-        if c.guard and c.control_period > 0.0:
-            self.guard_result = guard_mod.mu_limit(np.reshape(self.J_t, (3, 3)), c.lam, c.k,
-                                                   c.t_f, c.control_period, c.guard_margin,
-                                                   delay=c.guard_delay)
-        else:
-            self.guard_result = None
+        self.observer = None
+        self._set_guard()
         # The FFT heuristic runs only when it is the selected mu-cap method.
         self.fft = (FFTCapDetector(c.fft_window, c.fft_split_hz, 1.0 / c.control_period, runs)
                     if c.control_period > 0.0 and c.mu_cap == 'fft' else None)
@@ -264,6 +273,41 @@ class FiniteTimeController:
     def cap_code(self):
         """Why mu was first capped, as a code into schedule.CAP_REASONS (0: not yet)."""
         return self._cap_code if self.runs is None else self._cap_code.copy()
+
+    # -- disturbance observer -----------------------------------------------------------
+    def _set_guard(self):
+        """(Re)build the observer of the configuration and the guard of the loop with it."""
+        c = self.config
+        old = self.observer
+        self.observer = None
+        if c.disturbance_observer:
+            self.observer = DisturbanceObserver(self.J_t, c.observer_bandwidth,
+                                                c.control_period, c.guard_delay, self.runs)
+            self.observer.adopt(old)
+        if c.guard and c.control_period > 0.0:
+            self.guard_result = guard_mod.mu_limit(
+                np.reshape(self.J_t, (3, 3)), c.lam, c.k, c.t_f, c.control_period,
+                c.guard_margin, delay=c.guard_delay,
+                observer_bandwidth=c.observer_bandwidth if self.observer else 0.0)
+        else:
+            self.guard_result = None
+
+    def retune_observer(self, config):
+        """
+        Apply a new disturbance_observer / observer_bandwidth without re-arming.
+
+        The estimate is kept across a bandwidth change. Returns True when the guard's mu cap
+        changed with it (the caller must then re-arm: the schedule holds the old cap).
+        """
+        cap = self.mu_ceiling
+        self.config = config.validate()
+        self._set_guard()
+        return self.mu_ceiling != cap
+
+    def adopt_estimate(self, other):
+        """Continue from another controller's disturbance estimate (a re-built controller)."""
+        if self.observer is not None and other is not None:
+            self.observer.adopt(other.observer)
 
     # -- maneuver clock ---------------------------------------------------------------
     @property
@@ -329,6 +373,9 @@ class FiniteTimeController:
                 self.n_invalid += 1
                 out.valid = out.evaluated = out.saturated = False
                 out.u = out.delta_sigma = out.delta_omega = _ZERO
+                if self.observer is not None:       # no measurement; zero torque sent
+                    self.observer.estimate_t(t, omega, False)
+                    self.observer.applied_t(_ZERO)
                 return out
         else:
             ok = np.isfinite(tot)
@@ -347,6 +394,10 @@ class FiniteTimeController:
             dw = tuple(np.where(ok, x, 0.0) for x in dw)
         out.delta_sigma = ds
         out.delta_omega = dw
+        obs = self.observer
+        if obs is not None:             # cancel the estimated disturbance (observer.py)
+            dh = obs.estimate_t(t, omega, ok)
+            u = (u[0] - dh[0], u[1] - dh[1], u[2] - dh[2])
         if self.fft is not None:
             fired = self.fft.update(_norm(dw), ok)
             if fired is not None:
@@ -377,6 +428,8 @@ class FiniteTimeController:
                 self.n_saturated += sat
         out.saturated = sat
         out.u = u
+        if obs is not None:
+            obs.applied_t(u)
         return out
 
     def _handed_over(self, tau):
@@ -427,6 +480,8 @@ class FiniteTimeController:
             'guard_mu_critical': gr.mu_critical if gr else math.inf,
             'guard_mu_cap': gr.mu_cap if gr else math.inf,
             'kappa_mu_cap': 1.0 / (1.0 - self.config.kappa),
+            'disturbance_estimate': (None if self.observer is None
+                                     else self.observer.estimate),
         }
 
 
