@@ -53,7 +53,8 @@ def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance, es
 
     ``plant`` a :class:`RigidBody`, ``controller`` a :class:`FiniteTimeController`,
     (``sigma``, ``omega``) the plant's initial state, ``disturbance`` the constant body
-    torque, ``estimator`` an object with ``estimate_t(t, sigma, omega)`` fed the decoded
+    torque (or a callable t -> body torque, held over [t, t + h) at its value at t + h/2),
+    ``estimator`` an object with ``estimate_t(t, sigma, omega)`` fed the decoded
     truth (None: perfect measurements), ``reference`` one with ``state_t(t)`` (None:
     regulation). ``record(sigma, omega, out, ds, dw, sigma_d)`` sees every sample in
     turn: the true state, the :class:`~attitude_ftc.control.ControlOutput`, the true
@@ -62,6 +63,7 @@ def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance, es
     None.
     """
     d = disturbance
+    varying = callable(d)
     update = controller.update_t
     step = plant.step_t
     estimate = estimator.estimate_t if estimator is not None else None
@@ -83,6 +85,8 @@ def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance, es
         record(sigma, omega, out, ds, dw, sd)
         if i < n:
             u = out.u
+            if varying:
+                d = disturbance(t + 0.5 * h)     # its mean over the period, O(h^2)
             sigma, omega = step(sigma, omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]), h,
                                 substeps)
             tot = sigma[0] + sigma[1] + sigma[2] + omega[0] + omega[1] + omega[2]
@@ -266,7 +270,8 @@ def scenario_estimator(scn, seed=None):
                                scn.seed if seed is None else seed)
 
 
-def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None):
+def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None,
+                     disturbance=None):
     """
     One run of the sampled-data loop at h = scn.h (:func:`closed_loop`).
 
@@ -274,7 +279,8 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None
     :class:`FiniteTimeController` to use (e.g. to read its state afterwards);
     ``estimator``: None for the scenario's own noise model (or perfect measurements), or
     an object with ``estimate_t(t, sigma, omega)`` from :mod:`attitude_ftc.estimators`
-    (e.g. the MEKF), fed the decoded truth every sample.
+    (e.g. the MEKF), fed the decoded truth every sample. ``disturbance``: None for the
+    scenario's constant d, or a callable t -> body torque [N m] (see :func:`closed_loop`).
     """
     cfg = scn.controller.replace(control_period=scn.h, guard=guard)
     ctl = controller or FiniteTimeController(cfg)
@@ -302,7 +308,8 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None
     diverged = closed_loop(n, h, scn.substeps, RigidBody(scn.plant_inertia), ctl,
                            wire_t(as_tuple(scn.sigma0)),   # the plant's state is what it
                            as_tuple(scn.omega0),           # publishes
-                           as_tuple(scn.disturbance), estimator, reference_of(scn), record)
+                           as_tuple(scn.disturbance) if disturbance is None else disturbance,
+                           estimator, reference_of(scn), record)
     fill = [(np.nan,) * 3] * (n + 1 - len(S))           # NaN after a divergence
     nans = [np.nan] * len(fill)
     S, W, U = (np.array(x + fill, dtype=float) for x in (S, W, U))
