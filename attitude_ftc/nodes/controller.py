@@ -74,6 +74,9 @@ REARM = frozenset(('t_f', 'lambda', 'k', 'kappa', 'inertia', 'guard', 'guard_mar
                    'fft_window', 'fft_split_hz', 'mode', 'mu_cap', 'pd_handover'))
 # Parameters the running controller reads at every sample: applied without re-arming.
 LIVE = frozenset(('torque_limit', 'pd_K', 'pd_P'))
+# The disturbance observer: retuned in place (its estimate kept); a re-arm only if the
+# guard's mu cap moves with it.
+OBSERVER = frozenset(('disturbance_observer', 'observer_bandwidth'))
 # ROS parameter -> ControllerConfig field (all others have the same name).
 FIELD = {'lambda': 'lam'}
 NOT_CONFIG = frozenset(('stale_timeout', 'lockstep', 'timing_record_path'))
@@ -123,6 +126,14 @@ SPECS = [
          'Switch to the PD law (pd_K, pd_P) for good once in the residual set: at maneuver '
          "time kappa t_f or when the FFT heuristic fires (the paper's Practical "
          'Considerations); status handover_time'),
+    Spec('disturbance_observer', _D['disturbance_observer'],
+         'Estimate the disturbance torque with a ZOH-exact momentum observer on the applied '
+         'torque and cancel it (docs/CONTROL_LAW.md); the guard covers the loop with it. '
+         'Live: switching keeps the maneuver; status disturbance_estimate'),
+    Spec('observer_bandwidth', _D['observer_bandwidth'],
+         'Disturbance observer bandwidth omega_o (rad/s): its three poles at '
+         'exp(-omega_o control_period); in (0, 0.5/control_period]. Live (estimate kept)',
+         range=(0.0, INF)),
     Spec('stale_timeout', _D['stale_timeout'],
          'Real time: an estimate older than this (s, node clock) is stale: zero torque, '
          'reported in the status; 0 disables (unused in lockstep: nothing goes stale)',
@@ -275,12 +286,15 @@ class Controller(Node):
         self.config = make_config(v)
         names = ', '.join(sorted(changed))
         if changed & REARM:
-            self._ctrl = FiniteTimeController(self.config)
+            old, self._ctrl = self._ctrl, FiniteTimeController(self.config)
+            self._ctrl.adopt_estimate(old)      # the disturbance did not change
             self._arm_pending = 'parameters ' + names
             self.get_logger().info('parameters changed (%s): the maneuver re-arms from the '
                                    'current state at the next estimate' % names)
         else:                           # read at every sample: no re-arm
             self._ctrl.config = self.config
+            if changed & OBSERVER and self._ctrl.retune_observer(self.config):
+                self._arm_pending = 'parameters ' + names      # the guard's mu cap moved
             self.get_logger().info('parameters changed (%s)' % names)
 
     def _on_start(self, request, response):
@@ -448,6 +462,8 @@ class Controller(Node):
         d['handover_time'] = core['handover_time']
         d['guard_mu_cap'] = core['guard_mu_cap']
         d['kappa_mu_cap'] = core['kappa_mu_cap']
+        est = core['disturbance_estimate']      # N m, body frame; None: no observer
+        d['disturbance_estimate'] = None if est is None else [float(x) for x in est]
         d['counters'] = dict(self.counters, saturated=core['saturated'],
                              invalid=core['invalid'])
         return d

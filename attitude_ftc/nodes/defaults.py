@@ -78,6 +78,8 @@ def controller_params(cfg):
         'torque_limit': float(cfg.torque_limit),
         'pd_K': float(cfg.pd_K),
         'pd_P': float(cfg.pd_P),
+        'disturbance_observer': bool(cfg.disturbance_observer),
+        'observer_bandwidth': float(cfg.observer_bandwidth),
     }
 
 
