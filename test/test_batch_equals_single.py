@@ -8,8 +8,8 @@ and every statistic, over 88 dispersed runs (sigma0, omega0, plant inertia, dist
 and noise seed of each drawn by the campaign) that cover the laws (regulate, track, pd),
 the mu caps (kappa, guard, fft), noise on and off (the paper's noise model, or one MEKF
 estimator per run), the hand-over to PD on and off (also runs of one batch handing over
-at different times), the torque limit on and off, RK4 sub-steps and runs that diverge
-(no guard).
+at different times), the torque limit on and off, the disturbance observer on and off,
+RK4 sub-steps and runs that diverge (no guard).
 """
 from attitude_ftc import montecarlo as mc
 from attitude_ftc import scenarios as S
@@ -67,6 +67,17 @@ CASES = [
     ('regulate, guard cap, MEKF estimator', 'fig4_noise_fft',
      {'duration': 9.0, 'controller': _ctl('fig4_noise_fft', t_f=10.0)}, True,
      {'law': 'regulate', 'cap': 'guard', 'noise': True, 'mekf': True}),
+    # the disturbance observer (per-run estimates, the applied torque after the limit)
+    ('regulate, guard cap, disturbance observer, torque limit', 'fig2_disturbance',
+     {'duration': 5.0, 'controller': _ctl('fig2_disturbance', t_f=5.0, torque_limit=40.0,
+                                          disturbance_observer=True)},
+     True, {'law': 'regulate', 'cap': 'guard', 'limit': True, 'observer': True}),
+    ('track, fft cap, noise, disturbance observer, pd_handover', 'fig3_tracking',
+     {'duration': 8.0, 'disturbance': (1.0, 1.0, 1.0), **NOISE,
+      'controller': _ctl('fig3_tracking', t_f=10.0, mu_cap='fft', pd_handover=True,
+                         disturbance_observer=True, observer_bandwidth=5.0)},
+     True, {'law': 'track', 'cap': 'fft', 'noise': True, 'handover': 'apart',
+            'observer': True}),
 ]
 
 
@@ -113,6 +124,7 @@ def test_the_cases_cover_what_they_say(case):
         assert len({getattr(s, key) for s in scns}) == RUNS, key
     assert {s.controller.mode for s in scns} == {f['law']}
     assert scns[0].noisy == f.get('noise', False)
+    assert scns[0].controller.disturbance_observer == f.get('observer', False)
     codes = {CAP_REASONS[c] for c in b.cap_code}
     if 'cap' in f:
         assert codes == {f['cap']}
