@@ -8,6 +8,8 @@ What the package's command lines share (simulate, montecarlo, sweep, the benches
   names of :data:`attitude_ftc.scenarios.SCENARIOS` and lists them in ``--help``.
 * :func:`output_dir` and :func:`output_file`: an output path is made and tried before the
   work starts, so a bad one fails in a second, not after the whole run.
+* :func:`add_observer_arguments` / :func:`with_observer_arguments`: the disturbance
+  observer's options and their check against the scenario's control period.
 * :func:`progress`: a tqdm bar on stderr for long work, silent when stderr is not a
   terminal or with ``--quiet``.
 """
@@ -18,6 +20,7 @@ import sys
 import tempfile
 
 from . import scenarios as scen_mod
+from .control import ControllerConfig
 
 
 class Parser(argparse.ArgumentParser):
@@ -133,6 +136,34 @@ def add_scenario_argument(p, default, dest='scenario', flag='--scenario',
 def add_quiet_argument(p):
     p.add_argument('-q', '--quiet', action='store_true',
                    help='no progress bar (there is none either when stderr is not a terminal)')
+
+
+def add_observer_arguments(p):
+    """--disturbance-observer and --observer-bandwidth (simulate, montecarlo, sweep)."""
+    p.add_argument('--disturbance-observer', action='store_true',
+                   help='estimate the disturbance torque and cancel it (the controller '
+                        'parameter disturbance_observer; docs/CONTROL_LAW.md)')
+    p.add_argument('--observer-bandwidth', type=number(lo=0.0, lo_open=True, unit='rad/s'),
+                   default=None, metavar='RAD_S',
+                   help="[rad/s] the observer's bandwidth, > 0 and <= 0.5/h (default %g; "
+                        'needs --disturbance-observer)' % ControllerConfig().observer_bandwidth)
+
+
+def with_observer_arguments(p, a, scn):
+    """Return ``scn`` with the observer options applied; a bad value is a parser error."""
+    if a.observer_bandwidth is not None and not a.disturbance_observer:
+        p.error('--observer-bandwidth needs --disturbance-observer')
+    if not a.disturbance_observer:
+        return scn
+    changes = {'disturbance_observer': True}
+    if a.observer_bandwidth is not None:
+        changes['observer_bandwidth'] = a.observer_bandwidth
+    ctl = scn.controller.replace(**changes)
+    try:
+        ctl.replace(control_period=scn.h).validate()
+    except ValueError as e:
+        p.error(str(e))
+    return scn.replace(controller=ctl)
 
 
 def _try_write(directory):

@@ -581,6 +581,10 @@ class CampaignResult:
                  'engine %s, %d worker(s), batch %d: %.3f s wall (%.1f runs/s)'
                  % (self.engine, self.workers, self.batch_size, self.wall,
                     self.runs / self.wall if self.wall > 0 else math.inf)]
+        ctl = c.scenario.controller
+        if ctl.disturbance_observer:
+            lines.insert(2, 'disturbance observer on, bandwidth %g rad/s'
+                         % ctl.observer_bandwidth)
         names = ['%s %s' % (m, units[m]) for m in METRICS]
         width = max(len(x) for x in names)
         lines.append('%-*s %6s' % (width, 'metric', 'runs') + ''.join(
@@ -664,6 +668,7 @@ def add_campaign_arguments(p, default_scenario='fig4_noise_fft'):
                                                  unit='s'),
                    default=None, help="[s] simulated time (default: the scenario's)")
     p.add_argument('--no-guard', action='store_true', help='disable the sampled-data mu cap')
+    cli.add_observer_arguments(p)
     p.add_argument('--workers', type=cli.integer(lo=1), default=os.cpu_count() or 1,
                    help='worker processes, >= 1 (default: the CPU count, %(default)s)')
     p.add_argument('--batch-size', type=cli.integer(lo=1), default=None,
@@ -739,7 +744,7 @@ def main(argv=None):
     p = build_parser()
     a = p.parse_args(argv)
     check_campaign_arguments(p, a)
-    scn = scen_mod.get(a.scenario)
+    scn = cli.with_observer_arguments(p, a, scen_mod.get(a.scenario))
     if a.duration is not None:
         scn = scn.replace(duration=a.duration)
         if scn.duration < scn.h:

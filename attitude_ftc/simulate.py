@@ -332,6 +332,8 @@ def simulate_continuous(scn, rtol=1e-12, atol=1e-20, method='DOP853'):
     from scipy.integrate import solve_ivp
     if scn.noisy:
         raise ValueError('continuous mode simulates perfect measurements only')
+    if scn.controller.disturbance_observer:
+        raise ValueError('continuous mode has no disturbance observer (a sampled-data design)')
     cfg = scn.controller.replace(control_period=0.0, guard=False)
     ctl = FiniteTimeController(cfg)
     ctl.arm(0.0)
@@ -584,6 +586,7 @@ def build_parser():
                         'note)')
     p.add_argument('--both', action='store_true', help='continuous and sampled side by side')
     p.add_argument('--no-guard', action='store_true', help='disable the sampled-data mu cap')
+    cli.add_observer_arguments(p)
     p.add_argument('--seed', type=cli.integer(lo=0), default=None,
                    help='noise seed of the noisy scenarios (integer >= 0)')
     p.add_argument('--duration', type=cli.number(lo=0.0, hi=MAX_DURATION, lo_open=True,
@@ -615,6 +618,10 @@ def main(argv=None):
     scns = [scen_mod.get(n) for n in names]
     if a.duration is not None:
         scns = [s.replace(duration=a.duration) for s in scns]
+    if a.disturbance_observer and (a.continuous or a.both):
+        p.error('--disturbance-observer is a sampled-data design: not with --continuous or '
+                '--both')
+    scns = [cli.with_observer_arguments(p, a, s) for s in scns]
     short = [s for s in scns if s.duration < s.h]
     if short:
         p.error('--duration %g s is shorter than one control period (h = %g s)'

@@ -101,6 +101,8 @@ def fixed_text(scn):
     if any(x != 0.0 for x in scn.disturbance):
         parts.append('d = [%s] N m' % ', '.join('%g' % x for x in scn.disturbance))
     parts.append('tracking Eq. 54' if scn.reference is not None else 'regulation')
+    if c.disturbance_observer:
+        parts.append('disturbance observer (%g rad/s)' % c.observer_bandwidth)
     parts.append('mu capped by the FFT heuristic (or at kappa t_f)' if c.mu_cap == 'fft'
                  else 'mu capped at kappa t_f')
     return ', '.join(parts)
@@ -216,7 +218,7 @@ def main(argv=None):
     if longest > mc.MAX_DURATION:
         p.error('--duration-factor x t_f = %g s is longer than %g s'
                 % (longest, mc.MAX_DURATION))
-    scn = scen_mod.get(a.scenario)
+    scn = cli.with_observer_arguments(p, a, scen_mod.get(a.scenario))
     shortest = a.duration_factor * min(a.t_f)
     if shortest < scn.h:
         p.error('--duration-factor x t_f = %g s is shorter than one control period '

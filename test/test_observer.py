@@ -408,3 +408,39 @@ def test_off_by_default_the_paper_scenarios_do_not_see_it():
     for scn in scenarios.SCENARIOS.values():
         assert scn.controller.disturbance_observer is False
     assert FiniteTimeController(ControllerConfig()).observer is None
+
+
+# -- command lines --------------------------------------------------------------------------
+
+def test_montecarlo_cli_runs_a_campaign_with_the_observer(capsys):
+    from attitude_ftc import montecarlo as mc
+    argv = ['--scenario', 'fig2_disturbance', '--runs', '2', '--workers', '1', '--quiet',
+            '--same-noise']
+    assert mc.main(argv + ['--disturbance-observer', '--observer-bandwidth', '3']) == 0
+    out = capsys.readouterr().out
+    assert 'disturbance observer on, bandwidth 3 rad/s' in out
+    camp = mc.Campaign(scenarios.get('fig2_disturbance'), 2)
+    off = mc.run_campaign(camp)
+    on = mc.run_campaign(camp.replace(scenario=with_observer(camp.scenario,
+                                                             observer_bandwidth=3.0)))
+    # dispersed plants (5 % inertia) and disturbances: the residual goes to round-off
+    assert np.all(on.stats['terminal_sigma'] <= 1e-10)
+    assert np.all(off.stats['terminal_sigma'] > 1e-7)
+
+
+@pytest.mark.parametrize('module,args,words', [
+    ('montecarlo', ['--observer-bandwidth', '3'], 'needs --disturbance-observer'),
+    ('montecarlo', ['--disturbance-observer', '--observer-bandwidth', '80'], '50 rad/s'),
+    ('montecarlo', ['--disturbance-observer', '--observer-bandwidth', '0'], '> 0'),
+    ('sweep', ['--disturbance-observer', '--observer-bandwidth', '80'], '50 rad/s'),
+    ('simulate', ['--disturbance-observer', '--continuous'], 'sampled-data design'),
+    ('simulate', ['--disturbance-observer', '--observer-bandwidth', 'fast'], 'rad/s'),
+])
+def test_bad_observer_options_are_one_line_errors(module, args, words, capsys):
+    import importlib
+    main = importlib.import_module('attitude_ftc.' + module).main
+    with pytest.raises(SystemExit) as e:
+        main(args + ['--quiet'] if module != 'simulate' else args + ['--no-plot'])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and words in err, err
