@@ -43,8 +43,9 @@ observer-free one only when the model is wrong (an inertia error, a delay other 
 assumed one), which :func:`attitude_ftc.guard.closed_loop_matrix` can analyse.
 
 At an equilibrium (omega constant, hence 0) the observer's estimate is d exactly even when
-J is wrong: p does not change, so d^ = -u_a = d. An inertia error slows the transient, it
-does not bias the residual.
+J is wrong: p does not change, so d^ = -u_a = d. An inertia error changes the transient
+and the stability margin (:func:`attitude_ftc.guard.mu_limit` with ``plant_inertia``), not
+the residual.
 
 One run (floats) or a batch (numpy arrays over the runs): the same elementwise arithmetic
 (:mod:`attitude_ftc.vec3`), so run j of a batch is bit-identical to its single run. A
