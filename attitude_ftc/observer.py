@@ -129,7 +129,7 @@ class DisturbanceObserver:
     def _restart(self):
         """Keep the estimate; the next valid sample starts a new chain (p^ = J omega)."""
         self.p_hat = self._zero()
-        self._w_prev = self._zero()
+        self._g_prev = self._zero()     # omega^* J omega at the last valid sample
         self._have = False if self.runs is None else np.zeros(self.runs, bool)
         self._torques = collections.deque(maxlen=self.delay + 1)
         self._t_prev = None
@@ -157,38 +157,48 @@ class DisturbanceObserver:
         jw = (J[0] * omega[0] + J[1] * omega[1] + J[2] * omega[2],
               J[3] * omega[0] + J[4] * omega[1] + J[5] * omega[2],
               J[6] * omega[0] + J[7] * omega[1] + J[8] * omega[2])
+        g1 = _gyro(J, omega)
         have = self._have
         full = len(self._torques) == self._torques.maxlen
         if full and (have is True or (not one and have.any())):
             u = self._torques[0]
-            g0 = _gyro(J, self._w_prev)
-            g1 = _gyro(J, omega)
+            g0 = self._g_prev
             h, hh2, hg = self.h, self.hh2, -0.5 * self.h
+            l1, l2h, l3h2 = self.l1, self.l2h, self.l3h2
             d, r, p = self.d_hat, self.r_hat, self.p_hat
-            pm = tuple(p[i] + h * (u[i] + d[i]) + hh2 * r[i] + hg * (g0[i] + g1[i])
-                       for i in range(3))
-            nu = tuple(jw[i] - pm[i] for i in range(3))
-            p_new = tuple(pm[i] + self.l1 * nu[i] for i in range(3))
-            d_new = tuple(d[i] + h * r[i] + self.l2h * nu[i] for i in range(3))
-            r_new = tuple(r[i] + self.l3h2 * nu[i] for i in range(3))
+            # predict, innovation nu = J omega - p^-, correct (written out per axis)
+            p0 = p[0] + h * (u[0] + d[0]) + hh2 * r[0] + hg * (g0[0] + g1[0])
+            p1 = p[1] + h * (u[1] + d[1]) + hh2 * r[1] + hg * (g0[1] + g1[1])
+            p2 = p[2] + h * (u[2] + d[2]) + hh2 * r[2] + hg * (g0[2] + g1[2])
+            n0, n1, n2 = jw[0] - p0, jw[1] - p1, jw[2] - p2
+            p_new = (p0 + l1 * n0, p1 + l1 * n1, p2 + l1 * n2)
+            d_new = (d[0] + h * r[0] + l2h * n0, d[1] + h * r[1] + l2h * n1,
+                     d[2] + h * r[2] + l2h * n2)
+            r_new = (r[0] + l3h2 * n0, r[1] + l3h2 * n1, r[2] + l3h2 * n2)
             if one:
                 if ok is True:
                     self.p_hat, self.d_hat, self.r_hat = p_new, d_new, r_new
             else:
                 use = have & ok
-                self.p_hat = _select(use, p_new, jw)
-                self.d_hat = _select(use, d_new, d)
-                self.r_hat = _select(use, r_new, r)
+                if use.all():
+                    self.p_hat, self.d_hat, self.r_hat = p_new, d_new, r_new
+                else:
+                    self.p_hat = _select(use, p_new, jw)
+                    self.d_hat = _select(use, d_new, d)
+                    self.r_hat = _select(use, r_new, r)
         else:
             self.p_hat = jw
         if one:
             self._have = ok is True
             if ok is True:
-                self._w_prev = omega
+                self._g_prev = g1
+        elif ok is True:
+            self._have = np.ones(self.runs, bool)
+            self._g_prev = g1
         else:
             okv = np.broadcast_to(ok, (self.runs,))
             self._have = okv.copy()
-            self._w_prev = _select(okv, omega, self._w_prev)
+            self._g_prev = _select(okv, g1, self._g_prev)
         d, r, c = self.d_hat, self.r_hat, self.lead
         return (d[0] + c * r[0], d[1] + c * r[1], d[2] + c * r[2])
 

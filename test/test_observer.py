@@ -115,7 +115,7 @@ def test_observer_loop_matrix_is_the_jacobian_of_the_real_loop(mu, delay):
         t = 10.0
         obs._t_prev = t - H
         obs._have = True
-        obs._w_prev = tuple(x[3:6])     # (the gyroscopic terms are second order)
+        obs._g_prev = (0.0, 0.0, 0.0)   # (the gyroscopic terms are second order)
         U = [tuple(x[6 + 3 * i:9 + 3 * i]) for i in range(m)]
         for u in reversed(U[:delay + 1]):
             obs.applied_t(u)
