@@ -8,7 +8,7 @@ parameters are described, validated without side effects and tuned live through 
 services ``ros2 param`` uses.
 """
 import json
-import time
+import subprocess
 
 from attitude_ftc.nodes.controller import Controller
 from attitude_ftc.nodes.sim import NODE_CLASSES
@@ -68,26 +68,20 @@ def test_sim_executable_fig2_with_the_observer(ros_processes, tmp_path):
     p = ros_processes.start('sim', '--ros-args', '--params-file',
                             ros_processes.install.config('fig2_disturbance'), *ON,
                             '-p', 'record_path:=%s' % record)
-    deadline = time.monotonic() + 300.0
-    while p.poll() is None:
-        assert time.monotonic() < deadline, ros_processes.logs()
-        time.sleep(0.1)
+    try:
+        rc = p.wait(timeout=300.0)          # it exits by itself at the plant's duration
+    except subprocess.TimeoutExpired:
+        pytest.fail('sim never exited:\n' + ros_processes.logs())
     log = ros_processes.log(p)
-    assert p.returncode == 0, log
+    assert rc == 0, log
     assert 'Traceback' not in log and 'unknown parameter' not in log, log
     check_fig2_record(dict(np.load(record)))
 
 
-@pytest.fixture
-def controller(ros, param_client):
+def test_observer_parameters_are_described_and_validated(ros, param_client):
     ctx = ros.context()
     ex = ros.executor(ctx)
-    node = ros.add(ex, Controller(context=ctx))
-    return node, param_client(ex, ctx, '/controller')
-
-
-def test_observer_parameters_are_described_and_validated(controller):
-    node, pc = controller
+    node, pc = ros.add(ex, Controller(context=ctx)), param_client(ex, ctx, '/controller')
     desc = pc.describe(['disturbance_observer', 'observer_bandwidth'])
     assert desc['disturbance_observer'].type == ParameterType.PARAMETER_BOOL
     d = desc['observer_bandwidth']
