@@ -74,9 +74,8 @@ def main(argv=None):
     fig1 = scenarios.get('fig1_regulation').replace(duration=100.0)
     base = None
     for bw in (None, 1.0, 2.0, 5.0):
-        r = run(observer(fig1, bw is not None, **({} if bw is None else
-                                                    {'observer_bandwidth': bw})),
-                disturbance=slow)
+        changes = {} if bw is None else {'observer_bandwidth': bw}
+        r = run(observer(fig1, bw is not None, **changes), disturbance=slow)
         ns = r.norms()[0]
         tail = float(ns[r.t >= 90.0 - 1e-9].max())
         if bw is None:
@@ -104,7 +103,7 @@ def main(argv=None):
               % (seed, row[0], row[1], row[1] / row[0], row[2], row[2] / row[0], row[3],
                  row[3] / row[0], row[3] / row[2]))
     print()
-    print('Plant inertia off the controller\'s (Fig. 2, observer 2 rad/s); guard '
+    print("Plant inertia off the controller's (Fig. 2, observer 2 rad/s); guard "
           'mu_critical of the loop with that plant:')
     print()
     print('| plant J | \\|sigma(t_f)\\| no observer | \\|sigma(t_f)\\| observer | '

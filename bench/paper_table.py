@@ -5,7 +5,8 @@ Print the README's table of the paper's figures beside this package's (headless 
 
 Figs. 1-3 continuous (law inside DOP853, as the paper), 100 Hz sampled with the
 sampled-data guard, and the same with the disturbance observer (attitude_ftc.observer,
-``disturbance_observer`` at its default bandwidth); Fig. 4 over N noise seeds (FKM vs FFT), and the MEKF estimator.
+``disturbance_observer`` at its default bandwidth); Fig. 4 over N noise seeds (FKM vs
+FFT), and the MEKF estimator.
 A progress bar runs on stderr when it is a terminal (not with --quiet); the table on
 stdout holds results only.
 """
