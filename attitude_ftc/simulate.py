@@ -13,10 +13,11 @@ Two ways to close the loop:
   reproduces this trajectory to round-off. :func:`simulate_sampled` runs it for one run
   (Python floats); :func:`attitude_ftc.montecarlo.simulate_batch` runs the very same loop
   for a batch of runs (numpy arrays over the runs), bit-identical run by run.
-* ``continuous`` (as the paper computed its figures): the law is evaluated inside an
-  adaptive 8th-order Runge-Kutta integrator (scipy DOP853), the integration is split at
-  the mu-cap time kappa t_f, and the results are sampled every h for output. Perfect
-  measurements only; the guard is off (there is no sample period).
+* ``continuous`` (as the paper computed its figures, :mod:`attitude_ftc.continuous`): the
+  law is evaluated inside an adaptive integrator (scipy DOP853, implicit Radau once mu is
+  capped at kappa t_f), sigma switches to its shadow set where |sigma| crosses 1 as in the
+  sampled loop, and the results are sampled every h, at t_f and at kappa t_f for output.
+  Perfect measurements only; the guard is off (there is no sample period).
 
 ``python -m attitude_ftc.simulate --scenario fig2_disturbance`` runs a scenario, prints a summary
 table and writes log-scale plots of the errors and |u| (PNG); see :data:`USAGE`.
@@ -31,16 +32,15 @@ from . import bag as bag_mod
 from . import cli
 from . import scenarios as scen_mod
 from .constants import MACHINE_ZERO
+from .continuous import simulate_continuous
 from .control import FiniteTimeController
 from .dynamics import RigidBody
 from .estimators import PaperNoiseEstimator
-from .laws import (lyapunov_t, regulation_torque_t, tracking_errors_t,
-                   tracking_torque_from_errors_t)
-from .mrp import compose_t, dcm_vec_t, kinematics_t, shadow_t
+from .laws import tracking_errors_t
 from .quaternion import wire_t
 from .reference import TorqueFreeReference
 from .schedule import CAP_REASONS
-from .vec3 import as_tuple, cross
+from .vec3 import as_tuple
 
 
 def closed_loop(n, h, substeps, plant, controller, sigma, omega, disturbance, estimator,
@@ -276,6 +276,9 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None
     an object with ``estimate_t(t, sigma, omega)`` from :mod:`attitude_ftc.estimators`
     (e.g. the MEKF), fed the decoded truth every sample.
     """
+    if not (scn.duration >= 0.0 and math.isfinite(scn.duration)):
+        # 0 and anything below h/2 run: the one sample at t = 0
+        raise ValueError('duration must be a finite number >= 0 s, got %r' % scn.duration)
     cfg = scn.controller.replace(control_period=scn.h, guard=guard)
     ctl = controller or FiniteTimeController(cfg)
     if estimator is None:
@@ -317,118 +320,6 @@ def simulate_sampled(scn, seed=None, guard=True, controller=None, estimator=None
                  ctl.guard_result)
     res.diverged = diverged        # time at which the state became non-finite, or None
     res.handover_time = ctl.handover_time
-    return res
-
-
-def simulate_continuous(scn, rtol=1e-12, atol=1e-20, method='DOP853'):
-    """Run the law inside an adaptive integrator (the paper's continuous-time figures)."""
-    from scipy.integrate import solve_ivp
-    if scn.noisy:
-        raise ValueError('continuous mode simulates perfect measurements only')
-    cfg = scn.controller.replace(control_period=0.0, guard=False)
-    ctl = FiniteTimeController(cfg)
-    ctl.arm(0.0)
-    g = ctl.gains
-    sch = ctl.schedule
-    body = RigidBody(scn.plant_inertia)
-    ref_body = RigidBody(scn.reference_body_inertia)
-    d = as_tuple(scn.disturbance)
-    tracking = scn.reference is not None and cfg.mode == 'track'
-    zero = (0.0, 0.0, 0.0)
-
-    # Tracking is integrated in error coordinates (delta-sigma, delta-omega, sigma_d,
-    # omega_d) with the exact error dynamics of Eqs. 48-49, so the integrator's relative
-    # tolerance applies to the vanishing errors themselves rather than to O(1) attitudes
-    # and rates whose difference would drown in their round-off. The plant state is
-    # recovered as sigma = ds (x) sigma_d, omega = dw + C(ds) omega_d.
-    def torque(mu, mu_dot, x):
-        """
-        Return (u, ds, dw, omega, extras) for the state x.
-
-        For tracking x = (ds, dw, sigma_d, omega_d); components are floats, or arrays over the
-        output samples.
-        """
-        if tracking:
-            ds = (x[0], x[1], x[2])
-            dw = (x[3], x[4], x[5])
-            sd = (x[6], x[7], x[8])
-            wd = (x[9], x[10], x[11])
-            wdd = ref_body.derivative_t(sd, wd, zero)[1]
-            wdb = dcm_vec_t(ds, wd)
-            w = (dw[0] + wdb[0], dw[1] + wdb[1], dw[2] + wdb[2])
-            u = tracking_torque_from_errors_t(g, ds, dw, w, wdb, wdd, mu, mu_dot)
-            return u, ds, dw, w, (wdb, wdd)
-        ds = (x[0], x[1], x[2])
-        dw = (x[3], x[4], x[5])
-        return regulation_torque_t(g, ds, dw, mu, mu_dot), ds, dw, dw, None
-
-    def f(t, x):
-        mu, mu_dot, _ = sch.evaluate(t)
-        u, s, w, w_abs, ex = torque(mu, mu_dot, x)
-        if tracking:
-            # Eq. 48/49: ds_dot = g(ds) dw,
-            # dw_dot = J^-1(-w^* J w + u + d) + dw^* C(ds) w_d - C(ds) w_d_dot
-            wdb, wdd = ex
-            wdot = body.derivative_t(s, w_abs, (u[0] + d[0], u[1] + d[1], u[2] + d[2]))[1]
-            tr = cross(w, wdb)
-            cwdd = dcm_vec_t(s, wdd)
-            dwdot = (wdot[0] + tr[0] - cwdd[0], wdot[1] + tr[1] - cwdd[1],
-                     wdot[2] + tr[2] - cwdd[2])
-            rs, rw = ref_body.derivative_t((x[6], x[7], x[8]), (x[9], x[10], x[11]),
-                                           zero)
-            return (*kinematics_t(s, w), *dwdot, *rs, *rw)
-        sd, wd = body.derivative_t(s, w, (u[0] + d[0], u[1] + d[1], u[2] + d[2]))
-        return (*sd, *wd)
-
-    if tracking:
-        ds0, dw0, _ = tracking_errors_t(as_tuple(scn.sigma0), as_tuple(scn.omega0),
-                                        as_tuple(scn.reference[0]), as_tuple(scn.reference[1]))
-        x0 = (list(ds0) + list(dw0) + list(as_tuple(scn.reference[0]))
-              + list(as_tuple(scn.reference[1])))
-    else:
-        x0 = list(as_tuple(scn.sigma0)) + list(as_tuple(scn.omega0))
-    n = int(round(scn.duration / scn.h))
-    t_out = np.arange(n + 1) * scn.h
-    end = float(t_out[-1])
-    t_cap = sch.t_kappa
-    # Integrate [0, kappa t_f) and [kappa t_f, end] separately (mu_dot jumps to 0 at the
-    # cap). Every output time belongs to exactly one segment, a <= t < b (the last one
-    # a <= t <= end), so it lies inside the span the solver is given, however the grid
-    # i h falls around kappa t_f; each segment also evaluates its end b, the next one's
-    # initial state.
-    breaks = [0.0] + ([t_cap] if 0.0 < t_cap < end else []) + [end]
-    X = np.full((n + 1, len(x0)), np.nan)
-    nfev = 0
-    for k, (a, b) in enumerate(zip(breaks[:-1], breaks[1:])):
-        last = k == len(breaks) - 2
-        sel = (t_out >= a) & ((t_out <= b) if last else (t_out < b))
-        t_eval = t_out[sel]
-        if not (t_eval.size and t_eval[-1] == b):
-            t_eval = np.append(t_eval, b)
-        sol = solve_ivp(f, (a, b), x0, method=method, rtol=rtol, atol=atol, t_eval=t_eval)
-        if not sol.success:
-            raise RuntimeError('integration failed: %s' % sol.message)
-        X[sel] = sol.y.T[:np.count_nonzero(sel)]
-        x0 = sol.y[:, -1]
-        nfev += sol.nfev
-    # the outputs: the same kernels on arrays over the samples (the same bits as one
-    # sample at a time)
-    MU, MU_DOT = np.array([sch.evaluate(t)[:2] for t in t_out]).T
-    x = tuple(np.ascontiguousarray(c) for c in X.T)
-    u, ds, dw, w, _ = torque(MU, MU_DOT, x)
-    V = lyapunov_t(g, ds, dw, MU)
-    U, DS, DW, W = (np.stack(v, axis=-1) for v in (u, ds, dw, w))
-    if tracking:
-        S = np.stack(shadow_t(compose_t(x[0:3], x[6:9])), axis=-1)
-        SD = np.stack(shadow_t(x[6:9]), axis=-1)
-    else:
-        S, SD = X[:, :3], None
-    res = Result(scn, 'continuous (%s, rtol %g)' % (method, rtol), t_out, S, W, U,
-                 MU, V, DS, DW, SD,
-                 t_cap if t_cap < scn.duration else None, 'kappa', None, None)
-    res.nfev = nfev
-    res.breaks = breaks
-    res.omega_d = X[:, 9:12].copy() if tracking else None
     return res
 
 
