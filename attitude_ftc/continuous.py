@@ -23,9 +23,10 @@ and the ROS nodes, so that both take the same route:
   like mu^2: about -6e5 /s at kappa = 0.999, where an explicit method is held to steps
   of about 10 us by its stability limit whatever the tolerance asks (DOP853: 7e6
   evaluations for the 6 s past the cap of Fig. 1 run to 1.2 t_f); the implicit method's
-  steps follow the accuracy only (65 evaluations there). A short capped stretch whose explicit cost is bounded (:data:`EXPLICIT_STEPS`) is
-  integrated with ``method`` itself, so the paper's figures (0.15 s past kappa t_f)
-  keep the explicit integrator's digits.
+  steps follow the accuracy only (65 evaluations there). A short capped stretch whose
+  explicit cost is bounded (:data:`EXPLICIT_STEPS`) is integrated with ``method``
+  itself, so the paper's figures (0.15 s past kappa t_f) keep the explicit integrator's
+  digits.
 * **Output times.** The samples are t = i h up to the duration, and the duration itself,
   t_f and kappa t_f whenever they fall inside the run (a grid time within 1e-6 h of one
   of them is that time), so "at t_f" figures are read at t_f.
