@@ -172,3 +172,10 @@ def test_a_scenario_with_bad_wheels_is_refused_when_made():
         rw.replace(wheel_axes=((1.0, 1.0, 0.0),) * 4)
     with pytest.raises(ValueError, match='3 initial wheel speeds for 4 wheels'):
         rw.replace(wheel_speeds0=(0.0, 0.0, 0.0))
+
+
+def test_the_disturbance_observer_is_refused_with_wheels():
+    rw = scenarios.get('rw_slew')
+    scn = rw.replace(controller=rw.controller.replace(disturbance_observer=True))
+    with pytest.raises(ValueError, match='does not model reaction wheels'):
+        simulate_sampled(scn)
