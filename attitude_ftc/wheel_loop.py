@@ -52,6 +52,12 @@ class WheelLoop:
     """The wheels of one headless run: plant state h_s, allocator, histories."""
 
     def __init__(self, scn, n):
+        if getattr(scn.controller, 'disturbance_observer', False):
+            # its model is the ideal actuator's (no omega^* h_w, the controller's torque as
+            # the one applied): with wheels it would take the wheels' gyroscopic torque and
+            # the allocator's saturation for a disturbance
+            raise ValueError('scenario %r: the disturbance observer does not model reaction '
+                             'wheels (h_w, allocation); turn one of them off' % scn.name)
         self.wheels = scn.wheels
         self.body = WheeledBody(scn.plant_inertia, self.wheels)
         self.allocator = Allocator(self.wheels)
