@@ -35,6 +35,7 @@
 /controller:
   ros__parameters:
     control_period: 0.01
+    disturbance_observer: false
     fft_split_hz: 10.0
     fft_window: 256
     guard: true
@@ -46,6 +47,7 @@
     lockstep: true
     mode: track
     mu_cap: kappa
+    observer_bandwidth: 2.0
     pd_K: 30.0
     pd_P: 75.5
     stale_timeout: 0.5

@@ -417,3 +417,12 @@ def test_report_of_a_wheel_run_has_wheel_panels_and_lines(ros, tmp_path):
     assert matplotlib.image.imread(png).shape[0] > 1200        # 13 in at 110 dpi: 6 panels
     diff = report.compare_headless(rec, 'rw_slew')
     assert diff == {'sigma': 0.0, 'omega': 0.0, 'wheel speed': 0.0}
+
+
+def test_wheels_and_the_disturbance_observer_are_refused_together(ros):
+    """The observer models the ideal actuator: with wheels, one line (as the headless loop)."""
+    axes = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    ctx = ros.context()
+    with pytest.raises(StartupError, match='does not model reaction wheels'):
+        Controller(context=ctx, parameter_overrides=[
+            Parameter('wheel_axes', value=axes), Parameter('disturbance_observer', value=True)])

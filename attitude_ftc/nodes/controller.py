@@ -162,8 +162,11 @@ def make_config(v):
 
 def _build(v):
     """Check the values on set: build the ControllerConfig and the wheel array (ValueError)."""
-    if 'wheel_axes' in v:
-        wheels_glue.array_of(v)
+    if 'wheel_axes' in v and wheels_glue.array_of(v) is not None and \
+            v.get('disturbance_observer'):
+        # as the headless wheel loop refuses it (attitude_ftc.wheel_loop)
+        raise ValueError('the disturbance observer does not model reaction wheels (h_w, '
+                         'allocation); turn one of them off')
     return make_config(v)
 
 
