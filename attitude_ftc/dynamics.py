@@ -63,10 +63,22 @@ class RigidBody:
     def __init__(self, inertia):
         J = np.asarray(inertia, dtype=float)
         if J.ndim == 3:
-            bodies = [RigidBody(Jj) for Jj in J]
-            self.J = np.array([b.J for b in bodies])
-            self.J_t = tuple(component(c) for c in zip(*(b.J_t for b in bodies)))
-            self.Jinv_t = tuple(component(c) for c in zip(*(b.Jinv_t for b in bodies)))
+            # the checks of _check_inertia on the whole stack at once (one eigvalsh call),
+            # then each body's J^-1 as its own RigidBody computes it
+            if not np.all(np.isfinite(J)):
+                raise ValueError('inertia must be finite')
+            JT = J.transpose(0, 2, 1)
+            atol = 1e-9 * np.maximum(1.0, np.abs(J).max(axis=(1, 2)))
+            if not np.all(np.abs(J - JT).max(axis=(1, 2)) <= atol):
+                raise ValueError('inertia must be symmetric (J = J^T)')
+            eig = np.linalg.eigvalsh(0.5 * (J + JT))
+            if eig.min() <= 0.0:
+                raise ValueError('inertia must be positive definite (eigenvalues %s)'
+                                 % eig[int(np.argmin(eig.min(axis=1)))])
+            self.J = J.copy()
+            J_t = [mat_as_tuple(Jj) for Jj in J]
+            self.J_t = tuple(component(c) for c in zip(*J_t))
+            self.Jinv_t = tuple(component(c) for c in zip(*(mat_inverse(x) for x in J_t)))
             return
         self.J = _check_inertia(J)
         self.J_t = mat_as_tuple(self.J)

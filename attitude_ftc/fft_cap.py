@@ -120,12 +120,7 @@ class FFTCapDetector:
             cand = np.nonzero(ok & ~self.fired & (self.n >= W))[0]
         if cand.size == 0:
             return None
-        x = self.buf if cand.size == len(self.fired) else self.buf[cand]
-        x = x - x.mean(axis=1, keepdims=True)   # order within the window does not change |X|
-        p = np.abs(np.fft.rfft(x, axis=1)) ** 2
-        lo = np.ascontiguousarray(p[:, self._low]).sum(axis=1)
-        hi = np.ascontiguousarray(p[:, self._high]).sum(axis=1)
-        fire = cand[hi > lo]
+        fire = self.fires(cand)
         if fire.size == 0:
             return None
         self.fired[fire] = True
@@ -135,6 +130,19 @@ class FFTCapDetector:
         mask = np.zeros(len(self.fired), bool)
         mask[fire] = True
         return mask
+
+    def fires(self, cand):
+        """
+        Return the rows of ``cand`` (indices of runs) whose window has E_high > E_low.
+
+        The transform of a batch, on the windows in ``buf`` as they are; it changes no state.
+        """
+        x = self.buf if cand.size == len(self.fired) else self.buf[cand]
+        x = x - x.mean(axis=1, keepdims=True)   # order within the window does not change |X|
+        p = np.abs(np.fft.rfft(x, axis=1)) ** 2
+        lo = np.ascontiguousarray(p[:, self._low]).sum(axis=1)
+        hi = np.ascontiguousarray(p[:, self._high]).sum(axis=1)
+        return cand[hi > lo]
 
     def _update_one(self, value, valid):
         """:meth:`update` of a single run (``runs=None``): the same numbers, less overhead."""

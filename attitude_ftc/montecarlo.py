@@ -179,15 +179,23 @@ HISTORIES = ('sigma', 'omega', 'u', 'dsigma', 'domega')
 
 class _BatchRecord:
     """
-    The per-sample norms of a batch, and with ``histories`` its full record.
+    The statistics of a batch reduced sample by sample, and with ``histories`` its record.
 
-    The norms are all the statistics need; with ``histories`` it also keeps everything
-    simulate_sampled records, per run.
+    Per run: the last sample outside the tolerance, whether a norm went non-finite, the
+    peak and the running (sequential) sum of |u| and the last errors: all the statistics
+    need, whatever the duration (see :func:`reduce_norms`). With ``histories`` it also
+    keeps everything simulate_sampled records, per run.
     """
 
-    def __init__(self, n, runs, histories, tracking):
-        self.NS, self.NW, self.NU = (np.empty((n + 1, runs)) for _ in range(3))
+    def __init__(self, n, runs, histories, tracking, tolerance):
+        self.tol = tolerance
         self.i = 0
+        self.n = n
+        self.last_bad = np.full(runs, -1, np.int64)
+        self.bad = np.zeros(runs, bool)
+        self.peak = np.full(runs, -math.inf)
+        self.usum = np.zeros(runs)
+        self.last = (np.full(runs, np.nan), np.full(runs, np.nan))
         self.H = None
         if histories:
             keys = HISTORIES + (('sigma_d',) if tracking else ())
@@ -197,23 +205,31 @@ class _BatchRecord:
 
     def finish(self):
         """
-        Set NaN for the samples after the loop stopped.
+        Return the reduced statistics; NaN for the samples after the loop stopped.
 
         The loop stops once every run of the batch has diverged.
         """
-        rows = [self.NS, self.NW, self.NU]
-        if self.H is not None:
-            rows += list(self.H.values()) + [self.H_mu, self.H_V]
-        for a in rows:
-            a[self.i:] = np.nan
+        if self.i < self.n + 1:
+            self.bad[:] = True
+            self.usum[:] = np.nan
+            self.last = (self.last[0] * np.nan, self.last[1] * np.nan)
+            if self.H is not None:
+                for a in list(self.H.values()) + [self.H_mu, self.H_V]:
+                    a[self.i:] = np.nan
+        return {'last_bad': self.last_bad, 'bad': self.bad, 'peak': self.peak,
+                'usum': self.usum, 'ns_last': self.last[0], 'nw_last': self.last[1],
+                'samples': self.n + 1}
 
     def __call__(self, sigma, omega, out, ds, dw, sd):
         i = self.i
         self.i = i + 1
         u = out.u
-        self.NS[i] = _norm(ds)
-        self.NW[i] = _norm(dw)
-        self.NU[i] = _norm(u)
+        ns, nw, nu = _norm(ds), _norm(dw), _norm(u)
+        self.last_bad[~((ns <= self.tol[0]) & (nw <= self.tol[1]))] = i
+        self.bad |= ~(np.isfinite(ns) & np.isfinite(nw) & np.isfinite(nu))
+        np.maximum(self.peak, nu, out=self.peak)
+        self.usum += nu
+        self.last = (ns, nw)
         H = self.H
         if H is not None:
             for key, v in (('sigma', sigma), ('omega', omega), ('u', u), ('dsigma', ds),
@@ -225,12 +241,30 @@ class _BatchRecord:
             self.H_V[i] = out.V
 
 
+def reduce_norms(ns, nw, nu, tolerance):
+    """
+    Reduce the (runs, samples) norms |delta sigma|, |delta omega|, |u| as a batch does.
+
+    The same numbers as the batch's sample-by-sample reduction (the sum of |u| in sample
+    order, as the batch adds it), for single runs (:func:`result_stats`).
+    """
+    ok = (ns <= tolerance[0]) & (nw <= tolerance[1])
+    m = ns.shape[1]
+    bad_rev = (~ok)[:, ::-1]
+    last_bad = np.where(bad_rev.any(axis=1), m - 1 - bad_rev.argmax(axis=1), -1)
+    bad = ~(np.isfinite(ns).all(axis=1) & np.isfinite(nw).all(axis=1)
+            & np.isfinite(nu).all(axis=1))
+    return {'last_bad': last_bad, 'bad': bad, 'peak': nu.max(axis=1),
+            'usum': np.add.accumulate(nu, axis=1)[:, -1], 'ns_last': ns[:, -1],
+            'nw_last': nw[:, -1], 'samples': m}
+
+
 class BatchResult:
     """
     Per-run outcome of :func:`simulate_batch`.
 
     Arrays over the runs; NaN where a quantity does not exist: no cap, FFT never fired,
-    never settled, diverged.
+    never settled, diverged. ``kernel``: 'compiled' or 'numpy', the path that ran it.
     """
 
     def __init__(self, **kw):
@@ -240,23 +274,20 @@ class BatchResult:
         return {k: getattr(self, k) for k in METRICS + ('cap_code', 'met', 'diverged')}
 
 
-def _finish(t, k_f, tol, ns, nw, nu, cap_time, cap_code, fft_time, handover_time):
+def _finish(t, k_f, r, cap_time, cap_code, fft_time, handover_time):
     """
-    Compute the per-run statistics from the (N, n+1) error and torque norms.
+    Compute the per-run statistics from the reduced norms ``r`` (see _BatchRecord).
 
     Shared with :func:`result_stats` so single runs are summarised by the same arithmetic.
     """
-    ok = (ns <= tol[0]) & (nw <= tol[1])
-    diverged = ~(np.isfinite(ns).all(axis=1) & np.isfinite(nw).all(axis=1)
-                 & np.isfinite(nu).all(axis=1))
-    met = ok[:, k_f:].all(axis=1) & ~diverged
-    m = ns.shape[1]
-    bad_rev = (~ok)[:, ::-1]
-    last_bad = np.where(bad_rev.any(axis=1), m - 1 - bad_rev.argmax(axis=1), -1)
+    diverged = r['bad']
+    last_bad = r['last_bad']
+    m = r['samples']
+    met = (last_bad < k_f) & ~diverged
     settle = np.where(last_bad < m - 1, t[np.minimum(last_bad + 1, m - 1)], np.nan)
     nan = np.where(diverged, np.nan, 0.0)
-    return {'terminal_sigma': ns[:, -1] + nan, 'terminal_omega': nw[:, -1] + nan,
-            'peak_torque': nu.max(axis=1) + nan, 'mean_torque': nu.mean(axis=1) + nan,
+    return {'terminal_sigma': r['ns_last'] + nan, 'terminal_omega': r['nw_last'] + nan,
+            'peak_torque': r['peak'] + nan, 'mean_torque': r['usum'] / m + nan,
             'cap_time': cap_time + nan, 'cap_code': np.where(diverged, 0, cap_code),
             'fft_time': fft_time + nan, 'handover_time': handover_time + nan,
             'settle_time': settle + nan, 'met': met,
@@ -267,8 +298,11 @@ def _tf_index(scn, n):
     return min(n, int(math.ceil(scn.controller.t_f / scn.h - 1e-9)))
 
 
+KERNELS = ('auto', 'compiled', 'numpy')
+
+
 def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estimators=None,
-                   progress=None):
+                   progress=None, kernel='auto'):
     """
     Run every scenario of ``scns`` through the sampled loop at once.
 
@@ -278,6 +312,9 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
     scenario (e.g. :class:`~attitude_ftc.estimators.MekfEstimator`), each fed its run.
     Run j is bit-identical to ``simulate_sampled(scns[j], guard=guard)`` (with
     ``estimator=estimators[j]``).
+    ``kernel``: 'compiled' (:mod:`attitude_ftc.batch_kernel`, numba), 'numpy' (the core
+    objects on arrays over the runs) or 'auto' (compiled where
+    :func:`attitude_ftc.batch_kernel.supports` the batch, else numpy); the same bits.
     Returns a :class:`BatchResult`; with ``record`` it also holds the histories
     sigma, omega, u, dsigma, domega (N, n+1, 3), mu and V (N, n+1) and sigma_d (tracking),
     NaN from the sample at which a run's state went non-finite on, as simulate_sampled
@@ -287,11 +324,18 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
     scns = list(scns)
     if not scns:
         raise ValueError('simulate_batch needs at least one scenario')
+    if kernel not in KERNELS:
+        raise ValueError('kernel must be one of %s' % (KERNELS,))
     s0 = scns[0]
     for s in scns[1:]:
         for name in _SHARED:
             if getattr(s, name) != getattr(s0, name):
                 raise ValueError('scenarios of a batch must share %r' % name)
+    from . import batch_kernel
+    why = batch_kernel.supports(scns, estimators)
+    if kernel == 'compiled' and why:
+        raise ValueError('kernel compiled: %s' % why)
+    compiled = kernel != 'numpy' and not why
     N = len(scns)
     h = s0.h
     n = int(round(s0.duration / h))
@@ -308,7 +352,29 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
         est = PaperNoiseEstimator(s0.attitude_std, s0.rate_std, [s.seed for s in scns])
     else:
         est = None
-    rec = _BatchRecord(n, N, record, s0.reference is not None)
+    if compiled:
+        with np.errstate(all='ignore'):
+            reduced, H = batch_kernel.run(scns, ctl, plant, d, sigma, omega,
+                                          est.noise if est is not None else None,
+                                          reference_of(s0), tolerance, record, progress)
+    else:
+        reduced, H = _numpy_batch(s0, n, h, ctl, plant, d, sigma, omega, est, tolerance,
+                                  record, progress, N)
+    t = np.arange(n + 1) * h
+    res = BatchResult(t=t, runs=N, kernel='compiled' if compiled else 'numpy', **_finish(
+        t, _tf_index(s0, n), reduced, ctl.cap_time, ctl.cap_code, ctl.fft_time,
+        ctl.handover_time))
+    if record:
+        for key, v in H.items():
+            setattr(res, key, v)
+        _after_divergence_nan(res, list(H))
+    return res
+
+
+def _numpy_batch(s0, n, h, ctl, plant, d, sigma, omega, est, tolerance, record, progress,
+                 N):
+    """closed_loop on the core objects with arrays over the runs: (reduced, histories)."""
+    rec = _BatchRecord(n, N, record, s0.reference is not None, tolerance)
     if progress is None:
         sink = rec
     else:
@@ -324,19 +390,12 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
                     sink)
     if progress is not None:
         progress(N - (rec.i // every) * share)
-    rec.finish()
-    t = np.arange(n + 1) * h
-    ns, nw, nu = rec.NS.T.copy(), rec.NW.T.copy(), rec.NU.T.copy()
-    res = BatchResult(t=t, runs=N, **_finish(
-        t, _tf_index(s0, n), tolerance, ns, nw, nu, ctl.cap_time, ctl.cap_code,
-        ctl.fft_time, ctl.handover_time))
+    reduced = rec.finish()
+    H = None
     if record:
         H = dict(rec.H, mu=rec.H_mu, V=rec.H_V)
-        for key, v in H.items():
-            v = np.ascontiguousarray(np.moveaxis(v, -1, 0))      # (N, n+1[, 3])
-            setattr(res, key, v)
-        _after_divergence_nan(res, list(H))
-    return res
+        H = {key: np.ascontiguousarray(np.moveaxis(v, -1, 0)) for key, v in H.items()}
+    return reduced, H
 
 
 def _after_divergence_nan(res, keys):
@@ -367,9 +426,9 @@ def result_stats(res, tolerance=(1e-4, 1e-3)):
     def one(x):
         return np.array([np.nan if x is None else float(x)])
 
-    return _finish(res.t, _tf_index(res.scenario, n), tolerance, ns[None], nw[None],
-                   nu[None], one(res.cap_time), np.array([code]), one(res.fft_time),
-                   one(res.handover_time))
+    return _finish(res.t, _tf_index(res.scenario, n),
+                   reduce_norms(ns[None], nw[None], nu[None], tolerance), one(res.cap_time),
+                   np.array([code]), one(res.fft_time), one(res.handover_time))
 
 
 def single_run_stats(scn, guard=True, tolerance=(1e-4, 1e-3)):

@@ -97,15 +97,17 @@ class NoiseModel:
     def perfect(self):
         return self.attitude_std == 0.0 and self.rate_std == 0.0
 
-    def normals(self, n):
+    def normals(self, n, by_run=False):
         """
         Draw the standard normals of the next n samples.
 
         (n, 6) for one run, (n, 6, runs) for a batch (per sample 3 for the attitude error, then
-        3 for the rate).
+        3 for the rate); ``by_run``: (runs, n, 6) for a batch.
         """
         z = [r.standard_normal((n, 6)) for r in self._rngs]
-        return z[0] if self.runs is None else np.stack(z, axis=-1)
+        if self.runs is None:
+            return z[0]
+        return np.stack(z) if by_run else np.stack(z, axis=-1)
 
     def _refill(self):
         z = self.normals(self.CHUNK)
