@@ -9,7 +9,8 @@ and noise seed of each drawn by the campaign) that cover the laws (regulate, tra
 the mu caps (kappa, guard, fft), noise on and off (the paper's noise model, or one MEKF
 estimator per run), the hand-over to PD on and off (also runs of one batch handing over
 at different times), the torque limit on and off, RK4 sub-steps and runs that diverge
-(no guard).
+(no guard). Both batch paths are checked: the compiled kernel (attitude_ftc.batch_kernel,
+numba) on every case it runs, and the numpy path (the core objects on arrays) on all.
 """
 from attitude_ftc import montecarlo as mc
 from attitude_ftc import scenarios as S
@@ -75,21 +76,51 @@ def _runs(name, changes, seed):
     return [camp.run_scenario(i) for i in range(RUNS)]
 
 
-@pytest.fixture(scope='module', params=range(len(CASES)), ids=[c[0] for c in CASES])
-def case(request):
-    label, name, changes, guard, features = CASES[request.param]
-    scns = _runs(name, changes, seed=100 + request.param)
-    if features.get('mekf'):        # the star tracker and gyro of each run, seeded by run
-        def est():
-            return [MekfEstimator(seed=j) for j in range(RUNS)]
+_SINGLES = {}
 
-        batch = mc.simulate_batch(scns, guard=guard, record=True, estimators=est())
-        singles = [simulate_sampled(s, guard=guard, estimator=e)
-                   for s, e in zip(scns, est())]
-    else:
-        batch = mc.simulate_batch(scns, guard=guard, record=True)
-        singles = [simulate_sampled(s, guard=guard) for s in scns]
-    return label, features, scns, batch, singles
+
+def _singles(k):
+    """The single runs of case k (computed once, shared by both batch paths)."""
+    if k not in _SINGLES:
+        label, name, changes, guard, features = CASES[k]
+        scns = _runs(name, changes, seed=100 + k)
+        if features.get('mekf'):    # the star tracker and gyro of each run, seeded by run
+            runs = [simulate_sampled(s, guard=guard, estimator=e)
+                    for s, e in zip(scns, _mekf())]
+        else:
+            runs = [simulate_sampled(s, guard=guard) for s in scns]
+        _SINGLES[k] = scns, runs
+    return _SINGLES[k]
+
+
+def _mekf():
+    return [MekfEstimator(seed=j) for j in range(RUNS)]
+
+
+# every case on the numpy path; on the compiled kernel every case but the per-run
+# estimators, which it refuses (test_compiled_kernel_refuses_per_run_estimators)
+PATHS = [(k, kernel) for k in range(len(CASES)) for kernel in ('compiled', 'numpy')
+         if not (kernel == 'compiled' and CASES[k][4].get('mekf'))]
+
+
+@pytest.fixture(scope='module', params=PATHS,
+                ids=['%s, %s' % (CASES[k][0], kernel) for k, kernel in PATHS])
+def case(request):
+    k, kernel = request.param
+    label, _, _, guard, features = CASES[k]
+    scns, runs = _singles(k)
+    est = _mekf() if features.get('mekf') else None
+    batch = mc.simulate_batch(scns, guard=guard, record=True, estimators=est, kernel=kernel)
+    assert batch.kernel == kernel
+    return label, features, scns, batch, runs
+
+
+def test_compiled_kernel_refuses_per_run_estimators():
+    k = next(i for i, c in enumerate(CASES) if c[4].get('mekf'))
+    scns, _ = _singles(k)
+    with pytest.raises(ValueError, match='numpy path'):
+        mc.simulate_batch(scns, estimators=_mekf(), kernel='compiled')
+    assert mc.simulate_batch(scns[:2], estimators=_mekf()[:2]).kernel == 'numpy'   # auto
 
 
 def test_every_run_of_the_batch_equals_its_single_run(case):
