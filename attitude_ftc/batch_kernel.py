@@ -1,6 +1,8 @@
 """
-The compiled batch step: :func:`attitude_ftc.simulate.closed_loop` for a batch, one run
-at a time inside a numba kernel.
+The compiled batch step: the sampled loop for a batch, one run at a time, in numba.
+
+:func:`attitude_ftc.simulate.closed_loop` for a batch, one run at a time inside a numba
+kernel.
 
 :func:`attitude_ftc.montecarlo.simulate_batch` runs a batch of the sampled loop either
 through the core objects with numpy arrays as components (``kernel='numpy'``) or here
@@ -41,7 +43,6 @@ import math
 import numpy as np
 
 from . import control, dynamics, laws, mrp, quaternion, schedule
-from .control import ControllerConfig
 from .fft_cap import QUIET_MARGIN
 from .floatjit import float_kernel
 from .scenarios import Scenario
@@ -84,7 +85,7 @@ def supports(scns, estimators=None):
 
 
 def _kernels():
-    """The compiled step (built on first use: numba is imported then)."""
+    """Return the compiled step (built on first use: numba is imported then)."""
     global _STEP
     if _STEP is None:
         _STEP = _build()
@@ -120,10 +121,10 @@ def _norm(v):
 
 
 def _step(i, n, h, substeps, tau, X, J, Ji, D, g, mode, pd_K, pd_P, sch, frozen,
-         handover, pd_handover, kappa_tf, cap_time, cap_code, n_invalid, n_saturated,
-         torque_limit, noisy, a_std, r_std, Z, kz, tracking, ref, truth_ref,
-         fft_on, W, buf, cnt, sums, fired, s2, margin, cand, mu_now, tol_s, tol_w,
-         last_bad, bad, peak, usum, last, record, H3, H1):
+          handover, pd_handover, kappa_tf, cap_time, cap_code, n_invalid, n_saturated,
+          torque_limit, noisy, a_std, r_std, Z, kz, tracking, ref, truth_ref,
+          fft_on, W, buf, cnt, sums, fired, s2, margin, cand, mu_now, tol_s, tol_w,
+          last_bad, bad, peak, usum, last, record, H3, H1):
     """One sample of closed_loop for every run; returns (FFT candidates, finite runs)."""
     ncand = 0
     nfin = 0
@@ -267,9 +268,8 @@ def _step(i, n, h, substeps, tau, X, J, Ji, D, g, mode, pd_K, pd_P, sch, frozen,
     return ncand, nfin
 
 
-
 def _col(values, runs):
-    """(runs, k) array of per-run components (floats or arrays over the runs)."""
+    """Return the (runs, k) array of per-run components (floats or arrays over the runs)."""
     return np.ascontiguousarray(np.stack([np.broadcast_to(np.asarray(c, float), (runs,))
                                           for c in values], axis=1))
 

@@ -39,7 +39,7 @@ PACKAGE = __name__.rpartition('.')[0]
 
 
 def _twins():
-    """The float calls vec3's elementwise helpers make for a float argument."""
+    """Return the float calls vec3's elementwise helpers make for a float argument."""
     def power(x, e):
         return x ** e
 
@@ -103,7 +103,7 @@ class _FloatBranches(ast.NodeTransformer):
 
 
 def float_source(fn):
-    """The source of ``fn`` with only its float branches (see the module docstring)."""
+    """Return the syntax tree of ``fn`` with only its float branches (module docstring)."""
     lines, first = inspect.getsourcelines(fn)
     tree = ast.parse(textwrap.dedent(''.join(lines)))
     ast.increment_lineno(tree, first - 1)

@@ -133,6 +133,7 @@ class Campaign:
 
     ``tolerance`` = (|delta sigma| [-], |delta omega| [rad/s]): a run meets it when both
     errors stay within it at every sample from t_f (the controller's) to the end.
+    ``kernel``: how each batch steps (:func:`simulate_batch`); the same results.
     """
 
     scenario: scen_mod.Scenario
@@ -141,6 +142,7 @@ class Campaign:
     dispersion: Dispersion = Dispersion()
     tolerance: tuple = (1e-4, 1e-3)
     guard: bool = True
+    kernel: str = 'auto'
 
     def validate(self):
         if not (isinstance(self.runs, int) and self.runs >= 1):
@@ -150,6 +152,8 @@ class Campaign:
         if len(self.tolerance) != 2 or not all(t > 0.0 for t in self.tolerance):
             raise ValueError('tolerance must be two numbers > 0 (sigma, omega)')
         self.dispersion.validate()
+        if self.kernel not in KERNELS:
+            raise ValueError('kernel must be one of %s' % (KERNELS,))
         return self
 
     def run_scenario(self, i):
@@ -472,7 +476,7 @@ def run_chunk(campaign, start, stop, progress=None):
         progress = _count_runs
     scns = [campaign.run_scenario(i) for i in range(start, stop)]
     res = simulate_batch(scns, guard=campaign.guard, tolerance=campaign.tolerance,
-                         progress=progress)
+                         progress=progress, kernel=campaign.kernel)
     return start, res.stats()
 
 
@@ -576,10 +580,15 @@ def _run_dask(args, workers, scheduler, client, done):
             own.insert(0, client)
         futures = client.map(run_chunk, *args, pure=False)
         index = {f.key: j for j, f in enumerate(futures)}
-        for f in as_completed(futures):
+        parts = [None] * len(futures)
+        # each batch's statistics are taken as it finishes and its future released, so
+        # the workers hold no finished batch (memory independent of the campaign's size)
+        for f, part in as_completed(futures, with_results=True):
             j = index[f.key]
+            parts[j] = part
+            f.release()
             done(args[2][j] - args[1][j])
-        return client.gather(futures)
+        return parts
     finally:
         for obj in own:
             obj.close()
@@ -661,6 +670,35 @@ class CampaignResult:
         lines.append('mu cap: %s; diverged: %d' % (
             ', '.join('%s %d' % kv for kv in sm['cap_reasons'].items()), sm['diverged']))
         return '\n'.join(lines)
+
+    def table(self):
+        """
+        Return the per-run results as a pyarrow Table (one row per run).
+
+        Columns: run, the metrics (float64, NaN where a quantity does not exist), cap_reason
+        (string), met, diverged; the campaign (scenario, seed, runs, dispersion, tolerance)
+        in the schema's metadata.
+        """
+        import pyarrow as pa
+        s = self.stats
+        cols = {'run': pa.array(np.arange(self.runs, dtype=np.int64))}
+        for m in METRICS:
+            cols[m] = pa.array(np.asarray(s[m], dtype=np.float64))
+        reasons = np.array([r or 'none' for r in CAP_REASONS])
+        cols['cap_reason'] = pa.array(reasons[s['cap_code']].tolist(), pa.string())
+        cols['met'] = pa.array(np.asarray(s['met'], bool))
+        cols['diverged'] = pa.array(np.asarray(s['diverged'], bool))
+        c = self.campaign
+        meta = {'scenario': c.scenario.name, 'seed': str(c.seed), 'runs': str(c.runs),
+                'dispersion': c.dispersion.describe(),
+                'tolerance': '%r,%r' % tuple(c.tolerance), 'guard': str(c.guard)}
+        return pa.table(cols, metadata=meta)
+
+    def to_parquet(self, path):
+        """Write :meth:`table` to a Parquet file (pandas, polars, DuckDB, Arrow read it)."""
+        import pyarrow.parquet as pq
+        pq.write_table(self.table(), path)
+        return path
 
     def to_csv(self, path):
         """One row per run: index, the metrics, cap reason, met, diverged."""
@@ -791,6 +829,15 @@ def build_parser():
     add_campaign_arguments(p)
     p.add_argument('--csv', default=None, metavar='FILE',
                    help='write one row per run to this file (checked before the runs)')
+    p.add_argument('--parquet', default=None, metavar='FILE',
+                   help='write one row per run to this Parquet file (checked before the runs)')
+    p.add_argument('--report', default=None, metavar='FILE.png',
+                   help='write the campaign report: histograms and empirical CDFs of the '
+                        'settling time, terminal errors, peak |u| and mu-cap time with the '
+                        'tolerance lines (PNG), and beside it FILE.txt, the text summary')
+    p.add_argument('--kernel', choices=KERNELS, default='auto',
+                   help='batch step: compiled (numba), numpy, or auto (compiled where it '
+                        'implements the scenario; default); the same results')
     return p
 
 
@@ -804,18 +851,30 @@ def main(argv=None):
         if scn.duration < scn.h:
             p.error('--duration %g s is shorter than one control period (h = %g s)'
                     % (a.duration, scn.h))
-    if a.csv:
-        try:
-            cli.output_file(a.csv)
-        except ValueError as e:
-            p.error('--csv: %s' % e)
+    for opt, path in (('--csv', a.csv), ('--parquet', a.parquet), ('--report', a.report)):
+        if path:
+            try:
+                cli.output_file(path)
+            except ValueError as e:
+                p.error('%s: %s' % (opt, e))
+    if a.report and not a.report.endswith('.png'):
+        p.error('--report: %r must end in .png' % a.report)
     camp = Campaign(scn, a.runs, a.seed, dispersion_from_args(a), a.tolerance,
-                    not a.no_guard)
+                    not a.no_guard, a.kernel)
     res = run_with_progress(p, a, a.runs, scn.name, lambda progress: run_campaign(
         camp, a.workers, a.batch_size, a.engine, a.scheduler, progress=progress))
-    print(res.report())
+    text = res.report()
+    print(text)
     if a.csv:
         print('per-run csv: %s' % res.to_csv(a.csv))
+    if a.parquet:
+        print('per-run parquet: %s' % res.to_parquet(a.parquet))
+    if a.report:
+        from . import campaign_report
+        txt = a.report[:-len('.png')] + '.txt'
+        with open(txt, 'w') as f:
+            f.write(text + '\n')
+        print('report: %s, %s' % (campaign_report.plot(res, a.report), txt))
     return 0
 
 

@@ -104,10 +104,13 @@ class NoiseModel:
         (n, 6) for one run, (n, 6, runs) for a batch (per sample 3 for the attitude error, then
         3 for the rate); ``by_run``: (runs, n, 6) for a batch.
         """
+        if by_run and self.runs is not None:
+            z = np.empty((self.runs, n, 6))
+            for r, row in zip(self._rngs, z):
+                r.standard_normal(out=row)     # the numbers of standard_normal((n, 6))
+            return z
         z = [r.standard_normal((n, 6)) for r in self._rngs]
-        if self.runs is None:
-            return z[0]
-        return np.stack(z) if by_run else np.stack(z, axis=-1)
+        return z[0] if self.runs is None else np.stack(z, axis=-1)
 
     def _refill(self):
         z = self.normals(self.CHUNK)

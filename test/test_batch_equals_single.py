@@ -80,7 +80,7 @@ _SINGLES = {}
 
 
 def _singles(k):
-    """The single runs of case k (computed once, shared by both batch paths)."""
+    """Return the single runs of case k (computed once, shared by both batch paths)."""
     if k not in _SINGLES:
         label, name, changes, guard, features = CASES[k]
         scns = _runs(name, changes, seed=100 + k)

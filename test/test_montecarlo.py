@@ -107,6 +107,40 @@ def test_summary_and_csv(tmp_path, reference_result):
     assert float(rows[3]['terminal_sigma']) == reference_result.stats['terminal_sigma'][3]
 
 
+def test_parquet_table_and_report(tmp_path, reference_result):
+    import pyarrow.parquet as pq
+    t = pq.read_table(reference_result.to_parquet(tmp_path / 'mc.parquet'))
+    assert t.num_rows == 5 and t.column('run').to_pylist() == list(range(5))
+    for key in mc.METRICS:
+        assert np.array_equal(t.column(key).to_numpy(), reference_result.stats[key],
+                              equal_nan=True), key
+    assert t.column('cap_reason').to_pylist() == ['fft'] * 5
+    assert t.schema.metadata[b'scenario'] == b'fig4_noise_fft'
+    from attitude_ftc import campaign_report
+    png = campaign_report.plot(reference_result, tmp_path / 'mc.png')
+    assert open(png, 'rb').read(8) == b'\x89PNG\r\n\x1a\n'
+
+
+def test_kernels_give_the_same_campaign(campaign, reference_result):
+    assert mc.simulate_batch([campaign.run_scenario(0)]).kernel == 'compiled'    # auto
+    res = mc.run_campaign(campaign.replace(kernel='numpy'), workers=1)
+    _assert_same(res.stats, reference_result.stats)
+
+
+def test_command_line_table_and_report(tmp_path, capsys):
+    base = tmp_path / 'report'
+    assert mc.main(['--scenario', 'fig4_noise_fkm', '--runs', '4', '--seed', '2', '--duration',
+                    '2.0', '--workers', '1', '--quiet', '--parquet', str(tmp_path / 'r.parquet'),
+                    '--report', str(base) + '.png', '--kernel', 'numpy']) == 0
+    out = capsys.readouterr().out
+    assert 'per-run parquet' in out and 'report: ' in out
+    assert (tmp_path / 'r.parquet').stat().st_size > 0 and (tmp_path / 'report.png').exists()
+    assert (tmp_path / 'report.txt').read_text().startswith('Fig. 4 (FKM)')
+    with pytest.raises(SystemExit) as e:
+        mc.main(['--runs', '2', '--report', str(tmp_path / 'x.pdf')])
+    assert e.value.code == 2
+
+
 def test_command_line(tmp_path, capsys):
     out = tmp_path / 'runs.csv'
     assert mc.main(['--scenario', 'fig4_noise_fkm', '--runs', '3', '--seed', '2', '--duration',

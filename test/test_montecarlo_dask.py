@@ -28,3 +28,17 @@ def test_dask_campaign_equals_local_run():
         for key in local.stats:
             assert np.array_equal(res.stats[key], local.stats[key], equal_nan=True), key
     assert np.isfinite(local.stats['fft_time']).all()
+
+
+@pytest.mark.slow
+def test_dask_campaign_prefix_equals_local_campaign():
+    """Run i depends on (seed, i) only: a longer Dask campaign's first runs are the local ones."""
+    base = S.get('fig4_noise_fft').replace(duration=13.0)
+    local = mc.run_campaign(mc.Campaign(base, 5, seed=22), workers=1)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host='127.0.0.1', dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        big = mc.run_campaign(mc.Campaign(base, 12, seed=22), engine='dask', client=client,
+                              batch_size=3)
+    for key in local.stats:
+        assert np.array_equal(big.stats[key][:5], local.stats[key], equal_nan=True), key
