@@ -37,6 +37,12 @@ import pytest
 _HYPOTHESIS_DIR = tempfile.mkdtemp(prefix='attitude_ftc_hypothesis_')
 os.environ.setdefault('HYPOTHESIS_STORAGE_DIRECTORY', _HYPOTHESIS_DIR)
 atexit.register(shutil.rmtree, _HYPOTHESIS_DIR, True)
+# The compiled Monte Carlo kernel's numba cache (attitude_ftc.floatjit, ~/.cache by
+# default) goes to a temporary directory of this run too, removed at exit: the first
+# compiled batch of the run compiles it, the worker processes the tests start load it.
+_NUMBA_DIR = tempfile.mkdtemp(prefix='attitude_ftc_numba_')
+os.environ.setdefault('NUMBA_CACHE_DIR', _NUMBA_DIR)
+atexit.register(shutil.rmtree, _NUMBA_DIR, True)
 hypothesis_settings.register_profile('attitude_ftc', database=None, derandomize=True)
 hypothesis_settings.load_profile('attitude_ftc')
 
