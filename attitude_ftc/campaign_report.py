@@ -17,8 +17,12 @@ from .schedule import CAP_REASONS
 from .simulate import error_names
 
 
-def _panel(ax, values, label, log, lines, runs):
-    """Histogram and empirical CDF of the finite ``values`` on ``ax``, with ``lines``."""
+def _panel(ax, values, label, log, lines, runs, grid=None):
+    """
+    Draw the histogram and empirical CDF of the finite ``values`` on ``ax``, with ``lines``.
+
+    ``grid``: the values are multiples of it (sample times), so the bins are too.
+    """
     v = np.asarray(values, float)
     v = np.sort(v[np.isfinite(v) & ((v > 0.0) if log else True)])
     missing = runs - v.size
@@ -27,6 +31,10 @@ def _panel(ax, values, label, log, lines, runs):
             lo, hi = np.log10(v[0]), np.log10(v[-1])
             edges = np.logspace(lo - 0.05, hi + 0.05, 41) if hi > lo else \
                 np.array([v[0] / 1.5, v[0] * 1.5])
+        elif grid:
+            k0, k1 = np.floor(v[0] / grid + 0.5), np.floor(v[-1] / grid + 0.5)
+            step = max(1.0, np.ceil((k1 - k0 + 1) / 40.0))
+            edges = (np.arange(k0, k1 + step + 1, step) - 0.5) * grid
         else:
             span = v[-1] - v[0]
             edges = (np.linspace(v[0], v[-1], 41) if span > 0
@@ -71,8 +79,9 @@ def figure(res):
     fig = Figure(figsize=(11.0, 6.6), layout='constrained')
     ax = fig.subplots(2, 3)
     runs = res.runs
+    h = scn.h
     _panel(ax[0][0], s['settle_time'], 'settling time [s]', False,
-           [(t_f, 't_f = %g s' % t_f, '--')], runs)
+           [(t_f, 't_f = %g s' % t_f, '--')], runs, h)
     _panel(ax[0][1], s['terminal_sigma'], 'terminal %s' % sig, True,
            [(tol_s, 'tolerance %g' % tol_s, '--')], runs)
     _panel(ax[0][2], s['terminal_omega'], 'terminal %s' % om, True,
@@ -81,7 +90,7 @@ def figure(res):
            [(limit, 'torque limit %g N m' % limit, '--')] if limit > 0 else [], runs)
     kt = scn.controller.kappa * t_f
     _panel(ax[1][1], s['cap_time'], 'mu-cap time [s]', False,
-           [(kt, 'kappa t_f = %g s' % kt, '--'), (t_f, 't_f = %g s' % t_f, ':')], runs)
+           [(kt, 'kappa t_f = %g s' % kt, '--'), (t_f, 't_f = %g s' % t_f, ':')], runs, h)
     a = ax[1][2]
     names = [r or 'none' for r in CAP_REASONS]
     counts = [int((s['cap_code'] == k).sum()) for k in range(len(CAP_REASONS))]
@@ -90,7 +99,7 @@ def figure(res):
     a.set_xlabel('why mu was capped', fontsize=8)
     a.tick_params(labelsize=7)
     met = int(np.sum(s['met']))
-    a.set_title('met tolerance from t_f on: %.2f %% (%d/%d); diverged: %d'
+    a.set_title('met tolerance: %.2f %% (%d/%d), diverged: %d'
                 % (100.0 * met / runs, met, runs, int(np.sum(s['diverged']))), fontsize=8)
     title = ('%s: %d runs, seed %d; %s; tolerance %s <= %g, %s <= %g rad/s'
              % (scn.description, runs, c.seed, c.dispersion.describe(), sig, tol_s,
