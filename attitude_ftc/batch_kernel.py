@@ -75,10 +75,11 @@ def supports(scns, estimators=None):
     """
     if estimators is not None:
         return 'per-run estimators run on the numpy path'
-    s = scns[0]
-    if not isinstance(s, Scenario):
+    if not all(isinstance(s, Scenario) for s in scns):
         return 'not a Scenario'
-    extra = _unknown(s, SCENARIO_FIELDS) + _unknown(s.controller, CONTROLLER_FIELDS)
+    extra = _unknown(scns[0].controller, CONTROLLER_FIELDS)   # shared by the batch
+    for s in scns:                                            # per run
+        extra += _unknown(s, SCENARIO_FIELDS)
     if extra:
         return 'the compiled kernel does not implement %s' % ', '.join(sorted(set(extra)))
     return ''

@@ -318,7 +318,8 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
     ``estimator=estimators[j]``).
     ``kernel``: 'compiled' (:mod:`attitude_ftc.batch_kernel`, numba), 'numpy' (the core
     objects on arrays over the runs) or 'auto' (compiled where
-    :func:`attitude_ftc.batch_kernel.supports` the batch, else numpy); the same bits.
+    :func:`attitude_ftc.batch_kernel.supports` the batch, else numpy; and numpy, with a
+    warning, if the kernel does not compile); the same bits.
     Returns a :class:`BatchResult`; with ``record`` it also holds the histories
     sigma, omega, u, dsigma, domega (N, n+1, 3), mu and V (N, n+1) and sigma_d (tracking),
     NaN from the sample at which a run's state went non-finite on, as simulate_sampled
@@ -357,10 +358,20 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
     else:
         est = None
     if compiled:
-        with np.errstate(all='ignore'):
-            reduced, H = batch_kernel.run(scns, ctl, plant, d, sigma, omega,
-                                          est.noise if est is not None else None,
-                                          reference_of(s0), tolerance, record, progress)
+        try:
+            with np.errstate(all='ignore'):
+                reduced, H = batch_kernel.run(scns, ctl, plant, d, sigma, omega,
+                                              est.noise if est is not None else None,
+                                              reference_of(s0), tolerance, record,
+                                              progress)
+        except Exception as e:
+            # the kernel does not compile against the core as it is (e.g. a law's new
+            # argument): 'compiled' says so, 'auto' says so once and runs on numpy
+            if kernel == 'compiled' or not type(e).__module__.startswith('numba'):
+                raise
+            _warn_kernel(e)
+            return simulate_batch(scns, guard, tolerance, record, estimators, progress,
+                                  'numpy')
     else:
         reduced, H = _numpy_batch(s0, n, h, ctl, plant, d, sigma, omega, est, tolerance,
                                   record, progress, N)
@@ -373,6 +384,18 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
             setattr(res, key, v)
         _after_divergence_nan(res, list(H))
     return res
+
+
+_WARNED = []
+
+
+def _warn_kernel(e):
+    if not _WARNED:
+        _WARNED.append(e)
+        import warnings
+        warnings.warn('the compiled batch kernel failed to compile, batches run on the '
+                      'numpy path (the same results, slower): %s'
+                      % str(e).strip().splitlines()[0], RuntimeWarning, stacklevel=3)
 
 
 def _numpy_batch(s0, n, h, ctl, plant, d, sigma, omega, est, tolerance, record, progress,

@@ -26,6 +26,7 @@ Anchor: Basilisk's MonteCarlo controller ran 16 runs of its scenario in 12 s on 
 processes here, about 750 s per 1000.
 """
 import argparse
+import logging
 import os
 import resource
 import sys
@@ -125,7 +126,8 @@ def dask_campaigns(base, sizes, workers, prefix_ref):
           'not counted):' % workers)
     for runs in sizes:
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                          host='127.0.0.1', dashboard_address=None) as cluster, \
+                          host='127.0.0.1', dashboard_address=None,
+                          silence_logs=logging.ERROR) as cluster, \
                 Client(cluster) as client:
             client.wait_for_workers(workers)
             client.run(lambda: mc.simulate_batch([base.run_scenario(0)], kernel='compiled'))

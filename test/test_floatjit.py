@@ -97,3 +97,17 @@ def test_the_kernel_refuses_what_it_does_not_implement():
         mc.simulate_batch([on], kernel='compiled')
     with pytest.raises(ValueError, match='kernel'):
         mc.simulate_batch(scns, kernel='fortran')
+
+
+def test_auto_runs_on_numpy_when_the_kernel_does_not_compile(monkeypatch):
+    """E.g. a law with a new argument the kernel does not pass: auto warns, compiled fails."""
+    import numba
+    monkeypatch.setattr(batch_kernel, '_STEP', numba.njit(lambda *a: a[0].no_such_thing))
+    monkeypatch.setattr(mc, '_WARNED', [])
+    scns = [S.get('fig1_regulation').replace(duration=0.5)]
+    with pytest.warns(RuntimeWarning, match='numpy path'):
+        res = mc.simulate_batch(scns)
+    assert res.kernel == 'numpy'
+    assert np.array_equal(res.terminal_sigma, mc.single_run_stats(scns[0])['terminal_sigma'])
+    with pytest.raises(numba.core.errors.TypingError):
+        mc.simulate_batch(scns, kernel='compiled')
