@@ -96,8 +96,8 @@ def throughput(camp, old_runs, repeats):
     ratio = np.array([a[0] / b[0] for a, b in zip(rows['new'], rows['old'])])
     ratio_c = np.array([a[1] / b[1] for a, b in zip(rows['new'], rows['old'])])
     single = np.array([a[0] / b[0] for a, b in zip(rows['new'], rows['single'])])
-    print('  new / old per repeat: wall %s; cpu %s' % (spread(ratio, 'x', fmt='%.1f'),
-                                                        spread(ratio_c, 'x', fmt='%.1f')))
+    print('  new / old per repeat: wall %s; cpu %s'
+          % (spread(ratio, 'x', fmt='%.1f'), spread(ratio_c, 'x', fmt='%.1f')))
     print('  new / single-run loop per repeat: wall %s' % spread(single, 'x', fmt='%.0f'))
     med = float(np.median([x[0] for x in rows['new']]))
     print('  target >= 1000 runs/s per core: %s (median %.0f)'
