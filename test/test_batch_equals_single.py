@@ -4,13 +4,16 @@ One closed loop, one implementation: every batch run equals its single run bit f
 One closed loop, one implementation: every run of a Monte Carlo batch
 (montecarlo.simulate_batch, arrays over the runs) is bit-identical to its single run
 (simulate.simulate_sampled, Python floats): every recorded history (np.array_equal)
-and every statistic, over 88 dispersed runs (sigma0, omega0, plant inertia, disturbance
+and every statistic, over 104 dispersed runs (sigma0, omega0, plant inertia, disturbance
 and noise seed of each drawn by the campaign) that cover the laws (regulate, track, pd),
 the mu caps (kappa, guard, fft), noise on and off (the paper's noise model, or one MEKF
 estimator per run), the hand-over to PD on and off (also runs of one batch handing over
-at different times), the torque limit on and off, RK4 sub-steps and runs that diverge
-(no guard). Both batch paths are checked: the compiled kernel (attitude_ftc.batch_kernel,
-numba) on every case it runs, and the numpy path (the core objects on arrays) on all.
+at different times), the torque limit on and off, the disturbance observer on and off,
+RK4 sub-steps and runs that diverge (no guard). Both batch paths are checked: the compiled
+kernel (attitude_ftc.batch_kernel, numba) on every case it implements (all but the
+per-run estimators and the disturbance observer, which it refuses:
+test_compiled_kernel_refuses_what_it_does_not_implement), and the numpy path (the core
+objects on arrays) on all.
 """
 from attitude_ftc import montecarlo as mc
 from attitude_ftc import scenarios as S
@@ -68,6 +71,17 @@ CASES = [
     ('regulate, guard cap, MEKF estimator', 'fig4_noise_fft',
      {'duration': 9.0, 'controller': _ctl('fig4_noise_fft', t_f=10.0)}, True,
      {'law': 'regulate', 'cap': 'guard', 'noise': True, 'mekf': True}),
+    # the disturbance observer (per-run estimates, the applied torque after the limit)
+    ('regulate, guard cap, disturbance observer, torque limit', 'fig2_disturbance',
+     {'duration': 5.0, 'controller': _ctl('fig2_disturbance', t_f=5.0, torque_limit=40.0,
+                                          disturbance_observer=True)},
+     True, {'law': 'regulate', 'cap': 'guard', 'limit': True, 'observer': True}),
+    ('track, fft cap, noise, disturbance observer, pd_handover', 'fig3_tracking',
+     {'duration': 8.0, 'disturbance': (1.0, 1.0, 1.0), **NOISE,
+      'controller': _ctl('fig3_tracking', t_f=10.0, mu_cap='fft', pd_handover=True,
+                         disturbance_observer=True, observer_bandwidth=5.0)},
+     True, {'law': 'track', 'cap': 'fft', 'noise': True, 'handover': 'apart',
+            'observer': True}),
 ]
 
 
@@ -98,9 +112,10 @@ def _mekf():
 
 
 # every case on the numpy path; on the compiled kernel every case but the per-run
-# estimators, which it refuses (test_compiled_kernel_refuses_per_run_estimators)
+# estimators and the observer, which it refuses (test_compiled_kernel_refuses_...)
+REFUSED = ('mekf', 'observer')
 PATHS = [(k, kernel) for k in range(len(CASES)) for kernel in ('compiled', 'numpy')
-         if not (kernel == 'compiled' and CASES[k][4].get('mekf'))]
+         if not (kernel == 'compiled' and any(CASES[k][4].get(f) for f in REFUSED))]
 
 
 @pytest.fixture(scope='module', params=PATHS,
@@ -115,12 +130,16 @@ def case(request):
     return label, features, scns, batch, runs
 
 
-def test_compiled_kernel_refuses_per_run_estimators():
+def test_compiled_kernel_refuses_what_it_does_not_implement():
     k = next(i for i, c in enumerate(CASES) if c[4].get('mekf'))
     scns, _ = _singles(k)
     with pytest.raises(ValueError, match='numpy path'):
         mc.simulate_batch(scns, estimators=_mekf(), kernel='compiled')
     assert mc.simulate_batch(scns[:2], estimators=_mekf()[:2]).kernel == 'numpy'   # auto
+    k = next(i for i, c in enumerate(CASES) if c[4].get('observer'))
+    scns, _ = _singles(k)
+    with pytest.raises(ValueError, match='disturbance_observer'):
+        mc.simulate_batch(scns, kernel='compiled')
 
 
 def test_every_run_of_the_batch_equals_its_single_run(case):
@@ -144,6 +163,7 @@ def test_the_cases_cover_what_they_say(case):
         assert len({getattr(s, key) for s in scns}) == RUNS, key
     assert {s.controller.mode for s in scns} == {f['law']}
     assert scns[0].noisy == f.get('noise', False)
+    assert scns[0].controller.disturbance_observer == f.get('observer', False)
     codes = {CAP_REASONS[c] for c in b.cap_code}
     if 'cap' in f:
         assert codes == {f['cap']}
