@@ -28,9 +28,11 @@ Update (per star-tracker quaternion ``q_m``)
     Jacobian ``P <- T P T^T``, ``T = diag(I - [dtheta x]/2, I)``.
 
 Faults (:class:`Mekf`): gyro readings are checked per axis (non-finite, saturated,
-failing a rate innovation test) and replaced by a rate model's prediction with the
-attitude covariance raised accordingly; star fixes are taken as an attitude only when
-consecutive fixes agree with each other through the gyro (acquisition, lost lock).
+stuck: :mod:`attitude_ftc.gyro_health`, failing a rate innovation test) and replaced by a
+rate model's prediction with the attitude covariance raised accordingly; a sample whose
+``dt`` is rejected raises the covariance by the rotation it dropped; star fixes are taken
+as an attitude only when consecutive fixes agree with each other through the gyro
+(acquisition, lost lock).
 """
 from __future__ import annotations
 
@@ -41,11 +43,16 @@ import numpy as np
 
 from . import quaternion as quat
 from .constants import DEG_PER_H
+from .gyro_health import StuckDetector
 from .sensors import GyroConfig, StarTrackerConfig
 
-__all__ = ['MekfConfig', 'InnovationRecord', 'Mekf', 'discrete_phi', 'discrete_q']
+__all__ = ['FAULT_COUNTERS', 'MekfConfig', 'InnovationRecord', 'Mekf', 'discrete_phi',
+           'discrete_q']
 
 _GYRO, _STAR = GyroConfig(), StarTrackerConfig()
+# 1-sigma per axis of the attitude taken from a fix not yet confirmed: it may be any
+# attitude, whose error rotation is at most pi rad, so the 3-D NEES stays <= 1
+UNCONFIRMED_ATTITUDE_SIGMA = math.pi
 
 
 # --------------------------------------------------------------------------- Phi and Q
@@ -144,6 +151,11 @@ class MekfConfig:
     gyro_range
         gyro measurement range per axis, rad/s: an axis reading ``|w_i| >= gyro_range``
         is saturated (the sensor clips there) and not used.
+    gyro_resolution
+        the gyro output's quantum (LSB), rad/s; 0: an unquantised floating-point output.
+        Sets how many exact repeats in a row declare an axis stuck
+        (:mod:`attitude_ftc.gyro_health`: one for the default gyro); a quantum of
+        ``sqrt(2 pi)`` times the noise of one sample or more turns the test off.
     gyro_gate_false_alarm
         probability that a gyro sample that follows the rate model has an axis rejected
         by the rate innovation test (per sample, all three axes together).
@@ -164,10 +176,11 @@ class MekfConfig:
         the first fix unchecked; without ``acquire`` the prior is updated normally.
     lost_lock_after
         when the gated fixes have formed one gyro-consistent chain for this long (s),
-        the filter declares lost lock: attitude := the newest fix, bias := the prior of
-        :meth:`Mekf.initialize` with its covariance (the estimate is no longer
-        trusted); 0 disables. Shorter self-consistent tracker faults are ridden out
-        on the gyro.
+        the filter declares lost lock: attitude := the newest fix. The bias estimate
+        and its covariance are kept when the chain's first and newest fixes agree
+        through the gyro at that bias (its own covariance: the evidence points at the
+        attitude alone), else they return to the prior of :meth:`Mekf.initialize`;
+        0 disables. Shorter self-consistent tracker faults are ridden out on the gyro.
     quat_norm_tol
         star quaternions with ``| |q| - 1 | <= tol`` are normalised, others rejected.
     max_dt
@@ -184,6 +197,7 @@ class MekfConfig:
     p0_bias_sigma: float = 5.0 * DEG_PER_H
     gate_false_alarm: float = 1e-6
     gyro_range: float = _GYRO.range_rad_s
+    gyro_resolution: float = 0.0
     gyro_gate_false_alarm: float = 1e-6
     rate_accel_sigma: float = 1.0
     rate_prior_sigma: float = 0.1
@@ -210,7 +224,8 @@ class MekfConfig:
 
     def validate(self) -> None:
         """Raise ValueError naming the first setting out of its domain."""
-        for name in ('sigma_v', 'sigma_u', 'rate_accel_sigma', 'lost_lock_after'):
+        for name in ('sigma_v', 'sigma_u', 'rate_accel_sigma', 'lost_lock_after',
+                     'gyro_resolution'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f'{name} must be a finite number >= 0, got {v!r}')
@@ -235,8 +250,9 @@ class InnovationRecord:
     Outcome of one :meth:`Mekf.update`.
 
     accepted: the measurement changed the state. reason: ``'ok'``, ``'acquired'``
-    (the attitude reset to a confirmed fix), ``'reacquired'`` (lost-lock reset:
-    attitude and bias), ``'acquiring ...'`` (held back until a chain confirms it), or why
+    (the attitude reset to a confirmed fix), ``'reacquired'`` (lost-lock reset of the
+    attitude, the bias kept), ``'reacquired, bias reset'`` (lost-lock reset of attitude
+    and bias), ``'acquiring ...'`` (held back until a chain confirms it), or why
     it was rejected (``'non-finite ...'``, ``'non-unit quaternion ...'``, ``'gated ...'``).
     nis: normalised innovation squared ``r^T S^-1 r`` (nan when not computed; for an
     acquiring fix, the chain test's), gate: its threshold. residual: ``r`` (rad).
@@ -261,11 +277,13 @@ class _Stats:
     gyro_nonfinite: int = 0
     gyro_saturated: int = 0      # |w_i| >= gyro_range
     gyro_implausible: int = 0    # rate innovation test
+    gyro_stuck: int = 0          # exact repeats (gyro_health)
     gyro_replaced: int = 0       # samples with an axis replaced by the rate model
     consecutive_replaced: int = 0   # samples in a row (the longest axis run)
     accepted: int = 0
     acquired: int = 0            # resets to a confirmed fix (start-up and lost lock)
-    lost_lock: int = 0           # of which lost-lock resets (bias reset to the prior)
+    lost_lock: int = 0           # of which lost-lock resets
+    lost_lock_bias_reset: int = 0   # ... of which also reset the bias to the prior
     rejected_nonfinite: int = 0
     rejected_norm: int = 0
     rejected_gate: int = 0
@@ -278,6 +296,15 @@ class _Stats:
         return dict(self.__dict__)
 
 
+# the counters of ``Mekf.stats`` that count rejected input or a fault (the others count
+# normal operation: propagated, accepted, acquired; gyro_replaced sums the gyro causes)
+FAULT_COUNTERS = ('dt_rejected', 'gyro_nonfinite', 'gyro_saturated', 'gyro_stuck',
+                  'gyro_implausible', 'rejected_nonfinite', 'rejected_norm', 'rejected_gate',
+                  'rejected_acquiring', 'chain_breaks', 'lost_lock', 'lost_lock_bias_reset')
+# causes of an unused gyro axis (the bits of Mekf._check_gyro)
+_CAUSES = ((1, 'non-finite'), (2, 'saturated'), (8, 'stuck'), (4, 'implausible'))
+
+
 def _dcm_t(q):
     """Rotation matrix (body -> inertial) of a unit quaternion (x, y, z, w)."""
     x, y, z, w = q
@@ -286,15 +313,58 @@ def _dcm_t(q):
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
-class _Chain:
-    """Consecutive star fixes that agree with each other through the gyro."""
+class _Anchor:
+    """A fix of a chain and the gyro-propagated rotation's covariance since it."""
 
-    __slots__ = ('q_fix', 'q_hat', 't0', 'n', 'P')
+    __slots__ = ('q_fix', 'q_hat', 't', 'P')
 
-    def __init__(self, q_fix, q_hat, t0, P_bias):
-        self.q_fix, self.q_hat, self.t0, self.n = q_fix, q_hat, t0, 1
-        self.P = np.zeros((6, 6))    # covariance of the gyro-propagated relative rotation
+    def __init__(self, q_fix, q_hat, t, P_bias):
+        self.q_fix, self.q_hat, self.t = q_fix, q_hat, t
+        self.P = np.zeros((6, 6))
         self.P[3:, 3:] = P_bias
+
+
+class _Chain:
+    """
+    Consecutive star fixes that agree with each other through the gyro.
+
+    ``P``: the covariance of the gyro-propagated rotation since the last fix, with the
+    prior's bias covariance (the chain test). ``old``, ``new``: two fixes of the chain
+    with that covariance since each, grown from the filter's own bias covariance (the
+    lost-lock test of the bias); ``new`` becomes ``old`` once it is ``half`` old, so at
+    a lost lock ``old`` is between ``half`` and twice that old: the test looks at the
+    chain's recent part, not at a transient that started it.
+    """
+
+    __slots__ = ('q_fix', 'q_hat', 't0', 'n', 'P', 'old', 'new', 'half')
+
+    def __init__(self, q_fix, q_hat, t0, P_bias, P_bias_filter, half):
+        self.q_fix, self.q_hat, self.t0, self.n = q_fix, q_hat, t0, 1
+        self.P = np.zeros((6, 6))
+        self.P[3:, 3:] = P_bias
+        self.old = _Anchor(q_fix, q_hat, t0, P_bias_filter)
+        self.new = _Anchor(q_fix, q_hat, t0, P_bias_filter)
+        self.half = half
+
+    def extend(self, q_fix, q_hat, t, P_bias, P_bias_filter):
+        """Take ``q_fix`` as the chain's last fix."""
+        self.q_fix, self.q_hat, self.n = q_fix, q_hat, self.n + 1
+        self.P = np.zeros((6, 6))
+        self.P[3:, 3:] = P_bias
+        if t - self.new.t >= self.half - 1e-9:
+            self.old, self.new = self.new, _Anchor(q_fix, q_hat, t, P_bias_filter)
+
+    def grow(self, phi, Q):
+        """Propagate the covariances over one gyro step."""
+        for x in (self, self.old, self.new):
+            x.P = phi @ x.P @ phi.T + Q
+
+    def add(self, dP, Q=None):
+        """Add an attitude covariance increment (3x3) and Q (6x6) to the covariances."""
+        for x in (self, self.old, self.new):
+            if Q is not None:
+                x.P = x.P + Q
+            x.P[:3, :3] += dP
 
 
 class Mekf:
@@ -310,7 +380,8 @@ class Mekf:
         publish f.attitude (xyzw), f.rate (rad/s)
 
     Gyro samples (:meth:`propagate`), per axis: a non-finite reading, one at the range
-    (``|w_i| >= gyro_range``: saturated) or one failing the rate innovation test is not
+    (``|w_i| >= gyro_range``: saturated), a stuck one (an exact repeat of the reading before,
+    :mod:`attitude_ftc.gyro_health`) or one failing the rate innovation test is not
     used. The test compares the reading with the rate model's prediction, the last good
     reading of the axis (see :class:`MekfConfig`):
     ``(w - w_a)^2 <= chi2_1^-1(1 - p_axis) (2 sigma_n^2 + (rate_accel_sigma tau)^2)``,
@@ -323,7 +394,11 @@ class Mekf:
     correlated (an unknown constant acceleration: ``sigma_a tau^2 / 2`` after ``tau``).
     Every step with a valid ``dt`` advances the clock, used sample or not,
     also before the first good reading (the rate is then unknown: 0, or the rail value
-    of a saturated axis, with ``rate_prior_sigma``).
+    of a saturated axis, with ``rate_prior_sigma``). A step whose ``dt`` is rejected
+    leaves the state where it is but raises the covariance by what one nominal period
+    (the last valid ``dt``) would have brought: the rotation ``r = w_hat dt`` it dropped
+    (``P_att += r r^T``: an error of at most ``r`` adds at most 1 to the NEES) and the
+    process noise ``Q``.
 
     Star fixes (:meth:`update`): while acquiring (after :meth:`initialize` with
     ``acquire``) and while tracking fixes are gated, consecutive fixes form a chain:
@@ -334,7 +409,15 @@ class Mekf:
     covariance: the test trusts the gyro's bias only to its prior, so a filter whose
     bias went wrong cannot veto a reset). An inconsistent fix restarts the chain.
     ``acquire_fixes`` fixes in a chain confirm the acquisition; a chain of gated fixes
-    lasting ``lost_lock_after`` declares lost lock.
+    lasting ``lost_lock_after`` declares lost lock. The reset takes the newest fix as the
+    attitude; it keeps the bias estimate and its covariance when the chain's first and
+    newest fixes agree through the gyro at that bias, tested as above with the
+    relative rotation's covariance grown from the filter's own bias covariance (an
+    attitude gone wrong while the bias is right: a gyro fault ridden out, a dropped
+    step), and returns them to the prior of :meth:`initialize` when that test fails (the
+    bias is contradicted too). A first fix that initialises the filter is not yet
+    confirmed: its attitude covariance is ``UNCONFIRMED_ATTITUDE_SIGMA^2 I`` (pi rad:
+    any attitude) until the chain confirms a fix.
     """
 
     def __init__(self, config: MekfConfig = MekfConfig()):
@@ -347,6 +430,9 @@ class Mekf:
         self._gate = chi2_quantile(config.gate_false_alarm, 3)
         p_axis = -math.expm1(math.log1p(-config.gyro_gate_false_alarm) / 3.0)
         self._rate_gate = chi2_quantile(p_axis, 1)
+        self._health = StuckDetector(config.gyro_resolution, p_axis)
+        self._checked_gyro = None    # self._gyro as the slow path (_check_gyro) left it
+        self._causes = 0             # why the slow path's last sample lost axes (bits)
         self._q_dt = math.nan
         self._Q = None
         self._sn2 = math.nan         # white-noise variance of one gyro sample at _q_dt
@@ -389,7 +475,8 @@ class Mekf:
 
         ``q0`` is xyzw, normalised here; ``bias0`` in rad/s, default 0; ``P0`` 6x6, default
         :meth:`default_P0`. Raises ValueError on non-finite or degenerate input. The bias prior
-        (``bias0`` and the bias block of ``P0``) is what a lost-lock reset returns to.
+        (``bias0`` and the bias block of ``P0``) is what a lost-lock reset returns to when it
+        resets the bias. ``stats`` keeps counting across calls.
         """
         q = np.asarray(q0, float).reshape(4)
         b = np.zeros(3) if bias0 is None else np.asarray(bias0, float).reshape(3)
@@ -412,7 +499,8 @@ class Mekf:
         self._acquiring = self.config.acquire
         self._chain = None
         self._initialized = True
-        self.stats = _Stats()
+        # the counts go on (faults seen before a fix initialised the filter stay counted)
+        self.stats.consecutive_gated = 0
 
     # ---------------------------------------------------------------- gyro
     def _predict(self, i, t):
@@ -434,7 +522,12 @@ class Mekf:
         Returns (all axes used, attitude-variance increments per axis or None).
         """
         st, rng, t = self.stats, self.config.gyro_range, self._ts
-        causes = 0                   # bit 1 non-finite, 2 saturated, 4 implausible
+        if self._gyro is not self._checked_gyro and self._gyro is not None:
+            # the fast path took the samples since the last check: each was new on every
+            # axis, and the last of them is the reading before this one
+            self._health.resync(self._gyro)
+        stuck = self._health.check(w, self._sn2)
+        causes = 0                   # bit 1 non-finite, 2 saturated, 4 implausible, 8 stuck
         infl = None
         for i in range(3):
             x = w[i]
@@ -442,6 +535,8 @@ class Mekf:
                 cause = 1
             elif abs(x) >= rng:
                 cause = 2
+            elif stuck[i]:
+                cause = 8
             elif self._good[i]:
                 pred, var = self._predict(i, t)
                 cause = 4 if (x - pred) ** 2 > self._rate_gate * (var + self._sn2) else 0
@@ -465,10 +560,12 @@ class Mekf:
             if infl is None:
                 infl = [0.0, 0.0, 0.0]
             infl[i] = e1 * e1 - e0 * e0
+        self._causes = causes
         if causes:
             st.gyro_nonfinite += causes & 1
             st.gyro_saturated += (causes >> 1) & 1
             st.gyro_implausible += (causes >> 2) & 1
+            st.gyro_stuck += (causes >> 3) & 1
             st.gyro_replaced += 1
         st.consecutive_replaced = max(self._held_steps)
         return not causes, infl
@@ -480,13 +577,15 @@ class Mekf:
 
         Returns True if every axis of the sample was used (see the class docstring for
         the checks and the replacement of rejected axes, counted in ``stats`` by cause).
-        A non-finite, non-positive or over-long ``dt`` is rejected and nothing changes
-        (it says nothing about the time that passed). Before :meth:`initialize` only the
-        rate model is fed (for :attr:`rate`).
+        A non-finite, non-positive or over-long ``dt`` is rejected (it says nothing sure
+        about the time that passed): the state stays, the covariance grows by what one
+        nominal period would have brought (:meth:`_drop_interval`). Before
+        :meth:`initialize` only the rate model is fed (for :attr:`rate`).
         """
         dt = float(dt)
         if not (0.0 < dt <= self.config.max_dt):        # false for nan too
             self.stats.dt_rejected += 1
+            self._drop_interval()
             return False
         gx, gy, gz = gyro_meas
         w = [float(gx), float(gy), float(gz)]
@@ -503,16 +602,18 @@ class Mekf:
         wa, r1, rng = self._wa, self._radius1, self.config.gyro_range
         if (self._fast and abs(gx - wa[0]) <= r1 and abs(gy - wa[1]) <= r1
                 and abs(gz - wa[2]) <= r1 and abs(gx) < rng and abs(gy) < rng
-                and abs(gz) < rng):  # every axis good (false for nan); _check_gyro up to rounding
+                and abs(gz) < rng and gx != wa[0] and gy != wa[1] and gz != wa[2]):
+            # every axis good and new (false for nan); _check_gyro up to rounding
             wa[0], wa[1], wa[2] = gx, gy, gz
             ta = self._ta
             ta[0] = ta[1] = ta[2] = t
             used, infl = True, None
+            self._gyro = (gx, gy, gz)
         else:
             used, infl = self._check_gyro(w, dt)
             gx, gy, gz = w
+            self._gyro = self._checked_gyro = (gx, gy, gz)
         self._fast = used
-        self._gyro = (gx, gy, gz)
         self._rate_valid = used
         if not self._initialized:
             return used
@@ -527,15 +628,34 @@ class Mekf:
         self._P = phi @ self._P @ phi.T + self._Q
         ch = self._chain
         if ch is not None:
-            ch.P = phi @ ch.P @ phi.T + self._Q
+            ch.grow(phi, self._Q)
         if infl is not None:        # replaced axes: the rate model's error, integrated
             for i in range(3):
                 self._P[i, i] += infl[i]
-                if ch is not None:
-                    ch.P[i, i] += infl[i]
+            if ch is not None:
+                ch.add(np.diag(infl))
         self._t += dt
         self.stats.propagated += 1
         return used
+
+    def _drop_interval(self):
+        """
+        Grow the covariance for a gyro interval whose ``dt`` was rejected.
+
+        The state stays (the time that passed is unknown); the interval is taken as one
+        nominal period ``dt_n`` (the last valid ``dt``) at the current rate estimate
+        ``w_hat``: ``P_att += r r^T`` for the dropped rotation ``r = w_hat dt_n`` (an error
+        of at most ``r``, the rotation itself if that time did pass, none if it did not)
+        and ``P += Q(dt_n)``. Nothing before :meth:`initialize` or the first valid ``dt``.
+        """
+        if not self._initialized or self._gyro is None or self._Q is None:
+            return
+        r = (np.array(self._gyro) - self._b) * self._q_dt
+        dP = np.outer(r, r)
+        self._P = self._P + self._Q
+        self._P[:3, :3] += dP
+        if self._chain is not None:
+            self._chain.add(dP, self._Q)
 
     # ---------------------------------------------------------------- update
     def update(self, q_meas) -> InnovationRecord:
@@ -561,7 +681,10 @@ class Mekf:
         normalised = n != 1.0
         qm = tuple(x / n for x in qm)
         if not self._initialized:
-            self.initialize(qm)
+            # the fix is not confirmed: it may be any attitude (the default P0's bias block)
+            P0 = self.default_P0()
+            P0[:3, :3] = np.eye(3) * UNCONFIRMED_ATTITUDE_SIGMA ** 2
+            self.initialize(qm, P0=P0)
         if self._acquiring:
             return self._acquire(qm, normalised, gap)
 
@@ -580,8 +703,11 @@ class Mekf:
             if (c.lost_lock_after and ch.n >= c.acquire_fixes
                     and self._t - ch.t0 >= c.lost_lock_after - 1e-9):
                 st.lost_lock += 1
-                return self._reset_to(qm, 'reacquired', normalised, gap, chain_nis,
-                                      reset_bias=True)
+                keep = self._chain_keeps_bias(qm)
+                if not keep:
+                    st.lost_lock_bias_reset += 1
+                return self._reset_to(qm, 'reacquired' if keep else 'reacquired, bias reset',
+                                      normalised, gap, chain_nis, reset_bias=not keep)
             return InnovationRecord(False, f'gated: NIS {nis:.4g} > {self._gate:.4g}',
                                     nis, self._gate, res, normalised, gap)
         self._chain = None
@@ -619,13 +745,28 @@ class Mekf:
             S = C.T @ self._R @ C + self._R + ch.P[:3, :3]
             nis = float(r @ np.linalg.solve(S, r))
             if nis <= self._gate:
-                ch.q_fix, ch.q_hat, ch.n = qm, self._q, ch.n + 1
-                ch.P = np.zeros((6, 6))
-                ch.P[3:, 3:] = self._P0[3:, 3:]
+                ch.extend(qm, self._q, self._t, self._P0[3:, 3:], self._P[3:, 3:])
                 return nis
             self.stats.chain_breaks += 1
-        self._chain = _Chain(qm, self._q, self._t, self._P0[3:, 3:])
+        self._chain = _Chain(qm, self._q, self._t, self._P0[3:, 3:], self._P[3:, 3:],
+                             0.5 * self.config.lost_lock_after)
         return nis
+
+    def _chain_keeps_bias(self, qm) -> bool:
+        """
+        Test whether an older fix of the chain and ``qm`` agree at the bias estimate.
+
+        The test of :meth:`_chain_step` from the chain's ``old`` fix (between half and all
+        of ``lost_lock_after`` ago), with the relative rotation's covariance grown from
+        the filter's own bias covariance there (the bias estimate does not change while
+        the fixes are gated).
+        """
+        a = self._chain.old
+        dq = quat.mul_t(quat.conj_t(a.q_hat), self._q)
+        r = np.array(quat.log_t(quat.mul_t(quat.conj_t(quat.mul_t(a.q_fix, dq)), qm)))
+        C = _dcm_t(dq)
+        S = C.T @ self._R @ C + self._R + a.P[:3, :3]
+        return bool(float(r @ np.linalg.solve(S, r)) <= self._gate)
 
     def _acquire(self, qm, normalised, gap) -> InnovationRecord:
         nis = self._chain_step(qm)
@@ -711,6 +852,13 @@ class Mekf:
         return self._rate_valid
 
     @property
+    def gyro_not_used(self) -> str:
+        """Say why axes of the last gyro sample were not used ('' when all were)."""
+        if self._rate_valid or self._gyro is None:
+            return ''
+        return ', '.join(name for bit, name in _CAUSES if self._causes & bit)
+
+    @property
     def P(self) -> np.ndarray:
         """Error covariance of ``[dtheta (rad), db (rad/s)]``, 6x6."""
         return self._P.copy()
@@ -738,7 +886,8 @@ class Mekf:
     def status(self) -> dict:
         """Diagnostics snapshot (plain Python types), e.g. for a status topic."""
         return dict(initialized=self._initialized, acquiring=self._acquiring,
-                    rate_valid=self._rate_valid, time=self._t,
+                    rate_valid=self._rate_valid, gyro_sampled=self._gyro is not None,
+                    gyro_not_used=self.gyro_not_used, time=self._t,
                     time_since_update=self.time_since_update,
                     star_tracker_stale=self.star_tracker_stale,
                     attitude_sigma=self.attitude_sigma.tolist(),

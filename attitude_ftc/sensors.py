@@ -33,8 +33,9 @@ fixed order, so a seed fixes the sequence.
     over a block of samples (:func:`attitude_ftc.sensor_stream.simulate_sensors`): one
     seed gives the same samples either way. The output is clipped to the measurement
     range ``+-range_deg_s`` per axis (saturation). Faults (:class:`GyroFault`, time
-    windows of sample end times): ``stuck`` (the output replaced by a value), ``offset``
-    (a value added: a glitch), ``clip`` (a narrower range), ``nan`` (no valid output).
+    windows of sample end times): ``stuck`` (the output replaced by a value), ``frozen``
+    (the output held at the last one before the window), ``offset`` (a value added: a
+    glitch), ``clip`` (a narrower range), ``nan`` (no valid output).
 
 :class:`StarTracker` (:class:`StarTrackerConfig`)
     ``q_meas = q_true (x) exp(v)``, ``v ~ N(0, diag(sigma^2))`` a small random body-frame
@@ -318,8 +319,10 @@ class GyroFault:
     A gyro fault for the samples whose interval ends at a time in ``[t0, t1)``.
 
     Times in s after the first attitude the gyro saw. ``kind``: ``'stuck'`` (output :=
-    ``value``, 3 rad/s), ``'offset'`` (output += ``value``, 3 rad/s: a glitch), ``'clip'``
-    (range := ``value``, one rad/s figure), ``'nan'`` (output NaN; ``value`` unused).
+    ``value``, 3 rad/s), ``'frozen'`` (output := the last output before the window, all
+    three axes; the first output when the window starts at the first sample; ``value``
+    unused), ``'offset'`` (output += ``value``, 3 rad/s: a glitch), ``'clip'`` (range :=
+    ``value``, one rad/s figure), ``'nan'`` (output NaN; ``value`` unused).
     """
 
     t0: float
@@ -328,9 +331,9 @@ class GyroFault:
     value: float | tuple[float, float, float] = 0.0
 
     def __post_init__(self):
-        if self.kind not in ('stuck', 'offset', 'clip', 'nan'):
-            raise ValueError('GyroFault.kind must be stuck, offset, clip or nan, got %r'
-                             % (self.kind,))
+        if self.kind not in ('stuck', 'frozen', 'offset', 'clip', 'nan'):
+            raise ValueError('GyroFault.kind must be stuck, frozen, offset, clip or nan, '
+                             'got %r' % (self.kind,))
 
 
 class Gyro:
@@ -351,6 +354,7 @@ class Gyro:
         self._range = config.range_rad_s
         self._q = None               # the attitude at the last sample time
         self._k = 0                  # samples given so far
+        self._last = None            # the last output (rad/s, 3), for a frozen output
 
     def sample(self, q):
         """
@@ -394,6 +398,7 @@ class Gyro:
         rng = np.full(w.shape, self._range)
         t = (k0 + np.arange(len(w)))[:, None] * self.dt
         w = w.copy()
+        frozen = np.zeros(len(w), bool)
         for f in self.config.faults:
             m = np.broadcast_to(_in_window(t, f.t0, f.t1), w.shape)
             if f.kind == 'clip':
@@ -402,9 +407,19 @@ class Gyro:
                 w = np.where(m, np.broadcast_to(f.value, w.shape), w)
             elif f.kind == 'offset':
                 w = np.where(m, w + np.broadcast_to(f.value, w.shape), w)
+            elif f.kind == 'frozen':
+                frozen |= m[:, 0]
             else:
                 w = np.where(m, math.nan, w)
-        return np.clip(w, -rng, rng)
+        w = np.clip(w, -rng, rng)
+        for k in np.flatnonzero(frozen):       # in order: a run holds its first value
+            if k:
+                w[k] = w[k - 1]
+            elif self._last is not None:
+                w[k] = self._last
+        if len(w):
+            self._last = w[-1].copy()
+        return w
 
     def _measure_t(self, q0, q1, zb, zw):
         """
