@@ -1,5 +1,8 @@
 """Online estimators in the closed loop: the paper's noise model and the MEKF."""
+from attitude_ftc import quaternion as quat
+from attitude_ftc import sensor_stream as sg
 from attitude_ftc.estimators import make_estimator, MekfEstimator, PaperNoiseEstimator
+from attitude_ftc.mekf import FAULT_COUNTERS
 from attitude_ftc.sensors import AttitudeError, GyroConfig, GyroFault, StarTrackerConfig
 from attitude_ftc.simulate import simulate
 import numpy as np
@@ -74,3 +77,38 @@ def test_estimator_factory():
     assert make_estimator('mekf').mode == 'mekf'
     with pytest.raises(ValueError, match='noise'):
         make_estimator('kalman')
+
+
+def test_mekf_warning_names_every_fault_counter_that_moved():
+    """
+    The MEKF estimator's warning names the counters that moved since the last report.
+
+    Before any gyro sample it says so (not "0 non-finite, 0 saturated, 0 implausible");
+    a frozen gyro (2 s from 3 s) is named as the cause (stuck) and by its counter while it
+    lasts; a report after it names the counter once more, the next one nothing; a
+    rejected dt is named too. Every counter of the filter's stats is either a fault
+    counter (named when it moves) or one of normal operation.
+    """
+    truth = sg.Truth.torque_free((0.1, -0.2, 0.3, 0.9), (0.02, -0.03, 0.01), 7.0, 0.01)
+    est = MekfEstimator(gyro=GyroConfig(faults=(GyroFault(3.0, 5.0, 'frozen'),)), seed=1)
+    first = est.status()['warning']
+    assert 'no gyro sample yet' in first and 'non-finite' not in first
+    reports = {}
+    for k in range(len(truth.q)):
+        est.estimate_t(k * 0.01, tuple(quat.to_mrp(truth.q[k])), tuple(truth.w[k]))
+        if k in (250, 400, 550, 560):       # 2.5 s, 4 s, 5.5 s, 5.6 s
+            reports[k] = est.status()
+    assert 'gyro_stuck' not in reports[250]['warning']
+    assert 'rejected_acquiring' in reports[250]['warning']    # moved since the first report
+    w = reports[400]['warning']
+    # samples ending at 3.00 ... 4.00 s: 101, of 200 in all
+    assert 'gyro reading not used (stuck)' in w and 'gyro_stuck +101 (101 in all)' in w
+    assert 'rejected_acquiring' not in w
+    w = reports[550]['warning']
+    assert 'gyro_stuck +99 (200 in all)' in w and 'not used' not in w
+    assert reports[560]['warning'] == ''
+    est.filter.propagate(tuple(truth.w[-1]), float('nan'))
+    assert est.status()['warning'] == 'since the last report: dt_rejected +1 (1 in all)'
+    normal = {'propagated', 'gyro_replaced', 'consecutive_replaced', 'accepted', 'acquired',
+              'consecutive_gated', 'max_gap'}
+    assert set(est.filter.stats.as_dict()) == normal | set(FAULT_COUNTERS)

@@ -7,6 +7,7 @@ sensor statistics, bad input, dropouts, large initial errors. ROS-free; all rand
 streams are seeded. The filter's statistical consistency is in
 test_mekf_consistency.py, its faults in test_mekf_faults.py.
 """
+import dataclasses
 import math
 
 from attitude_ftc import sensor_stream as sg
@@ -242,7 +243,8 @@ def test_online_sensors_and_offline_streams_are_one_model():
     gyro = sensors.GyroConfig(range_deg_s=10.0, faults=(
         sensors.GyroFault(0.5, 0.52, 'stuck', (0.1, 0.1, 0.1)),
         sensors.GyroFault(1.0, 1.01, 'offset', (0.01, 0.0, 0.0)),
-        sensors.GyroFault(1.5, 1.8, 'clip', 0.01), sensors.GyroFault(2.0, 2.05, 'nan')))
+        sensors.GyroFault(1.5, 1.8, 'clip', 0.01), sensors.GyroFault(2.0, 2.05, 'nan'),
+        sensors.GyroFault(2.5, 2.6, 'frozen')))
     every = sensors.star_every(star, gyro)
     stream = sg.simulate_sensors(truth, star, gyro, seed=8)
     rng_gyro, rng_star, rng_loss = sensors.sensor_generators(8)
@@ -262,6 +264,9 @@ def test_online_sensors_and_offline_streams_are_one_model():
     stuck = (t_end >= 0.5 - 1e-9) & (t_end < 0.52 - 1e-9)
     assert stuck.sum() == 2 and np.all(w[stuck] == 0.1)
     assert np.all(np.isnan(w[(t_end >= 2.0 - 1e-9) & (t_end < 2.05 - 1e-9)]))
+    frozen = np.flatnonzero((t_end >= 2.5 - 1e-9) & (t_end < 2.6 - 1e-9))
+    assert len(frozen) == 10 and np.all(w[frozen] == w[frozen[0] - 1])
+    assert not np.array_equal(w[frozen[-1] + 1], w[frozen[0] - 1])
     assert np.all(np.abs(w[(t_end >= 1.5 - 1e-9) & (t_end < 1.8 - 1e-9)]) <= 0.01)
     v = (Rotation.from_quat(truth.q[stream.star_idx]).inv()
          * Rotation.from_quat(stream.star_q)).as_rotvec()
@@ -394,15 +399,24 @@ def test_non_finite_inputs_are_rejected_and_counted():
     for dt in (math.nan, 0.0, -DT, math.inf, 5.0):
         assert not f.propagate([0.01, 0.0, 0.0], dt)
     assert f.stats.dt_rejected == 5
-    for a, b in zip(before, _state(f)):
+    # a rejected dt leaves the state but grows the covariance by one nominal period's
+    # process noise and the rotation it dropped (rate estimate x the last valid dt)
+    for a, b in zip(before[:2] + before[3:], _state(f)[:2] + _state(f)[3:]):
         assert np.array_equal(a, b)
+    r = (np.array([0.01, 0.0, 0.0]) - f.bias) * DT
+    grow = discrete_q(CFG.sigma_v, CFG.sigma_u, DT)
+    grow[:3, :3] += np.outer(r, r)
+    np.testing.assert_allclose(f.P - before[2], 5 * grow, rtol=1e-9, atol=1e-18)
     # a non-finite gyro axis is not used: the last good reading of the axis replaces it
-    g = Mekf(CFG)
-    g.initialize([0, 0, 0, 1])
-    g.update([0, 0, 0, 1])
-    g.propagate([0.01, 0.0, 0.0], DT)
-    assert not f.propagate([np.nan, 0.0, 0.0], DT)
-    assert g.propagate([0.01, 0.0, 0.0], DT)
+    # (g is fed that value; without the repeat test, which would call it stuck)
+    w1, w2 = [0.01, 2e-4, -3e-4], [0.0101, 2.1e-4, -3.1e-4]
+    f, g = Mekf(CFG), Mekf(dataclasses.replace(CFG, gyro_resolution=1.0))
+    for h in (f, g):
+        h.initialize([0, 0, 0, 1])
+        h.update([0, 0, 0, 1])
+        assert h.propagate(w1, DT)
+    assert not f.propagate([np.nan] + w2[1:], DT)
+    assert g.propagate(w1[:1] + w2[1:], DT)
     assert f.stats.gyro_nonfinite == 1 and f.stats.gyro_replaced == 1
     assert f.time == g.time == pytest.approx(2 * DT)
     assert np.array_equal(f.attitude, g.attitude)
@@ -532,13 +546,17 @@ def test_first_measurement_initialises_and_rate_is_bias_corrected_gyro():
     rec = f.update(q)                                       # initialises, starts the chain
     assert f.initialized and f.acquiring and not rec.accepted
     assert rec.reason == 'acquiring: 1 of %d consistent fixes' % CFG.acquire_fixes
-    assert np.allclose(f.attitude, q) and np.array_equal(f.P, f.default_P0())
+    # the unconfirmed fix may be any attitude: pi rad per axis, the prior's bias block
+    P0 = f.default_P0()
+    P0[:3, :3] = np.eye(3) * math.pi ** 2
+    assert np.allclose(f.attitude, q) and np.array_equal(f.P, P0)
     g = Mekf(CFG1)
     assert g.update(q).reason == 'acquired' and not g.acquiring
     assert np.allclose(g.P[:3, :3], np.diag(STAR.sigma ** 2))
     f.initialize(q, bias0=[1e-5, -2e-5, 3e-5])
-    f.propagate([0.01, 0.02, 0.03], DT)
-    assert np.allclose(f.rate, np.array([0.01, 0.02, 0.03]) - [1e-5, -2e-5, 3e-5], atol=1e-18)
+    f.propagate([0.011, 0.021, 0.031], DT)      # (a repeat of the first would be stuck)
+    assert np.allclose(f.rate, np.array([0.011, 0.021, 0.031]) - [1e-5, -2e-5, 3e-5],
+                       atol=1e-18)
     assert f.time == pytest.approx(DT)
     status = f.status()
     assert status['initialized'] and status['propagated'] == 1 and status['accepted'] == 0

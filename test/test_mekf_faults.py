@@ -22,8 +22,8 @@ import sys
 
 from attitude_ftc import sensor_stream as sg
 from attitude_ftc import sensors
-from attitude_ftc.constants import ARCSEC
-from attitude_ftc.mekf import Mekf, MekfConfig
+from attitude_ftc.constants import ARCSEC, DEG_PER_H
+from attitude_ftc.mekf import discrete_q, Mekf, MekfConfig
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -246,9 +246,13 @@ def test_whole_run_clipped_is_flagged_and_consistent():
     assert run.consistent(), (run.nees_att.max(), run.nees_bias.max())
     nominal = Run(truth=truth)
     assert run.sigma[100:, 0].max() > 100 * nominal.sigma[100:, 0].max()   # said, loudly
-    # without the range the filter would take the clipped readings as rates
+    # without the range the filter still sees the clipped readings repeat exactly: stuck
     blind = Run(gyro=gyro, truth=truth, cfg=_cfg(GYRO))
-    assert blind.nees_att.max() > 10 * BOUND
+    assert blind.filter.stats.gyro_stuck == len(run.stream.gyro) - 1
+    assert blind.filter.stats.gyro_saturated == 0 and blind.consistent()
+    # ... and with the repeat test off too, it takes them as rates
+    blinder = Run(gyro=gyro, truth=truth, cfg=_cfg(GYRO, gyro_resolution=1.0))
+    assert blinder.nees_att.max() > 10 * BOUND
 
 
 def test_ten_degree_first_fix_does_not_capture_the_filter(nominal):
@@ -263,20 +267,21 @@ def test_ten_degree_first_fix_does_not_capture_the_filter(nominal):
     assert blind.nees_att.max() > 1e6
 
 
-def test_lost_lock_reset_returns_the_bias_to_its_prior():
+def test_lost_lock_after_a_captured_start_resets_the_attitude():
     """
-    The lost-lock reset returns the bias to its prior.
+    The lost-lock reset after a captured start takes the newest fix.
 
     After a captured start (a 10 deg first fix taken unchecked) the gated fixes agree
     with each other; after lost_lock_after the filter resets the attitude to the newest
-    fix and the bias to its prior (estimate and covariance), and is consistent from
-    there on.
+    fix. The bias, never updated by a gated fix, is still its prior (estimate and
+    covariance) and agrees with the chain: kept. Consistent from there on.
     """
     star = _star(errors=(sensors.AttitudeError(0.0, 0.1, (TEN_DEG, 0.0, 0.0)),))
     cfg = _cfg(acquire_fixes=1)
     run = Run(star=star, cfg=cfg)
     f = run.filter
     assert f.stats.lost_lock == 1 and run.reasons.count('reacquired') == 1
+    assert f.stats.lost_lock_bias_reset == 0
     k = run.rp.records[run.reasons.index('reacquired')][0]
     assert k * DT == pytest.approx(0.2 + cfg.lost_lock_after)   # the chain starts at 0.2 s
     assert np.array_equal(run.rp.bias[k], np.zeros(3))
@@ -302,6 +307,243 @@ def test_six_seconds_of_a_star_tracker_wrong_by_ten_degrees(nominal, frame):
     assert st.lost_lock == 0
     assert (st.chain_breaks == 29) if frame == 'body' else (st.chain_breaks == 0)
     _check(run, nominal, 21.0, 5.0)
+
+
+# --------------------------------------------------------------------------- stuck gyro
+# Seed sets drawn here (not chosen): per set a truth (random attitude and tumble), a
+# sensor seed, and a fault onset on the gyro grid anywhere in [15, 25) s (any phase of
+# the star cycle). The first one is the module's TRUTH and SEED.
+T3SIGMA = chi2.ppf(chi2.cdf(9.0, 1), 3)          # 14.16: the 3-sigma ellipsoid of a 3-vector
+
+
+def _seed_sets(n, entropy, lo, hi):
+    out = []
+    for s in np.random.SeedSequence(entropy).spawn(n):
+        a, b, c = (int(x) for x in s.generate_state(3))
+        out.append((a, b, round(np.random.default_rng(c).uniform(lo, hi) / DT) * DT))
+    return out
+
+
+STUCK_SETS = [(5, SEED, 20.0)] + _seed_sets(3, 2201, 15.0, 25.0)
+
+
+def _truth_of(truth_seed):
+    return TRUTH if truth_seed == 5 else _tumbling(seed=truth_seed)
+
+
+def _stuck_run(kind, truth_seed, seed, t0, **cfg):
+    """2 s of a frozen gyro (held at its last reading) or of one stuck at 0, from t0."""
+    fault = (sensors.GyroFault(t0, t0 + 2.0, 'frozen') if kind == 'frozen' else
+             sensors.GyroFault(t0, t0 + 2.0, 'stuck', (0.0, 0.0, 0.0)))
+    gyro = _gyro(faults=(fault,))
+    return Run(gyro=gyro, cfg=_cfg(gyro, **cfg), truth=_truth_of(truth_seed), seed=seed)
+
+
+def _fault_steps(t0, t1):
+    """Gyro sample indices whose interval ends in [t0, t1) (the fault's samples)."""
+    return np.arange(int(round(t0 / DT)) - 1, int(round(t1 / DT)) - 1)
+
+
+@pytest.mark.parametrize('kind', ['frozen', 'zero'])
+@pytest.mark.parametrize('truth_seed, seed, t0', STUCK_SETS)
+def test_two_seconds_of_a_stuck_gyro(kind, truth_seed, seed, t0):
+    """
+    2 s of a frozen gyro, or of one stuck at 0: flagged at once, covered, recovered.
+
+    Flagged (rate_valid false, gyro_stuck) within 0.1 s of the onset (frozen: at its first
+    sample, an exact repeat; stuck at 0: the first zero is new, the rate test or the next
+    repeat flags it) and on every sample after, up to the fault's end; no sample outside
+    the fault flagged. The attitude error inside the filter's covariance at every step
+    (NEES bound, attitude and bias); while flagged, the largest error within the 3-sigma
+    (largest axis) of its step; the 3-sigma back to the fault-free run's (10 %) within
+    5 s of the fault's end. The same filter with the repeat test off (a quantum of 1
+    rad/s says nothing) shows what the test prevents.
+    """
+    t1 = t0 + 2.0
+    run = _stuck_run(kind, truth_seed, seed, t0)
+    nominal = Run(truth=_truth_of(truth_seed), seed=seed)
+    steps = _fault_steps(t0, t1)
+    flagged = ~run.rp.gyro_used
+    first = steps[0] + int(np.argmax(flagged[steps]))
+    assert flagged[steps].any() and (first - steps[0] + 1) * DT <= 0.1 + 1e-9
+    assert flagged[first:steps[-1] + 1].all()
+    assert flagged.sum() == steps[-1] + 1 - first            # none outside the fault
+    st = run.filter.stats
+    assert st.gyro_stuck >= len(steps) - 2 and st.lost_lock == 0
+    assert st.gyro_replaced == flagged.sum()
+    assert run.consistent(), (run.nees_att.max(), run.nees_bias.max())
+    k = steps + 1                                            # grid times of the fault
+    n = np.linalg.norm(run.err[k, :3], axis=1)
+    j = int(np.argmax(n))
+    assert n[j] <= 3.0 * run.sigma[k[j]].max(), (n[j], run.sigma[k[j]])
+    assert run.recovered_by(nominal, t1) <= t1 + 5.0
+    blind = _stuck_run(kind, truth_seed, seed, t0, gyro_resolution=1.0)
+    assert blind.filter.stats.gyro_stuck == 0
+    assert blind.nees_att.max() > 10 * BOUND
+
+
+LOST_LOCK_SETS = [(5, SEED, 10.0)] + _seed_sets(3, 2202, 8.0, 12.0)
+
+
+@pytest.mark.parametrize('truth_seed, seed, t0', LOST_LOCK_SETS)
+def test_lost_lock_after_an_undetected_frozen_gyro_keeps_the_bias(truth_seed, seed, t0):
+    """
+    A frozen gyro the filter cannot see drives it to lost lock; the reset keeps the bias.
+
+    With the repeat test off (``gyro_resolution`` 1 rad/s: repeats say nothing), 2 s of a
+    frozen gyro from t0 carry the attitude away; the fixes are gated and, once the gyro is
+    back, agree with each other through it. After lost_lock_after of them the filter
+    resets the attitude to the newest fix; the chain's recent fixes agree through the
+    gyro at the filter's bias too, so bias and bias covariance are kept exactly, and the
+    bias error is inside its 3-sigma ellipsoid at the reset and at the end of the run
+    (NEES <= 14.16), and inside the test bound at every step after the fault.
+    """
+    t1 = t0 + 2.0
+    gyro = _gyro(faults=(sensors.GyroFault(t0, t1, 'frozen'),))
+    cfg = _cfg(gyro, gyro_resolution=1.0)
+    run = Run(gyro=gyro, cfg=cfg, truth=_truth_of(truth_seed), seed=seed)
+    st = run.filter.stats
+    assert st.lost_lock == 1 and st.lost_lock_bias_reset == 0 and st.gyro_stuck == 0
+    k = run.rp.records[run.reasons.index('reacquired')][0]
+    assert t1 < k * DT <= t1 + cfg.lost_lock_after + 1.0
+    assert np.array_equal(run.rp.bias[k], run.rp.bias[k - 1])        # the estimate kept
+    Q = discrete_q(cfg.sigma_v, cfg.sigma_u, DT)[3:, 3:]
+    np.testing.assert_allclose(run.rp.P[k, 3:, 3:], run.rp.P[k - 1, 3:, 3:] + Q,
+                               rtol=1e-12, atol=0)                     # ... and its covariance
+    assert np.all(run.rp.P[k, :3, 3:] == 0.0)
+    assert run.nees_bias[k] <= T3SIGMA and run.nees_bias[-1] <= T3SIGMA
+    k1 = int(round(t1 / DT))
+    assert run.nees_bias[k1:].max() <= BOUND and run.nees_att[k:].max() <= BOUND
+
+
+def test_lost_lock_resets_the_bias_when_the_chain_contradicts_it():
+    """
+    A bias step the filter cannot follow: lost lock resets the bias to its prior too.
+
+    A -30 deg/h step of the x bias at 5 s (an offset on the output from there): the
+    converged filter drifts, its fixes are gated and agree with each other through the
+    gyro at the prior's bias uncertainty, not at the filter's own: the reset after
+    lost_lock_after returns the bias to the prior (which covers the new bias, (-20, -5, 3)
+    deg/h against 0 +- 5) and the filter is consistent from there on.
+    """
+    step = np.array([-30.0 * DEG_PER_H, 0.0, 0.0])
+    gyro = _gyro(faults=(sensors.GyroFault(5.0, T_RUN + 1.0, 'offset', tuple(step)),))
+    run = Run(gyro=gyro)
+    st = run.filter.stats
+    assert st.lost_lock == 1 and st.lost_lock_bias_reset == 1
+    k = run.rp.records[run.reasons.index('reacquired, bias reset')][0]
+    assert np.array_equal(run.rp.bias[k], np.zeros(3))
+    np.testing.assert_allclose(run.rp.P[k, 3:, 3:], run.filter.default_P0()[3:, 3:], rtol=1e-6)
+    e = run.stream.bias[k:] + step - run.rp.bias[k:]       # the true bias has the step
+    nees = np.einsum('ki,ki->k', e, np.linalg.solve(run.rp.P[k:, 3:, 3:], e[..., None])[..., 0])
+    assert nees.max() <= BOUND and run.nees_att[k:].max() <= BOUND
+
+
+def _replay_with_rejected_dt(stream, filt, q0, k_bad):
+    """Run the loop of sg.replay, but give the gyro sample ending at k_bad dt = nan."""
+    filt.initialize(q0)
+    star_at = dict(zip(stream.star_idx.tolist(), range(len(stream.star_q))))
+    m = len(stream.gyro)
+    qs, Ps = np.empty((m + 1, 4)), np.empty((m + 1, 6, 6))
+    for k in range(m + 1):
+        if k:
+            filt.propagate(stream.gyro[k - 1], math.nan if k == k_bad else DT)
+        j = star_at.get(k)
+        if j is not None:
+            filt.update(stream.star_q[j])
+        qs[k], Ps[k] = filt.attitude, filt.P
+    return qs, Ps
+
+
+# the first two: between fixes, and at a fix's time (the fix measures the loss at once)
+REJECTED_SETS = [(5, SEED, 20.05), (5, SEED, 20.0)] + _seed_sets(3, 2203, 10.0, 30.0)
+
+
+@pytest.mark.parametrize('truth_seed, seed, t_bad', REJECTED_SETS)
+def test_one_rejected_time_step_is_covered(truth_seed, seed, t_bad):
+    """
+    One gyro sample whose dt is rejected: its rotation is lost, the covariance covers it.
+
+    The sample's rotation (0.05 rad/s x 10 ms = 100 arcsec, 20 star sigmas) is dropped;
+    the covariance grows by it (r r^T) and one period's Q. At every step the attitude
+    NEES within the test bound; from the drop through the next five fixes (1 s), the
+    error along the dropped rotation within 3 sigma along it (further on, that is the
+    fault-free filter's chance: it reaches 3.13 sigma at 26.96 s in the first set with
+    or without the drop); the next fixes accepted (none gated). Judged by the fault-free
+    covariance (what the filter claimed before), the same error is far outside it until
+    the next fix.
+    """
+    truth = _truth_of(truth_seed)
+    stream = sg.simulate_sensors(truth, STAR, GYRO, seed=seed)
+    rng = np.random.default_rng(seed + 1000)
+    cfg = _cfg()
+    dth0 = rng.normal(0.0, cfg.p0_att_sigma, 3)
+    q0 = (Rotation.from_quat(truth.q[0]) * Rotation.from_rotvec(-dth0)).as_quat()
+    k_bad = int(round(t_bad / DT))
+    f = Mekf(cfg)
+    qs, Ps = _replay_with_rejected_dt(stream, f, q0, k_bad)
+    assert f.stats.dt_rejected == 1 and f.stats.rejected_gate == 0
+    e = (Rotation.from_quat(qs).inv() * Rotation.from_quat(truth.q)).as_rotvec()
+    nees = np.einsum('ki,ki->k', e, np.linalg.solve(Ps[:, :3, :3], e[..., None])[..., 0])
+    assert nees.max() <= BOUND, nees.max()
+    u = truth.w[k_bad] / np.linalg.norm(truth.w[k_bad])       # the dropped rotation's axis
+    w = slice(k_bad, k_bad + 100)
+    along = np.abs(e[w] @ u) / np.sqrt(np.einsum('i,kij,j->k', u, Ps[w, :3, :3], u))
+    assert along.max() <= 3.0, along.max()
+    dropped = np.linalg.norm(truth.w[k_bad]) * DT
+    assert dropped > 20 * STAR.sigma[0]
+    if k_bad not in set(stream.star_idx.tolist()):
+        nominal = Run(truth=truth, seed=seed)
+        blind = np.einsum('ki,ki->k', e, np.linalg.solve(nominal.rp.P[:, :3, :3],
+                                                         e[..., None])[..., 0])
+        assert blind[w].max() > 10 * BOUND
+
+
+def test_a_first_fix_that_initialises_the_filter_claims_no_more_than_it_knows():
+    """
+    A first fix that initialises the filter is not trusted until the chain confirms one.
+
+    The first fix is 20 deg off (a wrong star pattern), the next right: the filter starts
+    from the first fix with the unconfirmed attitude sigma (pi rad per axis), so its error
+    is inside its covariance while it acquires; the chain restarts at the second fix and
+    confirms the fourth, and the filter is consistent from there on.
+    """
+    star = _star(errors=(sensors.AttitudeError(0.0, 0.1, (math.radians(20.0), 0.0, 0.0)),))
+    stream = sg.simulate_sensors(TRUTH, star, GYRO, seed=SEED)
+    f = Mekf(_cfg())
+    star_at = dict(zip(stream.star_idx.tolist(), range(len(stream.star_q))))
+    nees, acquiring = [], []
+    for k in range(len(stream.gyro) + 1):
+        if k:
+            f.propagate(stream.gyro[k - 1], DT)
+        j = star_at.get(k)
+        if j is not None:
+            f.update(stream.star_q[j])
+        if f.initialized:
+            e = (Rotation.from_quat(f.attitude).inv()
+                 * Rotation.from_quat(TRUTH.q[k])).as_rotvec()
+            nees.append(float(e @ np.linalg.solve(f.P[:3, :3], e)))
+            acquiring.append(f.acquiring)
+    nees, acquiring = np.array(nees), np.array(acquiring)
+    n = f.config.acquire_fixes
+    assert acquiring[:n * 20].all() and not acquiring[n * 20 + 1:].any()
+    assert f.stats.chain_breaks == 1 and f.stats.acquired == 1
+    assert nees[acquiring].max() <= 1.0 + 1e-9          # |error| <= pi: NEES <= 1
+    assert np.linalg.norm((Rotation.from_quat(stream.star_q[0]).inv()
+                           * Rotation.from_quat(TRUTH.q[0])).as_rotvec()) > math.radians(19)
+    assert nees.max() <= BOUND
+
+
+def test_statistics_survive_initialize():
+    """Faults counted before the first fix initialises the filter stay counted."""
+    f = Mekf(_cfg())
+    assert not f.propagate([math.nan, 0.01, 0.02], DT)
+    assert not f.propagate([0.01, 0.01, 0.02], math.nan)
+    f.update([0.0, 0.0, 0.0, 1.0])                   # initialises
+    f.initialize([0.0, 0.0, 0.0, 1.0])               # and again
+    st = f.status()
+    assert st['gyro_nonfinite'] == 1 and st['dt_rejected'] == 1
+    assert st['rejected_acquiring'] == 1
 
 
 def fault_table():
