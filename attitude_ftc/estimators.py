@@ -16,7 +16,8 @@ objects, so the two loops agree.
   estimate is the filter's, the rate estimate the bias-corrected gyro (an axis whose
   reading the filter rejected: its rate model's value). ``status()`` reports the
   filter's counts (rejected gyro readings per cause, fixes by outcome) and a one-line
-  ``warning``. The sensors are
+  ``warning`` that names every fault counter that moved since the previous
+  ``status()``. The sensors are
   the objects :func:`attitude_ftc.sensor_stream.simulate_sensors` samples offline, with
   the same generators spawned from the seed (gyro, star noise, star losses).
 """
@@ -24,7 +25,7 @@ import numpy as np
 
 from . import quaternion as quat
 from .constants import PAPER_ATTITUDE_STD, PAPER_RATE_STD
-from .mekf import Mekf, MekfConfig
+from .mekf import FAULT_COUNTERS, Mekf, MekfConfig
 from .sensors import (Gyro, GyroConfig, NoiseModel, sensor_generators, star_every, StarTracker,
                       StarTrackerConfig)
 
@@ -65,6 +66,7 @@ class MekfEstimator:
         self.k = -1                 # index of the last sample
         self.last_record = None
         self._rate = None
+        self._reported = dict.fromkeys(FAULT_COUNTERS, 0)   # the counts at the last status()
 
     def estimate_t(self, t, sigma, omega):
         """(sigma_hat, omega_hat) at sample time t for the truth (sigma, omega)."""
@@ -91,23 +93,37 @@ class MekfEstimator:
         """
         Return the filter's status, plus ``warning``: what is wrong now, in one line.
 
-        ``warning`` is '' when nothing is wrong.
+        ``warning`` is '' when nothing is wrong; it names each of the filter's fault
+        counters (:data:`~attitude_ftc.mekf.FAULT_COUNTERS`) that moved since the previous
+        call (the estimator node calls it once per /diagnostics report).
         """
         st = dict(self.filter.status())
         st['mode'] = self.mode
-        st['warning'] = self.warning(st)
+        moved = [(k, st[k] - self._reported[k]) for k in FAULT_COUNTERS
+                 if st[k] != self._reported[k]]
+        self._reported = {k: st[k] for k in FAULT_COUNTERS}
+        st['warning'] = self.warning(st, moved)
         return st
 
     @staticmethod
-    def warning(st):
-        """One line on the filter state a user must know of, from its status ``st``."""
+    def warning(st, moved=()):
+        """
+        One line on the filter state a user must know of, from its status ``st``.
+
+        ``moved``: (counter, increase) of the fault counters that moved since the last
+        report, named with their status keys (``filter_<key>`` on /diagnostics).
+        """
         out = []
         if st['acquiring']:
             out.append('acquiring: star fixes not yet confirmed, attitude from the prior')
-        if not st['rate_valid']:
-            out.append('gyro reading not used (%d non-finite, %d saturated, %d implausible '
-                       'samples so far), rate from the rate model'
-                       % (st['gyro_nonfinite'], st['gyro_saturated'], st['gyro_implausible']))
+        if not st['gyro_sampled']:
+            out.append('no gyro sample yet')
+        elif not st['rate_valid']:
+            out.append('gyro reading not used (%s), rate from the rate model'
+                       % st['gyro_not_used'])
+        if moved:
+            out.append('since the last report: ' + ', '.join(
+                '%s +%d (%d in all)' % (k, n, st[k]) for k, n in moved))
         if st['consecutive_gated']:
             out.append('%d star fixes gated in a row' % st['consecutive_gated'])
         elif st['star_tracker_stale'] and not st['acquiring']:
