@@ -72,13 +72,30 @@ def _bump(t):
     return (x, -0.01, 0.015)
 
 
-class Run:
-    """One filter run along one sensor stream; ``prior`` fixes the drawn prior error."""
+class _DroppedDt(Mekf):
+    """A Mekf whose ``k``-th propagate call (grid time k of a replay) gets dt = nan."""
 
-    def __init__(self, star=STAR, gyro=GYRO, cfg=None, truth=TRUTH, seed=SEED):
+    def __init__(self, cfg, k):
+        super().__init__(cfg)
+        self._k, self._calls = k, 0
+
+    def propagate(self, gyro_meas, dt):
+        self._calls += 1
+        return super().propagate(gyro_meas, math.nan if self._calls == self._k else dt)
+
+
+class Run:
+    """
+    One filter run along one sensor stream, from a prior error drawn from P0 (seeded).
+
+    ``drop_dt_at``: the gyro sample ending at that grid time comes with a rejected dt.
+    """
+
+    def __init__(self, star=STAR, gyro=GYRO, cfg=None, truth=TRUTH, seed=SEED,
+                 drop_dt_at=None):
         cfg = cfg or _cfg(gyro, star)
         self.stream = sg.simulate_sensors(truth, star, gyro, seed=seed)
-        self.filter = Mekf(cfg)
+        self.filter = Mekf(cfg) if drop_dt_at is None else _DroppedDt(cfg, drop_dt_at)
         rng = np.random.default_rng(seed + 1000)
         dth0 = rng.normal(0.0, cfg.p0_att_sigma, 3)             # drawn from P0
         q_hat0 = (Rotation.from_quat(truth.q[0]) * Rotation.from_rotvec(-dth0)).as_quat()
@@ -439,22 +456,6 @@ def test_lost_lock_resets_the_bias_when_the_chain_contradicts_it():
     assert nees.max() <= BOUND and run.nees_att[k:].max() <= BOUND
 
 
-def _replay_with_rejected_dt(stream, filt, q0, k_bad):
-    """Run the loop of sg.replay, but give the gyro sample ending at k_bad dt = nan."""
-    filt.initialize(q0)
-    star_at = dict(zip(stream.star_idx.tolist(), range(len(stream.star_q))))
-    m = len(stream.gyro)
-    qs, Ps = np.empty((m + 1, 4)), np.empty((m + 1, 6, 6))
-    for k in range(m + 1):
-        if k:
-            filt.propagate(stream.gyro[k - 1], math.nan if k == k_bad else DT)
-        j = star_at.get(k)
-        if j is not None:
-            filt.update(stream.star_q[j])
-        qs[k], Ps[k] = filt.attitude, filt.P
-    return qs, Ps
-
-
 # the first two: between fixes, and at a fix's time (the fix measures the loss at once)
 REJECTED_SETS = [(5, SEED, 20.05), (5, SEED, 20.0)] + _seed_sets(3, 2203, 10.0, 30.0)
 
@@ -474,18 +475,11 @@ def test_one_rejected_time_step_is_covered(truth_seed, seed, t_bad):
     the next fix.
     """
     truth = _truth_of(truth_seed)
-    stream = sg.simulate_sensors(truth, STAR, GYRO, seed=seed)
-    rng = np.random.default_rng(seed + 1000)
-    cfg = _cfg()
-    dth0 = rng.normal(0.0, cfg.p0_att_sigma, 3)
-    q0 = (Rotation.from_quat(truth.q[0]) * Rotation.from_rotvec(-dth0)).as_quat()
     k_bad = int(round(t_bad / DT))
-    f = Mekf(cfg)
-    qs, Ps = _replay_with_rejected_dt(stream, f, q0, k_bad)
+    run = Run(truth=truth, seed=seed, drop_dt_at=k_bad)
+    f, stream, Ps, e = run.filter, run.stream, run.rp.P, run.err[:, :3]
     assert f.stats.dt_rejected == 1 and f.stats.rejected_gate == 0
-    e = (Rotation.from_quat(qs).inv() * Rotation.from_quat(truth.q)).as_rotvec()
-    nees = np.einsum('ki,ki->k', e, np.linalg.solve(Ps[:, :3, :3], e[..., None])[..., 0])
-    assert nees.max() <= BOUND, nees.max()
+    assert run.consistent(), (run.nees_att.max(), run.nees_bias.max())
     u = truth.w[k_bad] / np.linalg.norm(truth.w[k_bad])       # the dropped rotation's axis
     w = slice(k_bad, k_bad + 100)
     along = np.abs(e[w] @ u) / np.sqrt(np.einsum('i,kij,j->k', u, Ps[w, :3, :3], u))
@@ -589,6 +583,13 @@ def fault_table():
     for frame in ('body', 'inertial'):
         s = _star(errors=(sensors.AttitudeError(15.0, 21.0, rot, frame),))
         row('6 s star tracker wrong by 10 deg (%s)' % frame, Run(star=s), nominal, 21.0)
+    row('whole run clipped, range not configured (repeats: stuck)',
+        Run(gyro=g, truth=truth, cfg=_cfg(GYRO)), Run(truth=truth), T_RUN)
+    row('2 s frozen gyro', _stuck_run('frozen', 5, SEED, 20.0), nominal, 22.0)
+    row('2 s gyro stuck at 0', _stuck_run('zero', 5, SEED, 20.0), nominal, 22.0)
+    row('2 s frozen gyro, repeat test off (lost lock, bias kept)',
+        _stuck_run('frozen', 5, SEED, 10.0, gyro_resolution=1.0), nominal, 12.0)
+    row('one rejected dt (20.05 s)', Run(drop_dt_at=2005), nominal, 20.05)
     return rows
 
 

@@ -169,7 +169,8 @@ _MEKF_SPECS = (
          'first fix, unchecked)', range=(1, 1000)),
     Spec('mekf_lost_lock_after', float(_MEKF.lost_lock_after), 'mekf mode: lost lock (s): '
          'when gated fixes have agreed with each other through the gyro for this long, '
-         'reset the attitude to the newest fix and the bias to its prior; 0 disables',
+         'reset the attitude to the newest fix; the bias too (to its prior) unless the '
+         'recent fixes agree through the gyro at the bias estimate; 0 disables',
          range=(0.0, 1e6)),
 )
 
