@@ -43,6 +43,7 @@ import numpy as np
 
 from . import quaternion as quat
 from .constants import DEG_PER_H
+from .fix_chain import agreement_nis, FixChain
 from .gyro_health import StuckDetector
 from .sensors import GyroConfig, StarTrackerConfig
 
@@ -177,10 +178,11 @@ class MekfConfig:
     lost_lock_after
         when the gated fixes have formed one gyro-consistent chain for this long (s),
         the filter declares lost lock: attitude := the newest fix. The bias estimate
-        and its covariance are kept when the chain's first and newest fixes agree
-        through the gyro at that bias (its own covariance: the evidence points at the
-        attitude alone), else they return to the prior of :meth:`Mekf.initialize`;
-        0 disables. Shorter self-consistent tracker faults are ridden out on the gyro.
+        and its covariance are kept when an older fix of the chain (half to all of
+        ``lost_lock_after`` back) and the newest agree through the gyro at that bias
+        (with its own covariance: the evidence points at the attitude alone), else they
+        return to the prior of :meth:`Mekf.initialize`; 0 disables. Shorter
+        self-consistent tracker faults are ridden out on the gyro.
     quat_norm_tol
         star quaternions with ``| |q| - 1 | <= tol`` are normalised, others rejected.
     max_dt
@@ -305,68 +307,6 @@ FAULT_COUNTERS = ('dt_rejected', 'gyro_nonfinite', 'gyro_saturated', 'gyro_stuck
 _CAUSES = ((1, 'non-finite'), (2, 'saturated'), (8, 'stuck'), (4, 'implausible'))
 
 
-def _dcm_t(q):
-    """Rotation matrix (body -> inertial) of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-class _Anchor:
-    """A fix of a chain and the gyro-propagated rotation's covariance since it."""
-
-    __slots__ = ('q_fix', 'q_hat', 't', 'P')
-
-    def __init__(self, q_fix, q_hat, t, P_bias):
-        self.q_fix, self.q_hat, self.t = q_fix, q_hat, t
-        self.P = np.zeros((6, 6))
-        self.P[3:, 3:] = P_bias
-
-
-class _Chain:
-    """
-    Consecutive star fixes that agree with each other through the gyro.
-
-    ``P``: the covariance of the gyro-propagated rotation since the last fix, with the
-    prior's bias covariance (the chain test). ``old``, ``new``: two fixes of the chain
-    with that covariance since each, grown from the filter's own bias covariance (the
-    lost-lock test of the bias); ``new`` becomes ``old`` once it is ``half`` old, so at
-    a lost lock ``old`` is between ``half`` and twice that old: the test looks at the
-    chain's recent part, not at a transient that started it.
-    """
-
-    __slots__ = ('q_fix', 'q_hat', 't0', 'n', 'P', 'old', 'new', 'half')
-
-    def __init__(self, q_fix, q_hat, t0, P_bias, P_bias_filter, half):
-        self.q_fix, self.q_hat, self.t0, self.n = q_fix, q_hat, t0, 1
-        self.P = np.zeros((6, 6))
-        self.P[3:, 3:] = P_bias
-        self.old = _Anchor(q_fix, q_hat, t0, P_bias_filter)
-        self.new = _Anchor(q_fix, q_hat, t0, P_bias_filter)
-        self.half = half
-
-    def extend(self, q_fix, q_hat, t, P_bias, P_bias_filter):
-        """Take ``q_fix`` as the chain's last fix."""
-        self.q_fix, self.q_hat, self.n = q_fix, q_hat, self.n + 1
-        self.P = np.zeros((6, 6))
-        self.P[3:, 3:] = P_bias
-        if t - self.new.t >= self.half - 1e-9:
-            self.old, self.new = self.new, _Anchor(q_fix, q_hat, t, P_bias_filter)
-
-    def grow(self, phi, Q):
-        """Propagate the covariances over one gyro step."""
-        for x in (self, self.old, self.new):
-            x.P = phi @ x.P @ phi.T + Q
-
-    def add(self, dP, Q=None):
-        """Add an attitude covariance increment (3x3) and Q (6x6) to the covariances."""
-        for x in (self, self.old, self.new):
-            if Q is not None:
-                x.P = x.P + Q
-            x.P[:3, :3] += dP
-
-
 class Mekf:
     """
     6-state multiplicative EKF: attitude error + gyro bias.
@@ -410,12 +350,14 @@ class Mekf:
     bias went wrong cannot veto a reset). An inconsistent fix restarts the chain.
     ``acquire_fixes`` fixes in a chain confirm the acquisition; a chain of gated fixes
     lasting ``lost_lock_after`` declares lost lock. The reset takes the newest fix as the
-    attitude; it keeps the bias estimate and its covariance when the chain's first and
-    newest fixes agree through the gyro at that bias, tested as above with the
-    relative rotation's covariance grown from the filter's own bias covariance (an
-    attitude gone wrong while the bias is right: a gyro fault ridden out, a dropped
-    step), and returns them to the prior of :meth:`initialize` when that test fails (the
-    bias is contradicted too). A first fix that initialises the filter is not yet
+    attitude; it keeps the bias estimate and its covariance when an older fix of the
+    chain (:class:`~attitude_ftc.fix_chain.FixChain`: half to all of ``lost_lock_after``
+    back, past a transient that
+    started the chain) and the newest agree through the gyro at that bias, tested as
+    above with the relative rotation's covariance grown from the filter's own bias
+    covariance (an attitude gone wrong while the bias is right: a gyro fault ridden out,
+    a dropped step), and returns them to the prior of :meth:`initialize` when that test
+    fails (the bias is contradicted too). A first fix that initialises the filter is not yet
     confirmed: its attitude covariance is ``UNCONFIRMED_ATTITUDE_SIGMA^2 I`` (pi rad:
     any attitude) until the chain confirms a fix.
     """
@@ -703,7 +645,8 @@ class Mekf:
             if (c.lost_lock_after and ch.n >= c.acquire_fixes
                     and self._t - ch.t0 >= c.lost_lock_after - 1e-9):
                 st.lost_lock += 1
-                keep = self._chain_keeps_bias(qm)
+                # the bias stays if the recent fixes agree through the gyro at its estimate
+                keep = agreement_nis(ch.old, self._q, qm, self._R) <= self._gate
                 if not keep:
                     st.lost_lock_bias_reset += 1
                 return self._reset_to(qm, 'reacquired' if keep else 'reacquired, bias reset',
@@ -739,34 +682,14 @@ class Mekf:
         ch = self._chain
         nis = math.nan
         if ch is not None:
-            dq = quat.mul_t(quat.conj_t(ch.q_hat), self._q)     # gyro rotation a -> b
-            r = np.array(quat.log_t(quat.mul_t(quat.conj_t(quat.mul_t(ch.q_fix, dq)), qm)))
-            C = _dcm_t(dq)
-            S = C.T @ self._R @ C + self._R + ch.P[:3, :3]
-            nis = float(r @ np.linalg.solve(S, r))
+            nis = agreement_nis(ch, self._q, qm, self._R)
             if nis <= self._gate:
                 ch.extend(qm, self._q, self._t, self._P0[3:, 3:], self._P[3:, 3:])
                 return nis
             self.stats.chain_breaks += 1
-        self._chain = _Chain(qm, self._q, self._t, self._P0[3:, 3:], self._P[3:, 3:],
-                             0.5 * self.config.lost_lock_after)
+        self._chain = FixChain(qm, self._q, self._t, self._P0[3:, 3:], self._P[3:, 3:],
+                               0.5 * self.config.lost_lock_after)
         return nis
-
-    def _chain_keeps_bias(self, qm) -> bool:
-        """
-        Test whether an older fix of the chain and ``qm`` agree at the bias estimate.
-
-        The test of :meth:`_chain_step` from the chain's ``old`` fix (between half and all
-        of ``lost_lock_after`` ago), with the relative rotation's covariance grown from
-        the filter's own bias covariance there (the bias estimate does not change while
-        the fixes are gated).
-        """
-        a = self._chain.old
-        dq = quat.mul_t(quat.conj_t(a.q_hat), self._q)
-        r = np.array(quat.log_t(quat.mul_t(quat.conj_t(quat.mul_t(a.q_fix, dq)), qm)))
-        C = _dcm_t(dq)
-        S = C.T @ self._R @ C + self._R + a.P[:3, :3]
-        return bool(float(r @ np.linalg.solve(S, r)) <= self._gate)
 
     def _acquire(self, qm, normalised, gap) -> InnovationRecord:
         nis = self._chain_step(qm)
