@@ -133,6 +133,7 @@ class Campaign:
 
     ``tolerance`` = (|delta sigma| [-], |delta omega| [rad/s]): a run meets it when both
     errors stay within it at every sample from t_f (the controller's) to the end.
+    ``kernel``: how each batch steps (:func:`simulate_batch`); the same results.
     """
 
     scenario: scen_mod.Scenario
@@ -141,6 +142,7 @@ class Campaign:
     dispersion: Dispersion = Dispersion()
     tolerance: tuple = (1e-4, 1e-3)
     guard: bool = True
+    kernel: str = 'auto'
 
     def validate(self):
         if not (isinstance(self.runs, int) and self.runs >= 1):
@@ -150,6 +152,8 @@ class Campaign:
         if len(self.tolerance) != 2 or not all(t > 0.0 for t in self.tolerance):
             raise ValueError('tolerance must be two numbers > 0 (sigma, omega)')
         self.dispersion.validate()
+        if self.kernel not in KERNELS:
+            raise ValueError('kernel must be one of %s' % (KERNELS,))
         return self
 
     def run_scenario(self, i):
@@ -179,15 +183,23 @@ HISTORIES = ('sigma', 'omega', 'u', 'dsigma', 'domega')
 
 class _BatchRecord:
     """
-    The per-sample norms of a batch, and with ``histories`` its full record.
+    The statistics of a batch reduced sample by sample, and with ``histories`` its record.
 
-    The norms are all the statistics need; with ``histories`` it also keeps everything
-    simulate_sampled records, per run.
+    Per run: the last sample outside the tolerance, whether a norm went non-finite, the
+    peak and the running (sequential) sum of |u| and the last errors: all the statistics
+    need, whatever the duration (see :func:`reduce_norms`). With ``histories`` it also
+    keeps everything simulate_sampled records, per run.
     """
 
-    def __init__(self, n, runs, histories, tracking):
-        self.NS, self.NW, self.NU = (np.empty((n + 1, runs)) for _ in range(3))
+    def __init__(self, n, runs, histories, tracking, tolerance):
+        self.tol = tolerance
         self.i = 0
+        self.n = n
+        self.last_bad = np.full(runs, -1, np.int64)
+        self.bad = np.zeros(runs, bool)
+        self.peak = np.full(runs, -math.inf)
+        self.usum = np.zeros(runs)
+        self.last = (np.full(runs, np.nan), np.full(runs, np.nan))
         self.H = None
         if histories:
             keys = HISTORIES + (('sigma_d',) if tracking else ())
@@ -197,23 +209,31 @@ class _BatchRecord:
 
     def finish(self):
         """
-        Set NaN for the samples after the loop stopped.
+        Return the reduced statistics; NaN for the samples after the loop stopped.
 
         The loop stops once every run of the batch has diverged.
         """
-        rows = [self.NS, self.NW, self.NU]
-        if self.H is not None:
-            rows += list(self.H.values()) + [self.H_mu, self.H_V]
-        for a in rows:
-            a[self.i:] = np.nan
+        if self.i < self.n + 1:
+            self.bad[:] = True
+            self.usum[:] = np.nan
+            self.last = (self.last[0] * np.nan, self.last[1] * np.nan)
+            if self.H is not None:
+                for a in list(self.H.values()) + [self.H_mu, self.H_V]:
+                    a[self.i:] = np.nan
+        return {'last_bad': self.last_bad, 'bad': self.bad, 'peak': self.peak,
+                'usum': self.usum, 'ns_last': self.last[0], 'nw_last': self.last[1],
+                'samples': self.n + 1}
 
     def __call__(self, sigma, omega, out, ds, dw, sd):
         i = self.i
         self.i = i + 1
         u = out.u
-        self.NS[i] = _norm(ds)
-        self.NW[i] = _norm(dw)
-        self.NU[i] = _norm(u)
+        ns, nw, nu = _norm(ds), _norm(dw), _norm(u)
+        self.last_bad[~((ns <= self.tol[0]) & (nw <= self.tol[1]))] = i
+        self.bad |= ~(np.isfinite(ns) & np.isfinite(nw) & np.isfinite(nu))
+        np.maximum(self.peak, nu, out=self.peak)
+        self.usum += nu
+        self.last = (ns, nw)
         H = self.H
         if H is not None:
             for key, v in (('sigma', sigma), ('omega', omega), ('u', u), ('dsigma', ds),
@@ -225,12 +245,30 @@ class _BatchRecord:
             self.H_V[i] = out.V
 
 
+def reduce_norms(ns, nw, nu, tolerance):
+    """
+    Reduce the (runs, samples) norms |delta sigma|, |delta omega|, |u| as a batch does.
+
+    The same numbers as the batch's sample-by-sample reduction (the sum of |u| in sample
+    order, as the batch adds it), for single runs (:func:`result_stats`).
+    """
+    ok = (ns <= tolerance[0]) & (nw <= tolerance[1])
+    m = ns.shape[1]
+    bad_rev = (~ok)[:, ::-1]
+    last_bad = np.where(bad_rev.any(axis=1), m - 1 - bad_rev.argmax(axis=1), -1)
+    bad = ~(np.isfinite(ns).all(axis=1) & np.isfinite(nw).all(axis=1)
+            & np.isfinite(nu).all(axis=1))
+    return {'last_bad': last_bad, 'bad': bad, 'peak': nu.max(axis=1),
+            'usum': np.add.accumulate(nu, axis=1)[:, -1], 'ns_last': ns[:, -1],
+            'nw_last': nw[:, -1], 'samples': m}
+
+
 class BatchResult:
     """
     Per-run outcome of :func:`simulate_batch`.
 
     Arrays over the runs; NaN where a quantity does not exist: no cap, FFT never fired,
-    never settled, diverged.
+    never settled, diverged. ``kernel``: 'compiled' or 'numpy', the path that ran it.
     """
 
     def __init__(self, **kw):
@@ -240,23 +278,20 @@ class BatchResult:
         return {k: getattr(self, k) for k in METRICS + ('cap_code', 'met', 'diverged')}
 
 
-def _finish(t, k_f, tol, ns, nw, nu, cap_time, cap_code, fft_time, handover_time):
+def _finish(t, k_f, r, cap_time, cap_code, fft_time, handover_time):
     """
-    Compute the per-run statistics from the (N, n+1) error and torque norms.
+    Compute the per-run statistics from the reduced norms ``r`` (see _BatchRecord).
 
     Shared with :func:`result_stats` so single runs are summarised by the same arithmetic.
     """
-    ok = (ns <= tol[0]) & (nw <= tol[1])
-    diverged = ~(np.isfinite(ns).all(axis=1) & np.isfinite(nw).all(axis=1)
-                 & np.isfinite(nu).all(axis=1))
-    met = ok[:, k_f:].all(axis=1) & ~diverged
-    m = ns.shape[1]
-    bad_rev = (~ok)[:, ::-1]
-    last_bad = np.where(bad_rev.any(axis=1), m - 1 - bad_rev.argmax(axis=1), -1)
+    diverged = r['bad']
+    last_bad = r['last_bad']
+    m = r['samples']
+    met = (last_bad < k_f) & ~diverged
     settle = np.where(last_bad < m - 1, t[np.minimum(last_bad + 1, m - 1)], np.nan)
     nan = np.where(diverged, np.nan, 0.0)
-    return {'terminal_sigma': ns[:, -1] + nan, 'terminal_omega': nw[:, -1] + nan,
-            'peak_torque': nu.max(axis=1) + nan, 'mean_torque': nu.mean(axis=1) + nan,
+    return {'terminal_sigma': r['ns_last'] + nan, 'terminal_omega': r['nw_last'] + nan,
+            'peak_torque': r['peak'] + nan, 'mean_torque': r['usum'] / m + nan,
             'cap_time': cap_time + nan, 'cap_code': np.where(diverged, 0, cap_code),
             'fft_time': fft_time + nan, 'handover_time': handover_time + nan,
             'settle_time': settle + nan, 'met': met,
@@ -267,8 +302,11 @@ def _tf_index(scn, n):
     return min(n, int(math.ceil(scn.controller.t_f / scn.h - 1e-9)))
 
 
+KERNELS = ('auto', 'compiled', 'numpy')
+
+
 def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estimators=None,
-                   progress=None):
+                   progress=None, kernel='auto'):
     """
     Run every scenario of ``scns`` through the sampled loop at once.
 
@@ -278,6 +316,10 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
     scenario (e.g. :class:`~attitude_ftc.estimators.MekfEstimator`), each fed its run.
     Run j is bit-identical to ``simulate_sampled(scns[j], guard=guard)`` (with
     ``estimator=estimators[j]``).
+    ``kernel``: 'compiled' (:mod:`attitude_ftc.batch_kernel`, numba), 'numpy' (the core
+    objects on arrays over the runs) or 'auto' (compiled where
+    :func:`attitude_ftc.batch_kernel.supports` the batch, else numpy; and numpy, with a
+    warning, if the kernel does not compile); the same bits.
     Returns a :class:`BatchResult`; with ``record`` it also holds the histories
     sigma, omega, u, dsigma, domega (N, n+1, 3), mu and V (N, n+1) and sigma_d (tracking),
     NaN from the sample at which a run's state went non-finite on, as simulate_sampled
@@ -287,6 +329,8 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
     scns = list(scns)
     if not scns:
         raise ValueError('simulate_batch needs at least one scenario')
+    if kernel not in KERNELS:
+        raise ValueError('kernel must be one of %s' % (KERNELS,))
     s0 = scns[0]
     if s0.wheels is not None:
         raise ValueError('the batch engine flies the ideal torque actuator; %r has reaction '
@@ -295,6 +339,11 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
         for name in _SHARED:
             if getattr(s, name) != getattr(s0, name):
                 raise ValueError('scenarios of a batch must share %r' % name)
+    from . import batch_kernel
+    why = batch_kernel.supports(scns, estimators)
+    if kernel == 'compiled' and why:
+        raise ValueError('kernel compiled: %s' % why)
+    compiled = kernel != 'numpy' and not why
     N = len(scns)
     h = s0.h
     n = int(round(s0.duration / h))
@@ -311,7 +360,51 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
         est = PaperNoiseEstimator(s0.attitude_std, s0.rate_std, [s.seed for s in scns])
     else:
         est = None
-    rec = _BatchRecord(n, N, record, s0.reference is not None)
+    if compiled:
+        try:
+            with np.errstate(all='ignore'):
+                reduced, H = batch_kernel.run(scns, ctl, plant, d, sigma, omega,
+                                              est.noise if est is not None else None,
+                                              reference_of(s0), tolerance, record,
+                                              progress)
+        except Exception as e:
+            # the kernel does not compile against the core as it is (e.g. a law's new
+            # argument): 'compiled' says so, 'auto' says so once and runs on numpy
+            if kernel == 'compiled' or not type(e).__module__.startswith('numba'):
+                raise
+            _warn_kernel(e)
+            return simulate_batch(scns, guard, tolerance, record, estimators, progress,
+                                  'numpy')
+    else:
+        reduced, H = _numpy_batch(s0, n, h, ctl, plant, d, sigma, omega, est, tolerance,
+                                  record, progress, N)
+    t = np.arange(n + 1) * h
+    res = BatchResult(t=t, runs=N, kernel='compiled' if compiled else 'numpy', **_finish(
+        t, _tf_index(s0, n), reduced, ctl.cap_time, ctl.cap_code, ctl.fft_time,
+        ctl.handover_time))
+    if record:
+        for key, v in H.items():
+            setattr(res, key, v)
+        _after_divergence_nan(res, list(H))
+    return res
+
+
+_WARNED = []
+
+
+def _warn_kernel(e):
+    if not _WARNED:
+        _WARNED.append(e)
+        import warnings
+        warnings.warn('the compiled batch kernel failed to compile, batches run on the '
+                      'numpy path (the same results, slower): %s'
+                      % str(e).strip().splitlines()[0], RuntimeWarning, stacklevel=3)
+
+
+def _numpy_batch(s0, n, h, ctl, plant, d, sigma, omega, est, tolerance, record, progress,
+                 N):
+    """closed_loop on the core objects with arrays over the runs: (reduced, histories)."""
+    rec = _BatchRecord(n, N, record, s0.reference is not None, tolerance)
     if progress is None:
         sink = rec
     else:
@@ -327,19 +420,12 @@ def simulate_batch(scns, guard=True, tolerance=(1e-4, 1e-3), record=False, estim
                     sink)
     if progress is not None:
         progress(N - (rec.i // every) * share)
-    rec.finish()
-    t = np.arange(n + 1) * h
-    ns, nw, nu = rec.NS.T.copy(), rec.NW.T.copy(), rec.NU.T.copy()
-    res = BatchResult(t=t, runs=N, **_finish(
-        t, _tf_index(s0, n), tolerance, ns, nw, nu, ctl.cap_time, ctl.cap_code,
-        ctl.fft_time, ctl.handover_time))
+    reduced = rec.finish()
+    H = None
     if record:
         H = dict(rec.H, mu=rec.H_mu, V=rec.H_V)
-        for key, v in H.items():
-            v = np.ascontiguousarray(np.moveaxis(v, -1, 0))      # (N, n+1[, 3])
-            setattr(res, key, v)
-        _after_divergence_nan(res, list(H))
-    return res
+        H = {key: np.ascontiguousarray(np.moveaxis(v, -1, 0)) for key, v in H.items()}
+    return reduced, H
 
 
 def _after_divergence_nan(res, keys):
@@ -370,9 +456,9 @@ def result_stats(res, tolerance=(1e-4, 1e-3)):
     def one(x):
         return np.array([np.nan if x is None else float(x)])
 
-    return _finish(res.t, _tf_index(res.scenario, n), tolerance, ns[None], nw[None],
-                   nu[None], one(res.cap_time), np.array([code]), one(res.fft_time),
-                   one(res.handover_time))
+    return _finish(res.t, _tf_index(res.scenario, n),
+                   reduce_norms(ns[None], nw[None], nu[None], tolerance), one(res.cap_time),
+                   np.array([code]), one(res.fft_time), one(res.handover_time))
 
 
 def single_run_stats(scn, guard=True, tolerance=(1e-4, 1e-3)):
@@ -416,7 +502,7 @@ def run_chunk(campaign, start, stop, progress=None):
         progress = _count_runs
     scns = [campaign.run_scenario(i) for i in range(start, stop)]
     res = simulate_batch(scns, guard=campaign.guard, tolerance=campaign.tolerance,
-                         progress=progress)
+                         progress=progress, kernel=campaign.kernel)
     return start, res.stats()
 
 
@@ -520,10 +606,15 @@ def _run_dask(args, workers, scheduler, client, done):
             own.insert(0, client)
         futures = client.map(run_chunk, *args, pure=False)
         index = {f.key: j for j, f in enumerate(futures)}
-        for f in as_completed(futures):
+        parts = [None] * len(futures)
+        # each batch's statistics are taken as it finishes and its future released, so
+        # the workers hold no finished batch (memory independent of the campaign's size)
+        for f, part in as_completed(futures, with_results=True):
             j = index[f.key]
+            parts[j] = part
+            f.release()
             done(args[2][j] - args[1][j])
-        return client.gather(futures)
+        return parts
     finally:
         for obj in own:
             obj.close()
@@ -609,6 +700,35 @@ class CampaignResult:
         lines.append('mu cap: %s; diverged: %d' % (
             ', '.join('%s %d' % kv for kv in sm['cap_reasons'].items()), sm['diverged']))
         return '\n'.join(lines)
+
+    def table(self):
+        """
+        Return the per-run results as a pyarrow Table (one row per run).
+
+        Columns: run, the metrics (float64, NaN where a quantity does not exist), cap_reason
+        (string), met, diverged; the campaign (scenario, seed, runs, dispersion, tolerance)
+        in the schema's metadata.
+        """
+        import pyarrow as pa
+        s = self.stats
+        cols = {'run': pa.array(np.arange(self.runs, dtype=np.int64))}
+        for m in METRICS:
+            cols[m] = pa.array(np.asarray(s[m], dtype=np.float64))
+        reasons = np.array([r or 'none' for r in CAP_REASONS])
+        cols['cap_reason'] = pa.array(reasons[s['cap_code']].tolist(), pa.string())
+        cols['met'] = pa.array(np.asarray(s['met'], bool))
+        cols['diverged'] = pa.array(np.asarray(s['diverged'], bool))
+        c = self.campaign
+        meta = {'scenario': c.scenario.name, 'seed': str(c.seed), 'runs': str(c.runs),
+                'dispersion': c.dispersion.describe(),
+                'tolerance': '%r,%r' % tuple(c.tolerance), 'guard': str(c.guard)}
+        return pa.table(cols, metadata=meta)
+
+    def to_parquet(self, path):
+        """Write :meth:`table` to a Parquet file (pandas, polars, DuckDB, Arrow read it)."""
+        import pyarrow.parquet as pq
+        pq.write_table(self.table(), path)
+        return path
 
     def to_csv(self, path):
         """One row per run: index, the metrics, cap reason, met, diverged."""
@@ -740,6 +860,15 @@ def build_parser():
     add_campaign_arguments(p)
     p.add_argument('--csv', default=None, metavar='FILE',
                    help='write one row per run to this file (checked before the runs)')
+    p.add_argument('--parquet', default=None, metavar='FILE',
+                   help='write one row per run to this Parquet file (checked before the runs)')
+    p.add_argument('--report', default=None, metavar='FILE.png',
+                   help='write the campaign report: histograms and empirical CDFs of the '
+                        'settling time, terminal errors, peak |u| and mu-cap time with the '
+                        'tolerance lines (PNG), and beside it FILE.txt, the text summary')
+    p.add_argument('--kernel', choices=KERNELS, default='auto',
+                   help='batch step: compiled (numba), numpy, or auto (compiled where it '
+                        'implements the scenario; default); the same results')
     return p
 
 
@@ -753,18 +882,30 @@ def main(argv=None):
         if scn.duration < scn.h:
             p.error('--duration %g s is shorter than one control period (h = %g s)'
                     % (a.duration, scn.h))
-    if a.csv:
-        try:
-            cli.output_file(a.csv)
-        except ValueError as e:
-            p.error('--csv: %s' % e)
+    for opt, path in (('--csv', a.csv), ('--parquet', a.parquet), ('--report', a.report)):
+        if path:
+            try:
+                cli.output_file(path)
+            except ValueError as e:
+                p.error('%s: %s' % (opt, e))
+    if a.report and not a.report.endswith('.png'):
+        p.error('--report: %r must end in .png' % a.report)
     camp = Campaign(scn, a.runs, a.seed, dispersion_from_args(a), a.tolerance,
-                    not a.no_guard)
+                    not a.no_guard, a.kernel)
     res = run_with_progress(p, a, a.runs, scn.name, lambda progress: run_campaign(
         camp, a.workers, a.batch_size, a.engine, a.scheduler, progress=progress))
-    print(res.report())
+    text = res.report()
+    print(text)
     if a.csv:
         print('per-run csv: %s' % res.to_csv(a.csv))
+    if a.parquet:
+        print('per-run parquet: %s' % res.to_parquet(a.parquet))
+    if a.report:
+        from . import campaign_report
+        txt = a.report[:-len('.png')] + '.txt'
+        with open(txt, 'w') as f:
+            f.write(text + '\n')
+        print('report: %s, %s' % (campaign_report.plot(res, a.report), txt))
     return 0
 
 
