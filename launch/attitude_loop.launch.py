@@ -2,13 +2,16 @@
 The attitude loop as separate node processes, for ros2 launch.
 
     ros2 launch attitude_ftc attitude_loop.launch.py scenario:=fig3_tracking
+        [duration:=60] [params_file:=my.yaml] [overrides:="{controller.t_f: 20.0}"]
         [namespace:=sc1] [realtime:=true] [record:=run1]
+    ros2 launch attitude_ftc attitude_loop.launch.py --show-args
 
 Starts plant, estimator, controller (and the reference for a tracking scenario) with
-share/attitude_ftc/config/<scenario>.yaml (each node its section, whatever the namespace:
-launch_plan.params_text), and the recorder when ``record`` is set. The
-launch ends when the plant process exits (at the scenario's duration). What is started
-with which parameters is decided by attitude_ftc.nodes.launch_plan.
+share/attitude_ftc/config/<scenario>.yaml or the user's params_file (each node its
+section, whatever the namespace: launch_plan.params_text), and the recorder when
+``record`` is set. The launch ends when the plant process exits (at the duration, after
+printing the convergence summary). What is started with which parameters is decided by
+attitude_ftc.nodes.launch_plan.
 """
 import os
 import tempfile
@@ -53,13 +56,8 @@ def _nodes(context):
 
 
 def generate_launch_description():
-    doc = {a.name: a.description for a in launch_plan.ARGUMENTS}
+    # every argument of the plan, with its description (`--show-args` lists them)
     return LaunchDescription([
-        DeclareLaunchArgument('scenario', default_value='fig4_noise_fft',
-                              description=doc['scenario']),
-        DeclareLaunchArgument('namespace', default_value='', description=doc['namespace']),
-        DeclareLaunchArgument('realtime', default_value='false',
-                              description=doc['realtime']),
-        DeclareLaunchArgument('record', default_value='', description=doc['record']),
-        OpaqueFunction(function=_nodes),
-    ])
+        DeclareLaunchArgument(a.name, default_value=a.default, description=a.description)
+        for a in launch_plan.ARGUMENTS
+    ] + [OpaqueFunction(function=_nodes)])

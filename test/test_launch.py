@@ -15,6 +15,7 @@ from pathlib import Path
 import re
 import subprocess
 import sys
+import time
 
 from attitude_ftc.nodes import launch_plan
 from attitude_ftc.nodes.defaults import CONFIG_FILES
@@ -31,9 +32,10 @@ def _console_scripts():
 
 
 def test_arguments_and_defaults():
-    assert [a.name for a in launch_plan.ARGUMENTS] == ['scenario', 'namespace', 'realtime',
-                                                       'record']
-    assert launch_plan.DEFAULTS == {'scenario': 'fig4_noise_fft', 'namespace': '',
+    assert [a.name for a in launch_plan.ARGUMENTS] == [
+        'scenario', 'params_file', 'duration', 'overrides', 'namespace', 'realtime', 'record']
+    assert launch_plan.DEFAULTS == {'scenario': 'fig4_noise_fft', 'params_file': '',
+                                    'duration': '', 'overrides': '', 'namespace': '',
                                     'realtime': 'false', 'record': ''}
     for a in launch_plan.ARGUMENTS:
         assert a.description
@@ -105,11 +107,72 @@ def test_lockstep_record_gates_the_start_on_the_recorder(tmp_path, scenario):
 @pytest.mark.parametrize('values, says', [
     ({'scenario': 'fig4'}, "unknown scenario 'fig4'; choose from: " + ', '.join(CONFIG_FILES)),
     ({'realtime': 'maybe'}, 'launch argument realtime must be true or false'),
-], ids=['scenario', 'realtime'])
+    ({'duration': '-1'}, 'launch argument duration must be a number of seconds >= 0'),
+    ({'duration': 'five'}, 'launch argument duration must be a number of seconds >= 0'),
+    ({'overrides': '{controler.t_f: 20.0}'},
+     "launch argument overrides: no node 'controler' in this launch (did you mean "
+     "'controller'?)"),
+    ({'overrides': '{controller.tf: 20.0}'},
+     "launch argument overrides: node controller has no parameter 'tf' (did you mean "
+     "'t_f'?)"),
+    ({'overrides': '{reference.hold: true}'},
+     "launch argument overrides: no node 'reference' in this launch (it starts only in "
+     'track mode)'),
+    ({'overrides': 'controller.t_f'}, 'launch argument overrides must be a mapping'),
+    ({'overrides': '{t_f: 20.0}'}, "launch argument overrides: 't_f' is not "
+     '<node>.<parameter>'),
+    ({'overrides': '{a: [}'}, 'launch argument overrides is not YAML'),
+    ({'params_file': '/nonexistent/my.yaml'},
+     'launch argument params_file: cannot read /nonexistent/my.yaml'),
+], ids=['scenario', 'realtime', 'duration<0', 'duration', 'node', 'parameter',
+        'reference', 'not-a-mapping', 'no-node', 'yaml', 'params_file'])
 def test_bad_arguments_are_one_line_errors(values, says):
     with pytest.raises(ValueError) as err:
         launch_plan.plan(**values)
     assert str(err.value).startswith(says) and '\n' not in str(err.value)
+
+
+def test_duration_and_overrides_go_on_top_of_the_params_file():
+    nodes = {n.name: n for n in launch_plan.plan(
+        'fig1_regulation', duration='5', realtime='true', overrides=(
+            '{controller.t_f: 20, plant: {disturbance: [0, 0, 1], duration: 7.5}, '
+            'estimator.seed: 3, controller.qos_overrides./cmd/torque.publisher.depth: 5}'))}
+    # duration:= first, then the overrides (applied last); integers for doubles are
+    # doubles; the realtime overrides stay
+    assert nodes['plant'].overrides == {'lockstep': False, 'use_sim_time': False,
+                                        'duration': 7.5, 'disturbance': [0.0, 0.0, 1.0]}
+    assert nodes['controller'].overrides == {
+        'lockstep': False, 'use_sim_time': False, 't_f': 20.0,
+        'qos_overrides./cmd/torque.publisher.depth': 5}
+    assert type(nodes['controller'].overrides['t_f']) is float
+    assert nodes['estimator'].overrides['seed'] == 3        # an integer parameter
+    assert launch_plan.plan(duration='5')[0].overrides == {'duration': 5.0}
+    # the mode of an override decides the nodes
+    names = [n.name for n in launch_plan.plan('fig1_regulation',
+                                              overrides='{controller.mode: track}')]
+    assert names == ['plant', 'estimator', 'controller', 'reference']
+
+
+def test_params_file_replaces_the_scenario(tmp_path):
+    path = tmp_path / 'mine.yaml'
+    path.write_text(yaml.safe_dump({
+        '/**': {'ros__parameters': {'use_sim_time': True}},
+        'controller': {'ros__parameters': {'mode': 'track', 't_f': 12.0}},
+        '/plant': {'ros__parameters': {'duration': 3.0}}}))
+    nodes = launch_plan.plan(params_file=str(path), namespace='sat1')
+    assert [n.name for n in nodes] == ['plant', 'estimator', 'controller', 'reference']
+    assert {n.params_file for n in nodes} == {str(path)}
+    sections = {n.name: yaml.safe_load(launch_plan.params_text(n, '/nowhere'))
+                for n in nodes}
+    assert sections['controller'] == {'/**/controller': {'ros__parameters': {
+        'use_sim_time': True, 'mode': 'track', 't_f': 12.0}}}
+    assert sections['plant'] == {'/**/plant': {'ros__parameters': {
+        'use_sim_time': True, 'duration': 3.0}}}
+    assert sections['estimator'] == {'/**/estimator': {'ros__parameters': {
+        'use_sim_time': True}}}
+    path.write_text('- a list\n')
+    with pytest.raises(ValueError, match='is not a params file'):
+        launch_plan.plan(params_file=str(path))
 
 
 def test_existing_bag_folder_is_refused(tmp_path):
@@ -154,21 +217,29 @@ def test_every_executable_is_a_console_script():
     assert started <= set(scripts), started - set(scripts)
 
 
-def _declared(tree):
-    """{name: default} of the DeclareLaunchArgument calls in a parsed file."""
-    out = {}
+def _declarations(tree):
+    """The DeclareLaunchArgument calls of a parsed file: (call, enclosing comprehension)."""
+    parents = {child: node for node in ast.walk(tree) for child in ast.iter_child_nodes(node)}
+    out = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == \
                 'DeclareLaunchArgument':
-            name = node.args[0].value
-            kw = {k.arg: k.value for k in node.keywords}
-            out[name] = kw['default_value'].value
+            comp = parents.get(node)
+            out.append((node, comp if isinstance(comp, ast.ListComp) else None))
     return out
 
 
 def test_launch_file_declares_exactly_the_plans_arguments():
+    """One DeclareLaunchArgument per row of launch_plan.ARGUMENTS: name, default, text."""
     tree = ast.parse(LAUNCH.read_text())
-    assert _declared(tree) == launch_plan.DEFAULTS
+    (call, comp), = _declarations(tree)
+    assert comp is not None, 'DeclareLaunchArgument outside a comprehension over ARGUMENTS'
+    gen, = comp.generators
+    assert ast.unparse(gen.iter) == 'launch_plan.ARGUMENTS' and not gen.ifs
+    var = gen.target.id
+    assert [ast.unparse(a) for a in call.args] == ['%s.name' % var]
+    assert {k.arg: ast.unparse(k.value) for k in call.keywords} == {
+        'default_value': '%s.default' % var, 'description': '%s.description' % var}
     defs = [n.name for n in tree.body if isinstance(n, ast.FunctionDef)]
     assert 'generate_launch_description' in defs
 
@@ -215,3 +286,70 @@ def test_real_launch_of_fig3_tracking_ends_with_the_plant(ros_install, tmp_path)
         modes = {json.loads(msg.data)['mode'] for _, _, _, msg in
                  reader.iter_decoded_messages(topics=['/sat1/controller/status'])}
     assert modes == {'track'}, modes
+
+
+def _start_plan(ros_processes, nodes, config_dir, tmp_path):
+    """
+    Start a plan's nodes as the launch file does: one process each, in the plan's order.
+
+    Each gets its section of the params file and its overrides as a ``/**`` params file
+    (what launch_ros writes for a dict of parameters), its name and namespace.
+    """
+    procs = {}
+    for n in nodes:
+        args = ['--ros-args', '-r', '__node:=' + n.name]
+        if n.namespace:
+            args += ['-r', '__ns:=/' + n.namespace]
+        text = launch_plan.params_text(n, config_dir)
+        if text is not None:
+            path = tmp_path / ('%s.yaml' % n.name)
+            path.write_text(text)
+            args += ['--params-file', str(path)]
+        if n.overrides:
+            path = tmp_path / ('%s_overrides.yaml' % n.name)
+            path.write_text(yaml.safe_dump({'/**': {'ros__parameters': n.overrides}}))
+            args += ['--params-file', str(path)]
+        procs[n.name] = ros_processes.start(n.executable, *args)
+    return procs
+
+
+def _warnings(text):
+    return [line for line in text.splitlines() if '[WARN]' in line or '[ERROR]' in line
+            or 'Traceback' in line]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('scenario, record', [('fig1_regulation', False),
+                                              ('fig3_tracking', True)])
+def test_clean_launch_logs_no_warning_and_one_summary(ros_processes, tmp_path, scenario,
+                                                      record):
+    """
+    The launch's processes, as the plan starts them (duration:=5), on a loaded machine.
+
+    No process logs a WARN or ERROR line (nor a traceback); the plant prints the
+    convergence summary once and exits 0 at t = 5 s; the others end quietly on SIGINT,
+    as the launch's shutdown sends it.
+    """
+    install = ros_processes.install
+    nodes = launch_plan.plan(scenario, duration='5', namespace='sat1',
+                             record=str(tmp_path / 'bag') if record else '')
+    procs = _start_plan(ros_processes, nodes, str(install.share / 'config'), tmp_path)
+    plant = procs['plant']
+    deadline = time.monotonic() + 300.0
+    while plant.poll() is None:
+        assert time.monotonic() < deadline, 'plant never exited:\n' + ros_processes.logs()
+        time.sleep(0.1)
+    assert plant.returncode == 0, ros_processes.logs()
+    for name, p in procs.items():
+        if name != 'plant':
+            if name == 'recorder':      # it ends by itself once the plant is gone
+                p.wait(60)
+            assert ros_processes.stop(p) == 0, ros_processes.logs()
+    logs = {name: ros_processes.log(p) for name, p in procs.items()}
+    for name, text in logs.items():
+        assert _warnings(text) == [], '%s:\n%s' % (name, text)
+        assert text.count('t [s]') == (name == 'plant'), '%s:\n%s' % (name, text)
+    assert 'duration reached at t=5.000 s after 500 steps' in logs['plant']
+    assert 'maneuver armed at t=0.000 s (first estimate)' in logs['controller']
+    if record:
+        assert (tmp_path / 'bag' / 'metadata.yaml').is_file()

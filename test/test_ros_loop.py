@@ -139,8 +139,9 @@ def test_missing_nodes_are_reported_not_a_hang(ros):
     No controller: the plant reports that it waits for the loop.
 
     A controller that is there but does not answer (track mode without a reference node): counted
-    timeouts, the state is published again, and the estimator answers the repeated sample with the
-    same estimate (no second noise draw).
+    waits (start-up: the initial state; a timeout once the loop has run), the state is published
+    again, and the estimator answers the repeated sample with the same estimate (no second noise
+    draw).
     """
     ctx = ros.context(['--ros-args', '-p', 'use_sim_time:=true', '-p',
                        'torque_timeout:=0.05'])
@@ -151,9 +152,9 @@ def test_missing_nodes_are_reported_not_a_hang(ros):
     assert plant.k == 0 and plant.counters['torque_timeouts'] == 0
     ctl = ros.add(ex, Controller(context=ctx, parameter_overrides=[
         Parameter('mode', value='track')]))
-    ros.spin_until(ex, lambda: plant.counters['torque_timeouts'] >= 3 and
+    ros.spin_until(ex, lambda: plant.counters['startup_waits'] >= 3 and
                    est.counters['repeated'] >= 2)
-    assert plant.k == 0
+    assert plant.k == 0 and plant.counters['torque_timeouts'] == 0
     assert est.counters['estimates'] == 1
     assert ctl.counters['updates'] == 0
 

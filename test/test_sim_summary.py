@@ -1,14 +1,16 @@
 """
-The ``sim`` executable prints the demo's convergence summary when the plant is done.
+``sim``, and the ``plant`` process of a loop of separate processes, print the summary.
 
 The installed ``sim`` runs Fig. 1 (lockstep) as a process; its summary (table rows,
 torque and residual line, mu cap, plant counters) must be the one the report's summary
 function gives for the headless core simulation of the same scenario and duration (the
-lockstep loop reproduces it bit for bit).
+lockstep loop reproduces it bit for bit). The same loop as the separate processes
+``ros2 run`` (and the launch file) starts prints the same summary once, from the plant
+process, and nothing from the others.
 """
 import time
 
-from attitude_ftc.nodes.sim import format_summary
+from attitude_ftc.nodes.summary import format_summary
 from attitude_ftc.scenarios import SCENARIOS
 from attitude_ftc.simulate import simulate
 import pytest
@@ -34,6 +36,49 @@ def _summary_lines(log):
     start = [i for i, line in enumerate(lines) if line.lstrip().startswith('t [s]')]
     assert len(start) == 1, 'no summary table in the output of sim:\n' + log
     return [line for line in lines[start[0]:] if not line.startswith('[')]
+
+
+def _headless(duration):
+    res = simulate(SCENARIOS['fig1_regulation'], sampled=True)
+    n = int(round(duration / 0.01))        # control period of fig1_regulation.yaml
+    rec = {'t': res.t[:n + 1], 'sigma': res.sigma[:n + 1], 'omega': res.omega[:n + 1],
+           'u': res.u[:n], 'steps': n}
+    statuses = {round(t * 1e9): {'mu': mu} for t, mu in zip(res.t[:n + 1], res.mu[:n + 1])}
+    return n, format_summary(rec, statuses).splitlines()
+
+
+def test_plant_process_prints_the_summary_once(ros_processes):
+    """
+    plant, estimator and controller as separate processes: the plant prints the summary.
+
+    Its rows are the headless run's. The mu column comes from controller/status, which
+    the plant subscribes to; a status sent before discovery matched it may be missing
+    (shown '-'), the final one is there.
+    """
+    args = ['--ros-args', '--params-file', ros_processes.install.config('fig1_regulation')]
+    others = [ros_processes.start(exe, *args) for exe in ('controller', 'estimator')]
+    plant = ros_processes.start('plant', *(args + ['-p', 'duration:=5.0']))
+    deadline = time.monotonic() + 300.0
+    while plant.poll() is None:
+        assert time.monotonic() < deadline, 'plant never exited:\n' + ros_processes.logs()
+        time.sleep(0.1)
+    log = ros_processes.log(plant)
+    assert plant.returncode == 0, log
+    got = _summary_lines(log)
+    n, want = _headless(5.0)
+    rows = [line for line in got if not line.startswith('plant:')]
+    assert len(rows) == len(want) - 1, '\n'.join(got)
+    for line, ref in zip(rows, want):
+        if line.split()[-1] == '-' and ref[0] == ' ':     # a table row without its mu
+            assert line.split()[:-1] == ref.split()[:-1], (line, ref)
+        else:
+            assert line == ref, '\n'.join(got)
+    assert rows[-2] == want[-3]                # the final state's row has its mu
+    assert [x for x in got if x.startswith('plant:')] == [
+        'plant: steps %d, torque_timeouts 0, stale_torques 0, unconnected 0' % n], got
+    for p in others:
+        assert ros_processes.stop(p) == 0
+        assert 't [s]' not in ros_processes.log(p)
 
 
 @pytest.mark.parametrize('duration', [5.0, 30.0])

@@ -45,16 +45,17 @@ import time
 
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from . import qos
-from .conversions import grid_seconds, ns_to_sec, ns_to_stamp, period_ns, set_stamp, vec_to_msg
+from .conversions import (grid_seconds, ns_to_sec, ns_to_stamp, period_ns, set_stamp,
+                          time_text, vec_to_msg)
 from .defaults import DEFAULTS
 from .diagnostics import OK, publish_periodically, RollingStats, TimingRecord, WARN
 from .entry import run
 from .input_guard import InputGuard
+from .lifecycle import autostart_spec, ManagedNode
 from .params import (control_period_spec, inertia_spec, INF, lockstep_spec, node_options,
                      ParamGlue, Spec, timing_record_spec)
 from .signals import ControllerSignals
@@ -76,7 +77,7 @@ REARM = frozenset(('t_f', 'lambda', 'k', 'kappa', 'inertia', 'guard', 'guard_mar
 LIVE = frozenset(('torque_limit', 'pd_K', 'pd_P'))
 # ROS parameter -> ControllerConfig field (all others have the same name).
 FIELD = {'lambda': 'lam'}
-NOT_CONFIG = frozenset(('stale_timeout', 'lockstep', 'timing_record_path'))
+NOT_CONFIG = frozenset(('stale_timeout', 'lockstep', 'timing_record_path', 'autostart'))
 # Control periods of transport delay the guard assumes in real time when guard_delay = -1:
 # the estimator's timer phase against the plant's (< 1) plus publish latency (< 1).
 REALTIME_GUARD_DELAY = 2
@@ -131,6 +132,7 @@ SPECS = [
                   '+ reference of the same stamp); false: newest reference, stale '
                   'estimates dropped'),
     timing_record_spec('torque published'),
+    autostart_spec(),
 ]
 
 
@@ -199,17 +201,37 @@ TOPICS = (
      "why mu is capped: kappa, guard, fft ('' after a re-arm); on change only"),
     ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'pub', 'MONITOR', '',
      'level, message and counters, 1 Hz wall time'),
+    # rcl_lifecycle's own (rmw default QoS = MONITOR), in every lifecycle state
+    ('~/transition_event', 'lifecycle_msgs/msg/TransitionEvent', 'pub', 'MONITOR', '',
+     'each lifecycle transition (start, goal state), as `ros2 lifecycle` shows them'),
 )
 
 
-class Controller(Node):
-    """kwargs go to rclpy.node.Node (context, parameter_overrides, cli_args, ...)."""
+class Controller(ManagedNode):
+    """
+    A managed node (:mod:`.lifecycle`): commands torque only while active.
+
+    kwargs go to rclpy.node.Node (context, parameter_overrides, cli_args, ...).
+    """
 
     def __init__(self, **kwargs):
         super().__init__('controller', **node_options(kwargs))
         self._params = ParamGlue(self, SPECS, make_config, self._apply)
+        self.config = make_config(self._params.values)
+        # an in-process observer of every control update, called with (stamp ns,
+        # ControlOutput) after the torque is published (sim's summary), or None
+        self.update_hook = None
+        self._commanded = False         # active since the last configure
+        self.autostart()
+
+    def configure_node(self):
+        """The configure transition: the core controller, topics, services, timers."""
         v = self._params.values
+        reason = self._params.check(v)
+        if reason:
+            raise ValueError(reason)
         self.config = make_config(v)
+        self._commanded = False
         self._ctrl = FiniteTimeController(self.config)
         self._lockstep = v['lockstep']
         self._h = v['control_period']
@@ -220,7 +242,7 @@ class Controller(Node):
         self.last_output = None
         self.counters = {'updates': 0, 'repeated': 0, 'out_of_order': 0, 'stale': 0,
                          'bad_input': 0, 'rearms': 0, 'no_reference': 0,
-                         'watchdog_zero': 0, 'startup_repeats': 0}
+                         'watchdog_zero': 0, 'startup_repeats': 0, 'idle': 0}
         self._last_ns = None
         self._last_torque = None
         self._last_rx = None            # real time: node-clock ns of the last estimate
@@ -244,9 +266,6 @@ class Controller(Node):
         self._torque_msg.header.frame_id = 'body'
         # its parts, looked up once (the message is filled in place, never replaced)
         self._torque_parts = (self._torque_msg.header.stamp, self._torque_msg.vector)
-        # an in-process observer of every control update, called with (stamp ns,
-        # ControlOutput) after the torque is published (sim's summary), or None
-        self.update_hook = None
         # ~/status is serialised only while it has subscribers: their count follows the
         # matched events and is read again from the graph at each (re)arming, as the
         # signals' (a count read per update costs more than the rest of the update's glue)
@@ -270,7 +289,7 @@ class Controller(Node):
 
     # -- parameters ---------------------------------------------------------------------
     def _apply(self, v, changed):
-        if not (changed - NOT_CONFIG):
+        if not self.configured or not (changed - NOT_CONFIG):  # configure reads them
             return
         self.config = make_config(v)
         names = ', '.join(sorted(changed))
@@ -311,6 +330,9 @@ class Controller(Node):
             del d[min(d)]
 
     def _on_estimate(self, ns, parts):
+        if not self.active:
+            self._idle(ns)
+            return
         self._rx_mono = time.monotonic_ns()
         if not self._lockstep:          # the arrival time, for the stale rules
             self._last_rx = self.get_clock().now().nanoseconds
@@ -392,8 +414,9 @@ class Controller(Node):
             self._sat_n = self._upd_n = 0
             self.signals.armed()
             self._status_subs = self._pub_status.get_subscription_count()
-            self.get_logger().info('maneuver armed at t=%.3f s (%s)' % (
-                self.armed_at, self._arm_pending))
+            self.get_logger().info('maneuver armed at %s (%s)' % (
+                time_text(ns, True) if self._lockstep
+                else 'tau = 0, ' + time_text(ns, False), self._arm_pending))
             self._arm_pending = None
         t = grid_seconds(ns - self._armed_ns, self._h_ns, self._h)
         out = self._ctrl.update_t(t, sigma, omega, ref)
@@ -424,6 +447,7 @@ class Controller(Node):
         """Return the status dict (also published as JSON on ~/status)."""
         out = out if out is not None else self.last_output
         d = {'t': t, 'armed_at': self.armed_at, 'stale': self._stale,
+             'lifecycle': self.lifecycle_state,
              'mode': self.config.mode, 'mu_cap': self.config.mu_cap,
              # |u| limit on the vector norm (0 = none); saturated time and fraction of
              # the control updates of the current maneuver
@@ -461,7 +485,7 @@ class Controller(Node):
 
     def _watchdog(self):
         timeout = self._params.values['stale_timeout']
-        if timeout <= 0.0 or self._last_rx is None or self._stale:
+        if timeout <= 0.0 or self._last_rx is None or self._stale or not self.active:
             return
         now = self.get_clock().now().nanoseconds
         if now <= 0:                    # sim time before this node's first /clock
@@ -473,14 +497,7 @@ class Controller(Node):
             return
         self._stale = True
         self.counters['watchdog_zero'] += 1
-        msg = Vector3Stamped()
-        # in the estimates' time base: the last estimate's stamp + the time since then
-        # (the plant rejects a torque older than the last one it accepted)
-        stamp = now if self._last_ns is None else self._last_ns + (now - self._last_rx)
-        msg.header.stamp = ns_to_stamp(stamp)
-        msg.header.frame_id = 'body'
-        self._pub_u.publish(msg)
-        self._last_torque = msg
+        stamp = self._publish_zero(now)
         self.get_logger().warning('STALE: no estimate for %.3g s: zero torque published; '
                                   'the maneuver re-arms when estimates resume' % timeout,
                                   throttle_duration_sec=5.0)
@@ -507,8 +524,67 @@ class Controller(Node):
         return OK, ('mu capped (%s)' % st['cap_reason'] if st.get('mu_capped')
                     else 'mu growing'), values
 
-    def close(self):
-        """Write the timing record (called once before the node is destroyed)."""
+    # -- lifecycle (see .lifecycle; what inactive means: docs/LOOP.md, "Lifecycle") --------
+    def activate_node(self):
+        """Command again: the maneuver re-arms from the current state at the next estimate."""
+        self._commanded = True
+        self._arm_pending = self._arm_pending or 'activated'
+        self._stale = False
+        self._last_rx = None            # real time: no stale verdict on the inactive time
+        if not self._autostarting:
+            self.get_logger().info('active: commanding; the maneuver re-arms at the next '
+                                   'estimate')
+
+    def deactivate_node(self):
+        """Zero torque once; then no control law runs (lockstep: zero answers, _idle)."""
+        if self._lockstep:              # the plant takes a torque for its current state only
+            pending = max(self._est_pending) if self._est_pending else None
+            self._est_pending.clear()
+            if pending is not None:
+                self._idle(pending)
+        elif self.context.ok():
+            self._publish_zero(self.get_clock().now().nanoseconds)
+        log = self.get_logger().debug if self.shutting_down else self.get_logger().info
+        log('inactive: zero torque, no control law runs%s' % (
+            ' (every estimate is answered with zero torque)' if self._lockstep else ''))
+
+    def _idle(self, ns):
+        """
+        An estimate while inactive: lockstep answers it with zero torque, real time ignores it.
+
+        Lockstep answers only once the controller has been active since it was configured
+        (a loop under a supervisor waits at t = 0 until the first activation).
+        """
+        if not (self._lockstep and self._commanded):
+            return
+        if self._last_ns is not None and ns <= self._last_ns:
+            if ns == self._last_ns and self._last_torque is not None:
+                self.counters['repeated'] += 1
+                self._pub_u.publish(self._last_torque)
+            return
+        stamp, vector = self._torque_parts
+        set_stamp(stamp, ns)
+        vec_to_msg((0.0, 0.0, 0.0), vector)
+        self._last_ns = ns
+        self._last_torque = self._torque_msg
+        self.counters['idle'] += 1
+        self._pub_u.publish(self._torque_msg)
+
+    def _publish_zero(self, now):
+        """Real time: publish zero torque in the estimates' time base; return its stamp."""
+        msg = Vector3Stamped()
+        # the last estimate's stamp + the time since then (the plant rejects a torque
+        # older than the last one it accepted)
+        stamp = now if self._last_ns is None or self._last_rx is None else \
+            self._last_ns + (now - self._last_rx)
+        msg.header.stamp = ns_to_stamp(stamp)
+        msg.header.frame_id = 'body'
+        self._pub_u.publish(msg)
+        self._last_torque = msg
+        return stamp
+
+    def release_node(self):
+        """Cleanup / shutdown: write the timing record."""
         self.timing.write()
 
 

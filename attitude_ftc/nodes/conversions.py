@@ -76,3 +76,16 @@ def grid_seconds(delta_ns, h_ns, h):
 def vec_to_msg(v, msg):
     msg.x, msg.y, msg.z = float(v[0]), float(v[1]), float(v[2])
     return msg
+
+
+def time_text(ns, sim_time):
+    """
+    Return a log line's time of a stamp: ``t=12.340 s`` (sim time) or the ROS time.
+
+    Real time: ``ROS time 2026-12-23T17:19:33.285Z`` (UTC), not bare epoch seconds.
+    """
+    if sim_time:
+        return 't=%.3f s' % (ns / NS_PER_S)
+    import datetime
+    when = datetime.datetime.fromtimestamp(ns // 1_000_000 / 1000.0, datetime.timezone.utc)
+    return 'ROS time %s.%03dZ' % (when.strftime('%Y-%m-%dT%H:%M:%S'), when.microsecond // 1000)

@@ -10,6 +10,15 @@ The launch arguments (strings, as launch passes them):
 
 * ``scenario``: a params file config/<scenario>.yaml (a name of
   :data:`attitude_ftc.nodes.defaults.CONFIG_FILES`); default fig4_noise_fft.
+* ``params_file``: a user's params file instead of the scenario's (sections ``/plant``,
+  ``plant``, ``/**/plant``, ... and ``/**`` for every node, as ``ros2 param dump`` or the
+  config files write them); default empty: the scenario's.
+* ``duration``: the plant's duration (s of simulated time, 0 = run forever); default
+  empty: the params file's.
+* ``overrides``: any node parameter, a YAML mapping ``{controller.t_f: 20.0,
+  plant: {disturbance: [0.1, 0.0, 0.0]}}`` (node.parameter or node: {parameter: value});
+  integers given for a double parameter are taken as doubles; an unknown node or
+  parameter is a one-line error naming the closest one. Applied last (over duration).
 * ``namespace``: the nodes' namespace (default empty: the global one).
 * ``realtime``: false (default) runs lockstep sim time; true sets lockstep:=false and
   use_sim_time:=false on every node.
@@ -32,7 +41,7 @@ namespace.
 from dataclasses import dataclass, field
 import os
 
-from .defaults import CONFIG_FILES, scenario_params
+from .defaults import CONFIG_FILES, DEFAULTS as NODE_DEFAULTS, scenario_params
 from ..bag import check_path
 from ..scenarios import SCENARIOS
 
@@ -60,6 +69,16 @@ ARGUMENTS = (
     Argument('scenario', 'fig4_noise_fft',
              'Scenario (params file config/<scenario>.yaml): one of '
              + ', '.join(CONFIG_FILES)),
+    Argument('params_file', '',
+             "A params file of your own instead of the scenario's (sections /plant, "
+             '/estimator, /controller, /reference or /** as ros2 param dump writes them); '
+             "empty: the scenario's"),
+    Argument('duration', '',
+             "Simulated seconds after which the plant stops and the launch ends, with the "
+             "convergence summary (0 = run until Ctrl-C); empty: the params file's"),
+    Argument('overrides', '',
+             'Any node parameter, as a YAML mapping: "{controller.t_f: 20.0, '
+             'plant: {disturbance: [0.1, 0.0, 0.0]}}"; applied last'),
     Argument('namespace', '', 'Namespace of every node (empty: the global namespace)'),
     Argument('realtime', 'false',
              'false: lockstep sim time (the plant owns /clock); true: real time, '
@@ -70,6 +89,8 @@ ARGUMENTS = (
 )
 
 DEFAULTS = {a.name: a.default for a in ARGUMENTS}
+#: the controller's mode when a params file does not set it
+CONTROLLER_MODE = NODE_DEFAULTS['controller']['mode']
 
 
 @dataclass(frozen=True)
@@ -107,32 +128,87 @@ def config_file(scenario):
     return scenario + '.yaml'
 
 
+def _load_params(path):
+    """Return the YAML mapping of a params file; ValueError (one line) if it is none."""
+    import yaml
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f)
+    except OSError as exc:
+        raise ValueError('launch argument params_file: cannot read %s (%s)' % (
+            path, exc.strerror or exc)) from None
+    except yaml.YAMLError as exc:
+        raise ValueError('launch argument params_file: %s is not YAML (%s)' % (
+            path, str(exc).splitlines()[0])) from None
+    if not isinstance(data, dict):
+        raise ValueError('launch argument params_file: %s is not a params file (a mapping '
+                         'of node names to ros__parameters)' % path)
+    return data
+
+
+def file_section(data, name):
+    """
+    Return the parameters of node ``name`` in a params file's mapping.
+
+    Those of ``/**``, then ``/**/<name>``, ``<name>``, ``/<name>`` (later ones win).
+    """
+    out = {}
+    for key in ('/**', '/**/' + name, name, '/' + name):
+        section = data.get(key)
+        if isinstance(section, dict):
+            out.update(section.get('ros__parameters') or {})
+    return out
+
+
 def params_text(node, config_dir):
     """
     Return the params file (YAML text) of ``node``, None if it has no params file.
 
-    ``node``'s section of ``config_dir``/``node.params_file``, keyed ``/**/<name>``.
+    ``node``'s section of ``node.params_file`` (a name under ``config_dir`` or an
+    absolute path), keyed ``/**/<name>``.
     """
     if not node.params_file:
         return None
     import yaml
-    with open(os.path.join(config_dir, node.params_file)) as f:
-        data = yaml.safe_load(f)
-    section = data.get('/' + node.name, {}).get('ros__parameters', {})
+    data = _load_params(os.path.join(config_dir, node.params_file))
+    section = file_section(data, node.name)
     return yaml.safe_dump({'/**/' + node.name: {'ros__parameters': section}})
 
 
+def _duration(text):
+    import math
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0.0):
+        raise ValueError('launch argument duration must be a number of seconds >= 0 '
+                         '(0 = run forever), got %r' % text)
+    return value
+
+
 def plan(scenario=DEFAULTS['scenario'], namespace=DEFAULTS['namespace'],
-         realtime=DEFAULTS['realtime'], record=DEFAULTS['record']):
+         realtime=DEFAULTS['realtime'], record=DEFAULTS['record'],
+         params_file=DEFAULTS['params_file'], duration=DEFAULTS['duration'],
+         overrides=DEFAULTS['overrides']):
     """Return the NodePlans of a launch with these argument values (strings)."""
-    params = config_file(scenario)
+    from .overrides import parse_overrides
     lockstep = not _flag('realtime', realtime)
+    user = parse_overrides(overrides)
+    if params_file:
+        params = os.path.abspath(os.path.expanduser(params_file))
+        file_mode = file_section(_load_params(params), 'controller').get('mode')
+    else:
+        params = config_file(scenario)
+        file_mode = scenario_params(SCENARIOS[scenario])['controller']['mode']
+    mode = user.get('controller', {}).get('mode', file_mode or CONTROLLER_MODE)
     overrides = {} if lockstep else {'lockstep': False, 'use_sim_time': False}
-    mode = scenario_params(SCENARIOS[scenario])['controller']['mode']
     names = ['plant', 'estimator', 'controller'] + (['reference'] if mode == 'track'
                                                     else [])
     nodes = [NodePlan(n, n, namespace, params, dict(overrides), ends_launch=n == 'plant')
              for n in names]
+    if duration != '':
+        nodes[0].overrides['duration'] = _duration(duration)
     if record:
         reason = check_path(record)
         if reason:
@@ -143,7 +219,16 @@ def plan(scenario=DEFAULTS['scenario'], namespace=DEFAULTS['namespace'],
             nodes[0].overrides['start_subscribers'] = START_SUBSCRIBERS
             recorder['wait_for'] = list(published_topics(mode))
         nodes.insert(0, NodePlan('recorder', 'recorder', namespace, None, recorder))
+    apply_overrides(nodes, user)
     return nodes
+
+
+def apply_overrides(nodes, user):
+    """Put the user's overrides {node: {parameter: value}} on top of the NodePlans."""
+    from .overrides import check_overrides
+    by_name = {n.name: n for n in nodes}
+    for name, values in check_overrides(user, by_name).items():
+        by_name[name].overrides.update(values)
 
 
 def published_topics(mode):

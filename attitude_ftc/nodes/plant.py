@@ -17,7 +17,13 @@ subscriptions are volatile. If no matching torque arrives within
 ``torque_timeout`` seconds of wall time, the plant counts a timeout, logs a warning and
 publishes the current state again (all nodes de-duplicate by stamp); while no estimator
 subscribes or no controller publishes yet it counts and logs that it is waiting
-(``unconnected``). A missing node never hangs the loop silently.
+(``unconnected``). A missing node never hangs the loop silently. The loop starting up
+is no fault: for ``STARTUP_GRACE_S`` after the initial state went out, a missing first
+torque (separate processes still discovering each other) is counted as
+``startup_waits`` and logged at INFO; the state goes out again all the same.
+
+The ``plant`` process (not ``sim``, which prints its own) prints the convergence
+summary ``sim`` prints when it reaches its duration (``summary``, :mod:`.summary`).
 
 Start gate (lockstep only): with ``start_subscribers`` N > 0 the initial state is
 published only once truth/attitude and truth/angular_velocity have at least N matched
@@ -59,7 +65,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from . import qos
-from .conversions import period_ns, set_stamp, sigma_to_quat_msg, vec_to_msg
+from .conversions import period_ns, set_stamp, sigma_to_quat_msg, time_text, vec_to_msg
 from .defaults import DEFAULTS
 from .diagnostics import OK, publish_periodically, RollingStats, TimingRecord, WARN
 from .entry import run
@@ -67,6 +73,7 @@ from .input_guard import InputGuard
 from .params import (control_period_spec, inertia_spec, INF, lockstep_spec, node_options,
                      ParamGlue, Spec, timing_record_spec)
 from .startup import StartupRepeater
+from .summary import SummaryCollector
 from ..control import saturate_t
 from ..dynamics import RigidBody
 from ..quaternion import wire_t
@@ -77,6 +84,10 @@ GATE_POLL_S = 0.02
 # A gated (recorded) lockstep plant waits for its readers' acknowledgements this often.
 ACK_EVERY = 500
 ACK_TIMEOUT_S = 10.0
+# Lockstep: for this long (s, wall time) after the initial state went out, a missing first
+# torque is the loop starting up (separate processes discover each other in seconds on a
+# loaded machine), logged at INFO; after it, or once the loop has run, a WARN.
+STARTUP_GRACE_S = 30.0
 
 SPECS = [
     inertia_spec(_D['inertia'], 'of the body'),
@@ -116,6 +127,10 @@ SPECS = [
          'estimator and a recorder); 0 = start at once. Ignored in real time. Start-up only',
          range=(0, 1000), read_only=True),
     timing_record_spec('cmd/torque accepted'),
+    Spec('summary', True,
+         'The plant process (not sim, which prints its own): at the duration, print the '
+         "convergence summary sim prints, from the trajectory and the controller's "
+         'controller/status stream (subscribed to for it). Start-up only', read_only=True),
 ]
 
 
@@ -149,7 +164,8 @@ class Plant(Node):
     kwargs go to rclpy.node.Node (context, parameter_overrides, cli_args, namespace, ...).
     """
 
-    def __init__(self, **kwargs):
+    def __init__(self, summary=False, **kwargs):
+        """``summary``: the plant process's end-of-run summary (:mod:`.summary`) if wanted."""
         super().__init__('plant', **node_options(kwargs))
         self._params = ParamGlue(self, SPECS, _build, self._apply)
         v = self._params.values
@@ -169,7 +185,7 @@ class Plant(Node):
         self.counters = {'steps': 0, 'torque_timeouts': 0, 'stale_torques': 0,
                          'bad_torques': 0, 'republished': 0, 'unconnected': 0,
                          'late_ticks': 0, 'saturated': 0, 'repeated_torques': 0,
-                         'startup_repeats': 0, 'ack_timeouts': 0}
+                         'startup_repeats': 0, 'ack_timeouts': 0, 'startup_waits': 0}
         self._history = []              # (ns, sigma, omega) per state; u per step
         self._u_history = []
         # A plant that runs forever (duration 0) without a record_path keeps no history:
@@ -181,6 +197,7 @@ class Plant(Node):
         self._u = (0.0, 0.0, 0.0)
         self._u_rx = None               # monotonic time of the last torque (real time)
         self._last_pub = None           # monotonic time of the last state publication
+        self._started = None            # monotonic time the initial state went out
 
         # lockstep: the pending state goes out again until the first torque answers it
         self.startup = StartupRepeater(self, self._send_state, self._lockstep, retry=True)
@@ -214,6 +231,9 @@ class Plant(Node):
         self._gate = None               # lockstep: timer polling the start_subscribers gate
         self._ack_every = (ACK_EVERY if self._lockstep and v['start_subscribers'] > 0
                            else 0)
+        # subscribes to the statuses before the initial state goes out
+        self.summary = (SummaryCollector(self) if summary and v['summary'] and
+                        v['duration'] > 0.0 else None)
         if self._lockstep:
             self.create_timer(min(0.05, v['torque_timeout'] / 4.0), self._watchdog,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -234,6 +254,7 @@ class Plant(Node):
     def _start(self):
         """Lockstep: publish the initial state; the loop answers it."""
         self._publish_state()
+        self._started = time.monotonic()
         self.startup.sample()
 
     def _on_gate(self):
@@ -426,17 +447,29 @@ class Plant(Node):
                     else 'no cmd/torque publisher (controller)'),
                 throttle_duration_sec=5.0)
             return
-        self.counters['torque_timeouts'] += 1
         self.counters['republished'] += 1
-        self.get_logger().warning(
-            'no cmd/torque stamped t=%.3f s within %.3g s (timeouts: %d); publishing the '
-            'state again' % (self.now_ns * 1e-9, timeout, self.counters['torque_timeouts']),
-            throttle_duration_sec=5.0)
+        if self.k == 0 and now - self._started < STARTUP_GRACE_S:
+            self.counters['startup_waits'] += 1
+            self.get_logger().info(
+                'starting: no cmd/torque for the initial state (t=%.3f s) yet; publishing '
+                'it again' % (self.now_ns * 1e-9), throttle_duration_sec=5.0)
+        else:
+            self.counters['torque_timeouts'] += 1
+            self.get_logger().warning(
+                'no cmd/torque stamped t=%.3f s within %.3g s (timeouts: %d); publishing '
+                'the state again (is the controller active? `ros2 lifecycle get '
+                '/controller`)' % (self.now_ns * 1e-9, timeout,
+                                   self.counters['torque_timeouts']),
+                throttle_duration_sec=5.0)
         self._publish_state()
 
     def _finish(self):
-        self.get_logger().info('duration reached at t=%.3f s after %d steps' % (
-            self.now_ns * 1e-9, self.k))
+        if self._lockstep:
+            at = time_text(self.now_ns, True)
+        else:                           # plant time from its t = 0, and the ROS time
+            at = '%s (%s)' % (time_text(self.now_ns - self.t0_ns, True),
+                              time_text(self.now_ns, False))
+        self.get_logger().info('duration reached at %s after %d steps' % (at, self.k))
         self._write_record()
         self.done.set_result(self.now_ns)
 
@@ -497,9 +530,9 @@ class Plant(Node):
 
 
 def _until_done(nodes):
-    done = nodes[0].done
-    done.add_done_callback(_ignore_stop_signals)
-    return done
+    plant = nodes[0]
+    plant.done.add_done_callback(_ignore_stop_signals)
+    return plant.summary.done if plant.summary is not None else plant.done
 
 
 def _ignore_stop_signals(_):
@@ -515,7 +548,7 @@ def _ignore_stop_signals(_):
 
 def main(args=None):
     """Run the plant process; it exits (status 0) once the plant has reached its duration."""
-    return run([Plant], args, until=_until_done)
+    return run([lambda: Plant(summary=True)], args, until=_until_done)
 
 
 if __name__ == '__main__':
