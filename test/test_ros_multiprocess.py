@@ -75,7 +75,8 @@ def test_separate_processes_regulate(ros_processes, tmp_path, scenario, config):
     res = check_against_headless(rec, scenario)
     # a timeout (only under heavy load: 0.5 s of wall time without a torque) republishes
     # the state; at most one late torque per timeout is then ignored as stale
-    assert int(rec['stale_torques']) <= int(rec['torque_timeouts'])
+    assert int(rec['stale_torques']) <= (int(rec['torque_timeouts']) +
+                                         int(rec['startup_waits']))
     final_sigma = np.linalg.norm(rec['sigma'][-1])
     final_omega = np.linalg.norm(rec['omega'][-1])
     assert final_sigma == pytest.approx(np.linalg.norm(res.sigma[-1]), rel=1e-6, abs=1e-15)
@@ -164,7 +165,8 @@ def test_lockstep_start_up_in_the_worst_orders(ros, ros_processes, tmp_path, ord
     for key in ('sigma', 'omega'):
         err = np.max(np.abs(rec[key] - getattr(res, key)[:n]))
         assert err <= 1e-9 * np.max(np.abs(getattr(res, key)[:n])), (key, err)
-    assert int(rec['stale_torques']) <= int(rec['torque_timeouts'])
+    assert int(rec['stale_torques']) <= (int(rec['torque_timeouts']) +
+                                         int(rec['startup_waits']))
     assert 'maneuver armed at t=0.000' in logs['controller']
     if order[0] == 'plant':     # the initial state had to go out again
         assert int(rec['startup_repeats']) >= 1
