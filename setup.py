@@ -53,6 +53,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
         ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
+        # the Foxglove layout of a recorded bag (docs/ROS_launch_record.md)
+        ('share/' + package_name + '/foxglove', ['config/foxglove/attitude_loop.json']),
     ],
     install_requires=['setuptools', 'numpy', 'scipy'],
     zip_safe=True,

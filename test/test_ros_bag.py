@@ -189,6 +189,13 @@ def test_ros_bag_topics_types_metadata(runs):
     assert info['duration']['nanoseconds'] <= N * H_NS, info['duration']
 
 
+def test_ros_bag_has_every_topic_the_foxglove_layout_plots(runs):
+    from attitude_ftc import foxglove_layout
+    _, msgs = runs['ros']
+    for topic, _ in foxglove_layout.message_paths():
+        assert msgs.get(topic), '%s: not in the bag of the lockstep loop' % topic
+
+
 def test_ros_bag_is_the_whole_run(runs):
     """
     Every step of the run is in the bag, none lost (a deep reliable queue).
