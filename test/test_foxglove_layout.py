@@ -26,7 +26,7 @@ def _message_class(type_name):
 
 
 def _field_type(cls, path):
-    """The type name of ``path`` (a.b.c) in message class ``cls``."""
+    """Return the type name of ``path`` (a.b.c) in message class ``cls``."""
     kind = None
     for part in path.split('.'):
         fields = cls.get_fields_and_field_types()

@@ -218,7 +218,7 @@ def test_every_executable_is_a_console_script():
 
 
 def _declarations(tree):
-    """The DeclareLaunchArgument calls of a parsed file: (call, enclosing comprehension)."""
+    """Return the DeclareLaunchArgument calls of a file: (call, enclosing comprehension)."""
     parents = {child: node for node in ast.walk(tree) for child in ast.iter_child_nodes(node)}
     out = []
     for node in ast.walk(tree):

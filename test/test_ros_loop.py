@@ -79,10 +79,10 @@ def test_lockstep_equals_headless_sampled_simulation(ros, scenario):
     n = plant.k
     assert ctl.counters['updates'] == n and est.counters['estimates'] >= n
     # a torque_timeout or a start-up wait (a stall of 0.5 s, e.g. at start-up on a loaded
-    # machine) makes the plant publish the state again; its answer then comes twice, the second is a repeat
-    # (repeated_torques), never stale
+    # machine) makes the plant publish the state again; its answer then comes twice, the
+    # second is a repeat (repeated_torques), never stale
     assert plant.counters['stale_torques'] <= (plant.counters['torque_timeouts'] +
-                                            plant.counters['startup_waits'])
+                                               plant.counters['startup_waits'])
     if scenario == 'fig3_tracking':
         assert ref.counters['published'] >= n
 

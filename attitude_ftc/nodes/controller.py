@@ -225,7 +225,7 @@ class Controller(ManagedNode):
         self.autostart()
 
     def configure_node(self):
-        """The configure transition: the core controller, topics, services, timers."""
+        """Configure: build the core controller, create the topics, services, timers."""
         v = self._params.values
         reason = self._params.check(v)
         if reason:
@@ -550,7 +550,7 @@ class Controller(ManagedNode):
 
     def _idle(self, ns):
         """
-        An estimate while inactive: lockstep answers it with zero torque, real time ignores it.
+        Answer an estimate while inactive: zero torque in lockstep, nothing in real time.
 
         Lockstep answers only once the controller has been active since it was configured
         (a loop under a supervisor waits at t = 0 until the first activation).

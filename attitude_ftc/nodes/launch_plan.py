@@ -74,7 +74,7 @@ ARGUMENTS = (
              '/estimator, /controller, /reference or /** as ros2 param dump writes them); '
              "empty: the scenario's"),
     Argument('duration', '',
-             "Simulated seconds after which the plant stops and the launch ends, with the "
+             'Simulated seconds after which the plant stops and the launch ends, with the '
              "convergence summary (0 = run until Ctrl-C); empty: the params file's"),
     Argument('overrides', '',
              'Any node parameter, as a YAML mapping: "{controller.t_f: 20.0, '

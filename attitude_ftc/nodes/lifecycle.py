@@ -89,7 +89,7 @@ class ManagedNode(LifecycleNode):
     # -- state ----------------------------------------------------------------------
     @property
     def configured(self):
-        """True while inactive or active."""
+        """Return whether the node is inactive or active."""
         return self.lifecycle_state in ('inactive', 'active')
 
     @property

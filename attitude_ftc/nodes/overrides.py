@@ -1,4 +1,4 @@
-"""
+r"""
 Parameter overrides from the launch command line (``overrides:=``).
 
     ros2 launch attitude_ftc attitude_loop.launch.py \\

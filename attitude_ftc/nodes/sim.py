@@ -33,6 +33,7 @@ from .summary import SummaryCollector
 
 NODE_CLASSES = (Plant, Estimator, Controller, Reference)
 
+
 def create_nodes(**kwargs):
     """
     Create the four loop nodes (plant first: it publishes the initial state).
