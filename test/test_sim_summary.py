@@ -18,17 +18,23 @@ import pytest
 pytestmark = pytest.mark.ros
 
 
-def _run_sim(ros_processes, *extra):
-    p = ros_processes.start('sim', '--ros-args', '--params-file',
-                            ros_processes.install.config('fig1_regulation'), *extra)
+def _log_at_exit(ros_processes, p):
+    """Wait (bounded) until process ``p`` exits by itself; return its output."""
     deadline = time.monotonic() + 300.0
     while p.poll() is None:
-        assert time.monotonic() < deadline, 'sim never exited:\n' + ros_processes.logs()
+        assert time.monotonic() < deadline, '%s never exited:\n%s' % (
+            p.name, ros_processes.logs())
         time.sleep(0.1)
     log = ros_processes.log(p)
     assert p.returncode == 0, log
     assert 'Traceback' not in log
     return log
+
+
+def _run_sim(ros_processes, *extra):
+    return _log_at_exit(ros_processes, ros_processes.start(
+        'sim', '--ros-args', '--params-file', ros_processes.install.config('fig1_regulation'),
+        *extra))
 
 
 def _summary_lines(log):
@@ -58,13 +64,7 @@ def test_plant_process_prints_the_summary_once(ros_processes):
     args = ['--ros-args', '--params-file', ros_processes.install.config('fig1_regulation')]
     others = [ros_processes.start(exe, *args) for exe in ('controller', 'estimator')]
     plant = ros_processes.start('plant', *(args + ['-p', 'duration:=5.0']))
-    deadline = time.monotonic() + 300.0
-    while plant.poll() is None:
-        assert time.monotonic() < deadline, 'plant never exited:\n' + ros_processes.logs()
-        time.sleep(0.1)
-    log = ros_processes.log(plant)
-    assert plant.returncode == 0, log
-    got = _summary_lines(log)
+    got = _summary_lines(_log_at_exit(ros_processes, plant))
     n, want = _headless(5.0)
     rows = [line for line in got if not line.startswith('plant:')]
     assert len(rows) == len(want) - 1, '\n'.join(got)
@@ -86,11 +86,7 @@ def test_sim_prints_the_summary_of_the_headless_run(ros_processes, duration):
     log = _run_sim(ros_processes, '-p', 'duration:=%r' % duration)
     got = _summary_lines(log)
     res = simulate(SCENARIOS['fig1_regulation'], sampled=True)
-    n = int(round(duration / 0.01))        # control period of fig1_regulation.yaml
-    rec = {'t': res.t[:n + 1], 'sigma': res.sigma[:n + 1], 'omega': res.omega[:n + 1],
-           'u': res.u[:n], 'steps': n}
-    statuses = {round(t * 1e9): {'mu': mu} for t, mu in zip(res.t[:n + 1], res.mu[:n + 1])}
-    want = format_summary(rec, statuses).splitlines()
+    n, want = _headless(duration)
     rows = [line for line in got if not line.startswith(('mu capped', 'plant:'))]
     assert rows == want[:-1], '\n'.join(got)
     plant = [line for line in got if line.startswith('plant:')]

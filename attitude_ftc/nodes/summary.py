@@ -20,12 +20,15 @@ controller's update of each state. A :class:`SummaryCollector` gets the updates
 ``done`` completes once the plant has reached its duration and the update of its final
 state is in (lockstep; bounded by :data:`DRAIN_TIMEOUT`, and by :data:`QUIET` s without
 a status in the plant process), or after :data:`REALTIME_DRAIN` s (real time), after the
-summary has been printed. Real-time times are given from the plant's t = 0.
+summary has been printed. Real time: times from the plant's t = 0, and each state's mu is
+that of the newest status stamped at or before it (the statuses carry the estimator's
+sample times).
 """
 import json
 import sys
 import time
 
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
 from std_msgs.msg import String
@@ -53,6 +56,20 @@ def format_summary(rec, statuses):
         return summary(rec, statuses)
     from ..simulate import table_times
     return summary(rec, statuses, times=table_times(end))
+
+
+def _on_states(statuses, state_ns):
+    """
+    Real time: key each plant state by the newest status stamped at or before it.
+
+    The controller's statuses carry the estimator's sample times, not the plant's state
+    times; the summary looks mu up at the state times.
+    """
+    if not statuses:
+        return {}
+    keys = np.array(sorted(statuses), dtype=np.int64)
+    idx = np.searchsorted(keys, state_ns, side='right') - 1
+    return {int(ns): statuses[int(keys[i])] for ns, i in zip(state_ns, idx) if i >= 0}
 
 
 class SummaryCollector:
@@ -136,8 +153,9 @@ class SummaryCollector:
         else:
             rec.update(self.plant.counters)
             self.statuses = self._statuses()
-            t0 = int(rec['t_ns'][0])
-            if t0:                      # real time: times from the plant's t = 0
+            if not self.plant.get_parameter('lockstep').value:
+                self.statuses = _on_states(self.statuses, rec['t_ns'])
+                t0 = int(rec['t_ns'][0])  # times from the plant's t = 0
                 rec['t_ns'] = rec['t_ns'] - t0
                 rec['t'] = rec['t_ns'] / 1e9
                 self.statuses = {ns - t0: st for ns, st in self.statuses.items()}
