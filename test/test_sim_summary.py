@@ -13,6 +13,7 @@ import time
 from attitude_ftc.nodes.summary import format_summary
 from attitude_ftc.scenarios import SCENARIOS
 from attitude_ftc.simulate import simulate
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.ros
@@ -100,3 +101,14 @@ def test_sim_prints_the_summary_of_the_headless_run(ros_processes, duration):
         assert s['cap_reason'] == 'guard' and abs(s['cap_time'] - 26.90) < 0.005
         assert capped == ['mu capped at maneuver time %.2f s (guard), mu = %.4g' % (
             s['cap_time'], res.mu[-1])], got
+
+
+@pytest.mark.parametrize('end, last_row', [(30.0, 29.99), (60.0, 60.0), (5.0, 5.0)])
+def test_summary_table_reaches_the_end_of_any_run(end, last_row):
+    """The scenarios' 30 s runs get the demo's times; others rows up to their end."""
+    n = int(round(end / 0.01))
+    t = np.arange(n + 1) * 0.01
+    rec = {'t': t, 'sigma': np.ones((n + 1, 3)), 'omega': np.ones((n + 1, 3)),
+           'u': np.ones((n, 3)), 'steps': n}
+    rows = format_summary(rec, {}).splitlines()
+    assert float(rows[-3].split()[0]) == last_row, rows

@@ -498,9 +498,11 @@ class Controller(ManagedNode):
         self._stale = True
         self.counters['watchdog_zero'] += 1
         stamp = self._publish_zero(now)
-        self.get_logger().warning('STALE: no estimate for %.3g s: zero torque published; '
-                                  'the maneuver re-arms when estimates resume' % timeout,
-                                  throttle_duration_sec=5.0)
+        # no plant listening any more (the end of a run): not a fault of the loop
+        log = (self.get_logger().warning if self._pub_u.get_subscription_count()
+               else self.get_logger().info)
+        log('STALE: no estimate for %.3g s: zero torque published; the maneuver re-arms '
+            'when estimates resume' % timeout, throttle_duration_sec=5.0)
         if self._pub_status.get_subscription_count():
             st = self.status(ns_to_sec(stamp))
             st.update(u=[0.0, 0.0, 0.0], u_norm=0.0, saturated=False)

@@ -464,6 +464,11 @@ class Plant(Node):
         self._publish_state()
 
     def _finish(self):
+        # the run is over: no torque is applied any more, and the controller sees that
+        # nobody listens (its watchdog does not take the end of the run for a fault); the
+        # subscription goes from a timer, not from within its own callback
+        self._end_timer = self.create_timer(0.0, self._stop_listening,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
         if self._lockstep:
             at = time_text(self.now_ns, True)
         else:                           # plant time from its t = 0, and the ROS time
@@ -472,6 +477,10 @@ class Plant(Node):
         self.get_logger().info('duration reached at %s after %d steps' % (at, self.k))
         self._write_record()
         self.done.set_result(self.now_ns)
+
+    def _stop_listening(self):
+        self.destroy_timer(self._end_timer)
+        self.destroy_subscription(self._sub_torque)
 
     # -- output -------------------------------------------------------------------------
     def trajectory(self):

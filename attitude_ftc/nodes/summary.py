@@ -37,9 +37,10 @@ from . import qos
 from .conversions import ns_to_sec
 from .report import summary
 
-# A run this long gets the demo's summary times (report.summary's defaults); a shorter
-# one the headless simulator's round times up to its end.
+# A run this long (the scenarios' 30 s) gets the demo's summary times (report.summary's
+# defaults); any other the headless simulator's round times up to its end.
 DEMO_END = 29.99
+DEMO_LAST = 30.01
 # Bounded wait (wall time) for the update of the last state after the plant is done; a
 # guard against hangs only.
 DRAIN_TIMEOUT = 10.0
@@ -52,7 +53,7 @@ QUIET = 1.0
 def format_summary(rec, statuses):
     """Return the demo's summary of a plant trajectory and the controller's statuses."""
     end = float(rec['t'][-1])
-    if end >= DEMO_END:
+    if DEMO_END <= end <= DEMO_LAST:
         return summary(rec, statuses)
     from ..simulate import table_times
     return summary(rec, statuses, times=table_times(end))
