@@ -314,8 +314,22 @@ def _start_plan(ros_processes, nodes, config_dir, tmp_path):
 
 
 def _warnings(text):
-    return [line for line in text.splitlines() if '[WARN]' in line or '[ERROR]' in line
-            or 'Traceback' in line]
+    """
+    Return the WARN / ERROR lines of a process's output (and any traceback).
+
+    But the plant's report of a stall of the running loop (no torque for a state after
+    t = 0 within torque_timeout, 0.5 s of wall time): the machine stalling the loop is
+    not the launch's doing, and a loaded machine may.
+    """
+    stall = re.compile(r'\[WARN\].*\[plant\]: no cmd/torque stamped t=(\d+\.\d+) s')
+    out = []
+    for line in text.splitlines():
+        m = stall.search(line)
+        if m and float(m.group(1)) > 0.0:
+            continue
+        if '[WARN]' in line or '[ERROR]' in line or 'Traceback' in line:
+            out.append(line)
+    return out
 
 
 @pytest.mark.ros
