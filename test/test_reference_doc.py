@@ -15,7 +15,11 @@ import pytest
 pytestmark = pytest.mark.ros
 
 ROOT = Path(__file__).resolve().parents[1]
-NAMESPACE = '/sat1'     # relative names must follow it
+# Relative names must follow the namespace. One namespace per case: a node of the same
+# name that an earlier case destroyed can stay in this process's graph cache for a while
+# (its participant's removal is asynchronous), and a graph query by node name may answer
+# for it (a lifecycle node that shut down keeps only ~/transition_event until destroyed).
+NAMESPACE = '/sat1'
 
 
 def _graph(node):
@@ -76,6 +80,8 @@ def _cases():
 @pytest.mark.parametrize('mod_name,class_name,exe,wheels', list(_cases()))
 def test_live_topics_equal_the_table(ros, tmp_path, mod_name, class_name, exe, wheels,
                                      lockstep):
+    namespace = '%s_%s%s_%s' % (NAMESPACE, exe, '_wheels' if wheels else '',
+                                'lockstep' if lockstep else 'realtime')
     from rclpy.parameter import Parameter
     module = importlib.import_module('attitude_ftc.nodes.' + mod_name)
     ctx = ros.context()
@@ -89,8 +95,8 @@ def test_live_topics_equal_the_table(ros, tmp_path, mod_name, class_name, exe, w
     if 'path' in names:                 # the recorder's required bag folder
         overrides.append(Parameter('path', value=str(tmp_path / 'bag')))
     node = ros.add(ex, getattr(module, class_name)(
-        context=ctx, namespace=NAMESPACE, parameter_overrides=overrides))
-    assert node.get_fully_qualified_name() == '%s/%s' % (NAMESPACE, exe)
+        context=ctx, namespace=namespace, parameter_overrides=overrides))
+    assert node.get_fully_qualified_name() == '%s/%s' % (namespace, exe)
     rows = _rows(node, module.TOPICS, lockstep, wheels)
     want = _expected(rows)
     deadline = time.monotonic() + 30.0

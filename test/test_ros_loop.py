@@ -78,10 +78,11 @@ def test_lockstep_equals_headless_sampled_simulation(ros, scenario):
         assert err <= 1e-9, (key, err)
     n = plant.k
     assert ctl.counters['updates'] == n and est.counters['estimates'] >= n
-    # a torque_timeout (a stall of 0.5 s, e.g. at start-up on a loaded machine) makes the
-    # plant publish the state again; its answer then comes twice, the second is a repeat
-    # (repeated_torques), never stale
-    assert plant.counters['stale_torques'] <= plant.counters['torque_timeouts']
+    # a torque_timeout or a start-up wait (a stall of 0.5 s, e.g. at start-up on a loaded
+    # machine) makes the plant publish the state again; its answer then comes twice, the
+    # second is a repeat (repeated_torques), never stale
+    assert plant.counters['stale_torques'] <= (plant.counters['torque_timeouts'] +
+                                               plant.counters['startup_waits'])
     if scenario == 'fig3_tracking':
         assert ref.counters['published'] >= n
 
@@ -139,8 +140,9 @@ def test_missing_nodes_are_reported_not_a_hang(ros):
     No controller: the plant reports that it waits for the loop.
 
     A controller that is there but does not answer (track mode without a reference node): counted
-    timeouts, the state is published again, and the estimator answers the repeated sample with the
-    same estimate (no second noise draw).
+    waits (start-up: the initial state; a timeout once the loop has run), the state is published
+    again, and the estimator answers the repeated sample with the same estimate (no second noise
+    draw).
     """
     ctx = ros.context(['--ros-args', '-p', 'use_sim_time:=true', '-p',
                        'torque_timeout:=0.05'])
@@ -151,9 +153,9 @@ def test_missing_nodes_are_reported_not_a_hang(ros):
     assert plant.k == 0 and plant.counters['torque_timeouts'] == 0
     ctl = ros.add(ex, Controller(context=ctx, parameter_overrides=[
         Parameter('mode', value='track')]))
-    ros.spin_until(ex, lambda: plant.counters['torque_timeouts'] >= 3 and
+    ros.spin_until(ex, lambda: plant.counters['startup_waits'] >= 3 and
                    est.counters['repeated'] >= 2)
-    assert plant.k == 0
+    assert plant.k == 0 and plant.counters['torque_timeouts'] == 0
     assert est.counters['estimates'] == 1
     assert ctl.counters['updates'] == 0
 
