@@ -18,6 +18,13 @@ import numpy as np
 from .allocation import Allocator
 from .wheels import WheeledBody
 
+#: Why a loop with wheels refuses the disturbance observer (the headless loop and the
+#: controller node): its model is the ideal actuator's (no omega^* h_w, the controller's
+#: torque as the one applied), so with wheels it would take the wheels' gyroscopic torque
+#: and the allocator's saturation for a disturbance.
+OBSERVER_WITH_WHEELS = ('the disturbance observer does not model reaction wheels (h_w, '
+                        'allocation); turn one of them off')
+
 
 class WheelHistory:
     """Wheel time histories of a run (arrays over the samples, one column per wheel)."""
@@ -53,11 +60,7 @@ class WheelLoop:
 
     def __init__(self, scn, n):
         if getattr(scn.controller, 'disturbance_observer', False):
-            # its model is the ideal actuator's (no omega^* h_w, the controller's torque as
-            # the one applied): with wheels it would take the wheels' gyroscopic torque and
-            # the allocator's saturation for a disturbance
-            raise ValueError('scenario %r: the disturbance observer does not model reaction '
-                             'wheels (h_w, allocation); turn one of them off' % scn.name)
+            raise ValueError('scenario %r: %s' % (scn.name, OBSERVER_WITH_WHEELS))
         self.wheels = scn.wheels
         self.body = WheeledBody(scn.plant_inertia, self.wheels)
         self.allocator = Allocator(self.wheels)

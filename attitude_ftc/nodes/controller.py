@@ -67,6 +67,7 @@ from .startup import StartupRepeater
 from .sync import REFERENCE_TOPICS, STATE_TOPICS
 from ..control import ControllerConfig, FiniteTimeController, MODES, MU_CAPS, saturate_t
 from ..quaternion import to_mrp_t
+from ..wheel_loop import OBSERVER_WITH_WHEELS
 
 _D = DEFAULTS['controller']
 
@@ -166,9 +167,7 @@ def _build(v):
     """Check the values on set: build the ControllerConfig and the wheel array (ValueError)."""
     if 'wheel_axes' in v and wheels_glue.array_of(v) is not None and \
             v.get('disturbance_observer'):
-        # as the headless wheel loop refuses it (attitude_ftc.wheel_loop)
-        raise ValueError('the disturbance observer does not model reaction wheels (h_w, '
-                         'allocation); turn one of them off')
+        raise ValueError(OBSERVER_WITH_WHEELS)  # as the headless wheel loop refuses it
     return make_config(v)
 
 
