@@ -340,6 +340,14 @@ class Processes:
             p.log_file.flush()
         return p.log_path.read_text()
 
+    def wait_exit(self, p, timeout=300.0):
+        """Wait until ``p`` exits by itself (bounded: a guard against hangs); return its log."""
+        try:
+            p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError('%s never exited:\n%s' % (p.name, self.logs())) from None
+        return self.log(p)
+
     def stop(self, p, timeout=10.0):
         """SIGINT (rclpy shuts down cleanly), then SIGKILL. Returns the exit status."""
         if p.poll() is None:

@@ -15,7 +15,6 @@ from pathlib import Path
 import re
 import subprocess
 import sys
-import time
 
 from attitude_ftc.nodes import launch_plan
 from attitude_ftc.nodes.defaults import CONFIG_FILES
@@ -350,10 +349,7 @@ def test_clean_launch_logs_no_warning_and_one_summary(ros_processes, tmp_path, s
                              record=str(tmp_path / 'bag') if record else '')
     procs = _start_plan(ros_processes, nodes, str(install.share / 'config'), tmp_path)
     plant = procs['plant']
-    deadline = time.monotonic() + 300.0
-    while plant.poll() is None:
-        assert time.monotonic() < deadline, 'plant never exited:\n' + ros_processes.logs()
-        time.sleep(0.1)
+    ros_processes.wait_exit(plant)
     assert plant.returncode == 0, ros_processes.logs()
     for name, p in procs.items():
         if name != 'plant':

@@ -112,11 +112,7 @@ def test_sim_executable_runs_the_scenario_and_exits(ros_processes, tmp_path):
     p = ros_processes.start('sim', '--ros-args', '--params-file',
                             ros_processes.install.config('fig3_tracking'),
                             '-p', 'record_path:=%s' % record)
-    deadline = time.monotonic() + 300.0
-    while p.poll() is None:
-        assert time.monotonic() < deadline, ros_processes.logs()
-        time.sleep(0.1)
-    log = ros_processes.log(p)
+    log = ros_processes.wait_exit(p)
     assert p.returncode == 0, log
     assert 'Traceback' not in log
     check_against_headless(dict(np.load(record)), 'fig3_tracking')

@@ -8,7 +8,6 @@ lockstep loop reproduces it bit for bit). The same loop as the separate processe
 ``ros2 run`` (and the launch file) starts prints the same summary once, from the plant
 process, and nothing from the others.
 """
-import time
 
 from attitude_ftc.nodes.summary import format_summary
 from attitude_ftc.scenarios import SCENARIOS
@@ -21,12 +20,7 @@ pytestmark = pytest.mark.ros
 
 def _log_at_exit(ros_processes, p):
     """Wait (bounded) until process ``p`` exits by itself; return its output."""
-    deadline = time.monotonic() + 300.0
-    while p.poll() is None:
-        assert time.monotonic() < deadline, '%s never exited:\n%s' % (
-            p.name, ros_processes.logs())
-        time.sleep(0.1)
-    log = ros_processes.log(p)
+    log = ros_processes.wait_exit(p)
     assert p.returncode == 0, log
     assert 'Traceback' not in log
     return log
