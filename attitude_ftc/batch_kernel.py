@@ -327,6 +327,7 @@ def run(scns, ctl, plant, d, sigma, omega, noise, reference, tolerance, record, 
     r_std = noise.rate_std if noisy else 0.0
     chunk = noise.CHUNK if noisy else 1
     Z = np.zeros((N, 1, 6))
+    Zbuf = np.empty((N, chunk, 6)) if noisy else None    # (runs, chunk, 6)
     zero3 = (0.0, 0.0, 0.0)
     ref = (zero3, zero3, zero3)
     truth_ref = (zero3, zero3)
@@ -339,7 +340,7 @@ def run(scns, ctl, plant, d, sigma, omega, noise, reference, tolerance, record, 
         t = i * h
         tau = t - ctl.t0
         if noisy and i % chunk == 0:
-            Z = noise.normals(chunk, by_run=True)   # (runs, chunk, 6): the model's draws
+            Z = noise.normals(chunk, by_run=True, out=Zbuf)   # the model's draws
         if tracking:
             sd, wd, wdd = reference.state_t(t)
             ref = (quaternion.wire_t(sd), wd, wdd)

@@ -91,6 +91,7 @@ class FFTCapDetector:
             self._d_tail, self._x_tail, self._x_head = (self._d[1:], self._x[1:],
                                                         self._x[:-1])
         self.skipped = 0         # single run: full-window updates decided by the bound
+        self._work = None        # fires()'s arrays, allocated on first use
 
     def update(self, value, valid=True):
         """
@@ -137,12 +138,25 @@ class FFTCapDetector:
 
         The transform of a batch, on the windows in ``buf`` as they are; it changes no state.
         """
-        x = self.buf if cand.size == len(self.fired) else self.buf[cand]
-        x = x - x.mean(axis=1, keepdims=True)   # order within the window does not change |X|
-        p = np.abs(np.fft.rfft(x, axis=1)) ** 2
-        lo = np.ascontiguousarray(p[:, self._low]).sum(axis=1)
-        hi = np.ascontiguousarray(p[:, self._high]).sum(axis=1)
-        return cand[hi > lo]
+        n = cand.size
+        if self._work is None:
+            self._work = _Workspace(len(self.fired), self.window, self._lo_band,
+                                    self._hi_band)
+        w = self._work
+        x = w.x[:n]
+        if n == len(self.fired):
+            np.copyto(x, self.buf)
+        else:
+            np.take(self.buf, cand, axis=0, out=x)
+        # order within the window does not change |X|
+        np.subtract(x, x.mean(axis=1, keepdims=True, out=w.mean[:n]), out=x)
+        p = np.abs(np.fft.rfft(x, axis=1, out=w.spec[:n]), out=w.power[:n])
+        np.square(p, out=p)
+        lo, hi = w.lo[:n], w.hi[:n]
+        np.copyto(lo, p[:, self._lo_band])
+        np.copyto(hi, p[:, self._hi_band])
+        return cand[np.add.reduce(hi, axis=1, out=w.e_hi[:n])
+                    > np.add.reduce(lo, axis=1, out=w.e_lo[:n])]
 
     def _update_one(self, value, valid):
         """:meth:`update` of a single run (``runs=None``): the same numbers, less overhead."""
@@ -180,6 +194,27 @@ class FFTCapDetector:
         # offset (a constant |omega|) goes to the transform, whose round-off then decides
         return (z * z <= 0.5 * n * e
                 and n * dd <= 2.0 * self._s2 * (n * e - z * z) * (1.0 - QUIET_MARGIN))
+
+
+class _Workspace:
+    """
+    The arrays :meth:`FFTCapDetector.fires` transforms in, allocated once per detector.
+
+    A batch tests windows at every sample; fresh temporaries of that size would cost a
+    memory map and its page faults per sample where the allocator returns them to the
+    system at once (a Dask worker sets MALLOC_TRIM_THRESHOLD_, which does that).
+    """
+
+    def __init__(self, rows, window, lo_band, hi_band):
+        bins = window // 2 + 1
+        self.x = np.empty((rows, window))
+        self.mean = np.empty((rows, 1))
+        self.spec = np.empty((rows, bins), complex)
+        self.power = np.empty((rows, bins))
+        self.lo = np.empty((rows, lo_band.stop - lo_band.start))
+        self.hi = np.empty((rows, hi_band.stop - hi_band.start))
+        self.e_lo = np.empty(rows)
+        self.e_hi = np.empty(rows)
 
 
 def _band(mask):

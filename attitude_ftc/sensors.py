@@ -98,15 +98,16 @@ class NoiseModel:
     def perfect(self):
         return self.attitude_std == 0.0 and self.rate_std == 0.0
 
-    def normals(self, n, by_run=False):
+    def normals(self, n, by_run=False, out=None):
         """
         Draw the standard normals of the next n samples.
 
         (n, 6) for one run, (n, 6, runs) for a batch (per sample 3 for the attitude error, then
-        3 for the rate); ``by_run``: (runs, n, 6) for a batch.
+        3 for the rate); ``by_run``: (runs, n, 6) for a batch, into ``out`` if given (an
+        array of that shape, reused from chunk to chunk).
         """
         if by_run and self.runs is not None:
-            z = np.empty((self.runs, n, 6))
+            z = np.empty((self.runs, n, 6)) if out is None else out
             for r, row in zip(self._rngs, z):
                 r.standard_normal(out=row)     # the numbers of standard_normal((n, 6))
             return z
