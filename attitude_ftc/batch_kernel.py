@@ -12,7 +12,10 @@ compiled function looping over the runs. Per run and sample it does what one sam
 noise model (:class:`~attitude_ftc.sensors.NoiseModel`: its normals are drawn by the
 model itself, per run from the run's generator), the controller's update, the statistics
 of :mod:`attitude_ftc.montecarlo` reduced as the samples come (no history unless asked)
-and the plant's RK4 step.
+and the plant's RK4 step. The estimator, controller and statistics go run by run (their
+libm ``tan`` and ``pow`` calls keep that loop scalar); the plant's step then goes in a
+loop of its own over the state as (component, run) rows, which LLVM vectorizes (8 runs
+per AVX-512 instruction, the same IEEE operations per lane).
 
 What is compiled, and from where: every equation is the core's own float kernel compiled
 by :func:`attitude_ftc.floatjit.float_kernel` from its one source (``law_t``,
@@ -107,13 +110,49 @@ def _build():
                      ('evaluate', schedule.GainSchedule.evaluate),
                      ('saturate_t', control.saturate_t)):
         globals()[name] = float_kernel(fn)
-    globals()['norm'] = numba.njit(cache=True)(_norm)
-    return numba.njit(cache=True)(_step)
+    globals()['norm'] = numba.njit(cache=True, inline='always')(_norm)
+    globals()['plant'] = numba.njit(cache=True, error_model='numpy')(_plant)
+    return numba.njit(cache=True, error_model='numpy')(_step)
 
 
 # the compiled kernels _step calls, set by _build (numba takes globals as constants)
 law_t = lyapunov_t = tracking_errors_t = compose_t = rotvec_t = wire_t = step_t = None
-evaluate = saturate_t = norm = None
+evaluate = saturate_t = norm = plant = None
+
+
+def _plant(X, J, Ji, T, h, substeps):
+    """
+    Step every run's state X (6, N) by h under its held torque T (3, N); returns the finite.
+
+    ``RigidBody.step_t`` per run, in place. With one RK4 step per period (the default) the
+    loop body is straight-line code, which LLVM vectorizes over the runs (SIMD lanes: the
+    same IEEE operations per run, so the same bits as one run at a time).
+    """
+    s0, s1, s2, w0, w1, w2 = X[0], X[1], X[2], X[3], X[4], X[5]
+    nfin = 0
+    if substeps == 1:
+        for j in range(X.shape[1]):
+            s, w = step_t(_Body((J[0, j], J[1, j], J[2, j], J[3, j], J[4, j], J[5, j],
+                                 J[6, j], J[7, j], J[8, j]),
+                                (Ji[0, j], Ji[1, j], Ji[2, j], Ji[3, j], Ji[4, j],
+                                 Ji[5, j], Ji[6, j], Ji[7, j], Ji[8, j])),
+                          (s0[j], s1[j], s2[j]), (w0[j], w1[j], w2[j]),
+                          (T[0, j], T[1, j], T[2, j]), h, 1)
+            s0[j], s1[j], s2[j] = s
+            w0[j], w1[j], w2[j] = w
+            nfin += math.isfinite(s[0] + s[1] + s[2] + w[0] + w[1] + w[2])
+    else:
+        for j in range(X.shape[1]):
+            s, w = step_t(_Body((J[0, j], J[1, j], J[2, j], J[3, j], J[4, j], J[5, j],
+                                 J[6, j], J[7, j], J[8, j]),
+                                (Ji[0, j], Ji[1, j], Ji[2, j], Ji[3, j], Ji[4, j],
+                                 Ji[5, j], Ji[6, j], Ji[7, j], Ji[8, j])),
+                          (s0[j], s1[j], s2[j]), (w0[j], w1[j], w2[j]),
+                          (T[0, j], T[1, j], T[2, j]), h, substeps)
+            s0[j], s1[j], s2[j] = s
+            w0[j], w1[j], w2[j] = w
+            nfin += math.isfinite(s[0] + s[1] + s[2] + w[0] + w[1] + w[2])
+    return nfin
 
 
 def _norm(v):
@@ -121,18 +160,23 @@ def _norm(v):
     return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
-def _step(i, n, h, substeps, tau, X, J, Ji, D, g, mode, pd_K, pd_P, sch, frozen,
+def _step(i, n, h, substeps, tau, X, J, Ji, D, T, g, mode, pd_K, pd_P, sch, frozen,
           handover, pd_handover, kappa_tf, cap_time, cap_code, n_invalid, n_saturated,
           torque_limit, noisy, a_std, r_std, Z, kz, tracking, ref, truth_ref,
           fft_on, W, buf, cnt, sums, fired, s2, margin, cand, mu_now, tol_s, tol_w,
           last_bad, bad, peak, usum, last, record, H3, H1):
-    """One sample of closed_loop for every run; returns (FFT candidates, finite runs)."""
+    """
+    One sample of closed_loop for every run; returns (FFT candidates, finite runs).
+
+    The state, inertias, disturbances and torques are (components, runs) arrays: X (6, N),
+    J and Ji (9, N), D and T (3, N).
+    """
     ncand = 0
     nfin = 0
     mode_name = MODE_CODES[mode]
-    for j in range(X.shape[0]):
-        sigma = (X[j, 0], X[j, 1], X[j, 2])
-        omega = (X[j, 3], X[j, 4], X[j, 5])
+    for j in range(X.shape[1]):
+        sigma = (X[0, j], X[1, j], X[2, j])
+        omega = (X[3, j], X[4, j], X[5, j])
         # -- estimator: the truth decoded, the noise model, decoded by the controller
         sm = wire_t(sigma)
         wm = omega
@@ -251,28 +295,20 @@ def _step(i, n, h, substeps, tau, X, J, Ji, D, g, mode, pd_K, pd_P, sch, frozen,
                     H3[5, j, i, c3] = truth_ref[0][c3]
             H1[0, j, i] = mu
             H1[1, j, i] = lyapunov_t(g, ds, dw, mu) if ok else math.nan
-        # -- plant
-        if i < n:
-            sigma, omega = step_t(_Body((J[j, 0], J[j, 1], J[j, 2], J[j, 3], J[j, 4],
-                                         J[j, 5], J[j, 6], J[j, 7], J[j, 8]),
-                                        (Ji[j, 0], Ji[j, 1], Ji[j, 2], Ji[j, 3],
-                                         Ji[j, 4], Ji[j, 5], Ji[j, 6], Ji[j, 7],
-                                         Ji[j, 8])),
-                                  sigma, omega,
-                                  (u[0] + D[j, 0], u[1] + D[j, 1], u[2] + D[j, 2]),
-                                  h, substeps)
-            X[j, 0], X[j, 1], X[j, 2] = sigma
-            X[j, 3], X[j, 4], X[j, 5] = omega
-            if math.isfinite(sigma[0] + sigma[1] + sigma[2] + omega[0] + omega[1]
-                             + omega[2]):
-                nfin += 1
+        # -- the torque the plant holds over the next period
+        T[0, j] = u[0] + D[0, j]
+        T[1, j] = u[1] + D[1, j]
+        T[2, j] = u[2] + D[2, j]
+    # -- plant: every run's RK4 step, in a loop of its own that the compiler vectorizes
+    if i < n:
+        nfin = plant(X, J, Ji, T, h, substeps)
     return ncand, nfin
 
 
 def _col(values, runs):
-    """Return the (runs, k) array of per-run components (floats or arrays over the runs)."""
+    """Return the (k, runs) array of per-run components (floats or arrays over the runs)."""
     return np.ascontiguousarray(np.stack([np.broadcast_to(np.asarray(c, float), (runs,))
-                                          for c in values], axis=1))
+                                          for c in values]))
 
 
 def run(scns, ctl, plant, d, sigma, omega, noise, reference, tolerance, record, progress):
@@ -304,6 +340,7 @@ def run(scns, ctl, plant, d, sigma, omega, noise, reference, tolerance, record, 
     J = _col(plant.J_t, N)
     Ji = _col(plant.Jinv_t, N)
     D = _col(d, N)
+    T = np.zeros((3, N))
     det = ctl.fft
     fft_on = det is not None
     W = det.window if fft_on else 1
@@ -345,7 +382,7 @@ def run(scns, ctl, plant, d, sigma, omega, noise, reference, tolerance, record, 
             sd, wd, wdd = reference.state_t(t)
             ref = (quaternion.wire_t(sd), wd, wdd)
             truth_ref = (sd, wd)
-        ncand, nfin = step(i, n, h, s0.substeps, tau, X, J, Ji, D, gains, mode, c.pd_K,
+        ncand, nfin = step(i, n, h, s0.substeps, tau, X, J, Ji, D, T, gains, mode, c.pd_K,
                            c.pd_P, sch, frozen, handover, c.pd_handover, c.kappa * c.t_f,
                            cap_time, cap_code, n_invalid, n_saturated, c.torque_limit,
                            noisy, a_std, r_std, Z, i % chunk, tracking, ref, truth_ref,

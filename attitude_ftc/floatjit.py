@@ -16,9 +16,11 @@ attributes the method reads as ``self`` (e.g. ``RigidBody.step_t`` reads ``J_t``
 
 Why the bits are the same: the compiled code does the same IEEE operations in the same
 order as CPython (numba does not reassociate or contract to FMA without ``fastmath``,
-which is off), + - * / and sqrt are correctly rounded, and the transcendental calls
+which is off), + - * / and sqrt are correctly rounded, also in SIMD lanes where LLVM
+vectorizes a loop over runs (the batch plant's RK4 step), and the transcendental calls
 (``pow``, ``tan``, ``log1p``) go to the libm that CPython's float arithmetic and
-``math`` call. test/test_batch_equals_single.py and test/test_floatjit.py check it.
+``math`` call (a loop that calls one is not vectorized: LLVM has no vector libm here).
+test/test_batch_equals_single.py and test/test_floatjit.py check it.
 
 numba is imported only here, and only when a kernel is first compiled: the ROS nodes and
 a single run never load it.
@@ -123,6 +125,7 @@ def _numba():
     if 'NUMBA_CACHE_DIR' not in os.environ:
         h = hashlib.sha256()
         here = os.path.dirname(os.path.abspath(__file__))
+        h.update(repr(sorted(JIT_OPTIONS.items())).encode())
         for name in sorted(os.listdir(here)):
             if name.endswith('.py'):
                 with open(os.path.join(here, name), 'rb') as f:
@@ -134,7 +137,35 @@ def _numba():
         os.environ['NUMBA_CACHE_DIR'] = os.path.join(base, 'attitude_ftc', 'numba-'
                                                      + h.hexdigest()[:16])
     import numba
+    if not numba.config.CACHE_DIR:       # numba imported before: its config read then
+        numba.config.CACHE_DIR = os.environ['NUMBA_CACHE_DIR']
+    _vectorizer_checks()
     return numba
+
+
+#: how many run-time pointer-overlap checks LLVM's loop vectorizer may emit for one loop
+#: (LLVM's default is 128): the batch plant's loop reads and writes 30 rows of arrays
+#: that numba cannot declare disjoint, and vectorizes only with about 200 checks, done
+#: once per call before the loop
+VECTORIZE_MEMORY_CHECKS = 1024
+_CHECKS_SET = []
+
+
+def _vectorizer_checks():
+    """Raise LLVM's limit on the loop vectorizer's run-time checks (once per process)."""
+    if not _CHECKS_SET:
+        import llvmlite.binding as llvm
+        llvm.set_option('attitude_ftc', '-vectorize-memory-check-threshold=%d'
+                        % VECTORIZE_MEMORY_CHECKS)
+        _CHECKS_SET.append(True)
+
+
+#: how the kernels are compiled: inlined into their caller at numba's level (so that a
+#: loop over runs calling them is one straight-line body LLVM can vectorize), and float
+#: division by zero giving inf / NaN as numpy does instead of raising ZeroDivisionError
+#: (an exception path in every loop the kernels are in; the interpreted kernels are
+#: written so that they never divide by zero)
+JIT_OPTIONS = {'cache': True, 'inline': 'always', 'error_model': 'numpy'}
 
 
 @functools.lru_cache(maxsize=None)
@@ -147,7 +178,7 @@ def float_kernel(fn):
     numba = _numba()
     twin = _twins().get(fn)
     if twin is not None:
-        return numba.njit(cache=True)(twin)
+        return numba.njit(**JIT_OPTIONS)(twin)
     tree = float_source(fn)
     env = dict(fn.__globals__)
     for name in _names(tree):
@@ -155,7 +186,7 @@ def float_kernel(fn):
         if isinstance(obj, types.FunctionType) and obj.__module__.startswith(PACKAGE):
             env[name] = float_kernel(obj)
     exec(compile(tree, inspect.getsourcefile(fn), 'exec'), env)
-    return numba.njit(cache=True)(env[fn.__name__])
+    return numba.njit(**JIT_OPTIONS)(env[fn.__name__])
 
 
 def _names(tree):
