@@ -15,6 +15,7 @@ from attitude_ftc.nodes.sim import NODE_CLASSES
 from fault_matrix import record
 import pytest
 from rcl_interfaces.msg import ParameterType
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 import yaml
 
@@ -91,6 +92,11 @@ def test_startup_refuses_every_bad_value(ros, node):
     the node) raises StartupError with a reason naming the parameter.
     """
     ctx = ros.context()
+    # A node that lives through the loop: else each failing probe is the context's only
+    # node, and rmw_fastrtps destroys and re-creates the context's DDS participant with
+    # it (some 30 times here); Fast DDS 2.14 can deadlock destroying a participant while
+    # its discovery listener runs (rmw destroy_participant spinning in set_listener).
+    ros.nodes.append(Node('probe_keeper', context=ctx))
     cls = type('Probe' + node, (_Probing, CLASSES[node]), {})
     n = 0
     for name, kind, value in [(s, k, v) for nd, s, k, v in CASES if nd == node]:
