@@ -23,7 +23,8 @@ and the ROS nodes, so that both take the same route:
   like mu^2: about -6e5 /s at kappa = 0.999, where an explicit method is held to steps
   of about 10 us by its stability limit whatever the tolerance asks (DOP853: 7e6
   evaluations for the 6 s past the cap of Fig. 1 run to 1.2 t_f); the implicit method's
-  steps follow the accuracy only (65 evaluations there). A short capped stretch whose
+  steps follow the accuracy only (about 7400 evaluations there, with its absolute
+  tolerance scaled to the state at the cap: :func:`capped_atol`). A short capped stretch whose
   explicit cost is bounded (:data:`EXPLICIT_STEPS`) is integrated with ``method``
   itself, so the paper's figures (0.15 s past kappa t_f) keep the explicit integrator's
   digits.
@@ -121,8 +122,9 @@ class _Segment:
         self.rtol = rtol
         self.atol = atol
 
-    def run(self, a, b, x0, t_eval, method):
+    def run(self, a, b, x0, t_eval, method, atol=None):
         from scipy.integrate import solve_ivp
+        atol = self.atol if atol is None else atol
         x = np.asarray(x0, dtype=float)
         out = []
         switches = []
@@ -135,7 +137,7 @@ class _Segment:
                 return np.array(out).reshape(len(out), x.size), x, switches, counts
             te = np.append(todo, b) if not (todo.size and todo[-1] == b) else todo
             sol = solve_ivp(self.fun, (a, b), x, method=method, rtol=self.rtol,
-                            atol=self.atol, t_eval=te, events=self.events, **kw)
+                            atol=atol, t_eval=te, events=self.events, **kw)
             if sol.status < 0:
                 raise RuntimeError('integration failed at t = %.9g s: %s'
                                    % (sol.t[-1] if sol.t.size else a, sol.message))
@@ -256,6 +258,24 @@ class ContinuousLoop:
         return complex_step_jacobian(self.rhs, t, x)
 
 
+def capped_atol(x, rtol, atol):
+    """
+    Return the absolute tolerances of an implicit segment past the cap, starting at ``x``.
+
+    Past kappa t_f the errors (the first six components: sigma and omega, or their
+    tracking errors) can be far below ``atol`` (about 3e-21 at kappa = 0.999 with atol
+    1e-20), which would leave the segment's tail uncontrolled, noise of atol's size: their
+    tolerance becomes rtol times the largest of them at the segment's start (at most
+    atol), so the error is controlled relative to the state the segment starts from. The
+    reference's components (tracking) keep ``atol``.
+    """
+    tol = np.full(len(x), float(atol))
+    scale = float(np.max(np.abs(x[:6])))
+    if scale > 0.0:
+        tol[:6] = min(float(atol), rtol * scale)
+    return tol
+
+
 def simulate_continuous(scn, rtol=1e-12, atol=1e-20, method='DOP853', capped_method='Radau'):
     """
     Run the law inside an adaptive integrator (the paper's continuous-time figures).
@@ -294,7 +314,8 @@ def simulate_continuous(scn, rtol=1e-12, atol=1e-20, method='DOP853', capped_met
             if method not in _IMPLICIT and \
                     _explicit_steps(loop.jac(a, x), b - a, method) <= EXPLICIT_STEPS:
                 m = method
-        rows, x, sw, c = seg.run(a, b, x, t_out[sel], m)
+        rows, x, sw, c = seg.run(a, b, x, t_out[sel], m,
+                                 capped_atol(x, rtol, atol) if m in _IMPLICIT else None)
         X[sel] = rows
         switches += [t for t, start in sw if start == 0]
         ref_switches += [t for t, start in sw if start == 6]

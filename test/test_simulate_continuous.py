@@ -278,8 +278,10 @@ def test_past_kappa_t_f_the_stiff_loop_costs_few_evaluations():
 
     With mu capped at 1000 the loop's eigenvalues are -5.8e5 to -6.2e5 /s: an explicit
     method's stability would need more than 5e5 steps (6e6 evaluations) for the 6.03 s
-    past kappa t_f. The implicit segment takes a few hundred evaluations at most (the
-    deterministic proxy of the wall time in docs/PERFORMANCE.md). Before the cap the run
+    past kappa t_f. The implicit segment takes a few thousand (7407 with scipy 1.17), its
+    error controlled relative to the state at the cap (``continuous.capped_atol``): at
+    most 15000, 1/400 of the explicit method's (the deterministic proxy of the wall time
+    in docs/PERFORMANCE.md). Before the cap the run
     is the explicit integrator's, bit for bit; after it, every sample agrees with the
     exact solution of the loop (its state at kappa t_f is ~1e-20: the loop is linear to
     that order) to 1e-9 of the state at the cap, and so does every figure of the summary.
@@ -294,7 +296,7 @@ def test_past_kappa_t_f_the_stiff_loop_costs_few_evaluations():
     M = _capped_linear_loop(cfg, 1.0 / (1.0 - 0.999))
     rho = np.abs(np.linalg.eigvals(M)).max()
     assert rho * (36.0 - t_cap) / 6.37 > 5e5           # the explicit method's steps
-    assert r.segment_nfev[1] <= 500 and r.njev <= 10, (r.segment_nfev, r.njev)
+    assert r.segment_nfev[1] <= 15000 and r.njev <= 10, (r.segment_nfev, r.njev)
     # before the cap: the explicit integrator's run, bit for bit
     head = simulate_continuous(scn.replace(duration=t_cap))
     i = r.at(t_cap)
