@@ -72,20 +72,24 @@ def test_realtime_namespace_and_record(tmp_path):
     assert not bag.exists()             # the plan only checks the path
 
 
-def _loop_publications(executables):
-    """Return the loop and /clock topics the nodes' TOPICS tables say they publish."""
+def _loop_publications(executables, wheels=False):
+    """
+    Return the loop and /clock topics the nodes' TOPICS tables say they publish.
+
+    ``wheels``: with the wheel topics (the nodes publish them with wheel_axes set).
+    """
     import importlib
     out = set()
     for exe in executables:
         for name, _, way, profile, when, _ in importlib.import_module(
                 'attitude_ftc.nodes.' + exe).TOPICS:
-            # the wheel topics are not among the recorder's (attitude_ftc.bag.TOPICS)
-            if way == 'pub' and profile in ('LOOP', 'CLOCK') and when != 'wheels':
+            if way == 'pub' and profile in ('LOOP', 'CLOCK') and (
+                    when != 'wheels' or wheels):
                 out.add(name)
     return out
 
 
-@pytest.mark.parametrize('scenario', ['fig1_regulation', 'fig3_tracking'])
+@pytest.mark.parametrize('scenario', ['fig1_regulation', 'fig3_tracking', 'rw_slew'])
 def test_lockstep_record_gates_the_start_on_the_recorder(tmp_path, scenario):
     nodes = launch_plan.plan(scenario, record=str(tmp_path / 'run1'))
     by_exe = {n.executable: n for n in nodes}
@@ -96,9 +100,11 @@ def test_lockstep_record_gates_the_start_on_the_recorder(tmp_path, scenario):
     rec = by_exe['recorder'].overrides
     # ... and the recorder subscribes truth/attitude once it has matched every other
     # publisher of the loop the launch starts
-    want = _loop_publications(set(by_exe) - {'recorder'}) - {'truth/attitude'}
+    wheels = scenario == 'rw_slew'
+    want = _loop_publications(set(by_exe) - {'recorder'}, wheels) - {'truth/attitude'}
     assert set(rec['wait_for']) == want and len(rec['wait_for']) == len(want)
-    assert ('reference/attitude' in want) == (scenario == 'fig3_tracking')
+    assert ('reference/attitude' in want) == (scenario in ('fig3_tracking', 'rw_slew'))
+    assert ('wheels/state' in want and 'cmd/wheel_torque' in want) == wheels
     assert {'truth/angular_velocity', '/clock', 'estimate/attitude',
             'estimate/angular_velocity', 'cmd/torque'} <= want
     assert rec['use_sim_time'] is True

@@ -54,6 +54,8 @@ PUBLISHED = ('truth/angular_velocity', '/clock', 'estimate/attitude',
 #: what the reference node publishes (track mode)
 REFERENCE_TOPICS = ('reference/attitude', 'reference/angular_velocity',
                     'reference/angular_acceleration')
+#: what the plant and the controller publish with reaction wheels (wheel_axes set)
+WHEEL_TOPICS = ('wheels/state', 'cmd/wheel_torque')
 
 
 @dataclass(frozen=True)
@@ -197,11 +199,16 @@ def plan(scenario=DEFAULTS['scenario'], namespace=DEFAULTS['namespace'],
     user = parse_overrides(overrides)
     if params_file:
         params = os.path.abspath(os.path.expanduser(params_file))
-        file_mode = file_section(_load_params(params), 'controller').get('mode')
+        data = _load_params(params)
+        file_mode = file_section(data, 'controller').get('mode')
+        file_wheels = file_section(data, 'plant').get('wheel_axes')
     else:
         params = config_file(scenario)
-        file_mode = scenario_params(SCENARIOS[scenario])['controller']['mode']
+        values = scenario_params(SCENARIOS[scenario])
+        file_mode = values['controller']['mode']
+        file_wheels = values['plant'].get('wheel_axes')
     mode = user.get('controller', {}).get('mode', file_mode or CONTROLLER_MODE)
+    wheels = bool(user.get('plant', {}).get('wheel_axes', file_wheels))
     overrides = {} if lockstep else {'lockstep': False, 'use_sim_time': False}
     names = ['plant', 'estimator', 'controller'] + (['reference'] if mode == 'track'
                                                     else [])
@@ -217,7 +224,7 @@ def plan(scenario=DEFAULTS['scenario'], namespace=DEFAULTS['namespace'],
                     'use_sim_time': lockstep}
         if lockstep:    # the start gate: the loop starts once the recorder is matched
             nodes[0].overrides['start_subscribers'] = START_SUBSCRIBERS
-            recorder['wait_for'] = list(published_topics(mode))
+            recorder['wait_for'] = list(published_topics(mode, wheels))
         nodes.insert(0, NodePlan('recorder', 'recorder', namespace, None, recorder))
     apply_overrides(nodes, user)
     return nodes
@@ -231,11 +238,14 @@ def apply_overrides(nodes, user):
         by_name[name].overrides.update(values)
 
 
-def published_topics(mode):
+def published_topics(mode, wheels=False):
     """
     Return the loop topics the launched nodes publish, but truth/attitude.
 
-    The recorder of a lockstep launch waits for a publisher on each before it subscribes
-    to truth/attitude, which opens the plant's start gate.
+    ``wheels``: the plant flies reaction wheels (its wheel_axes set). The recorder of a
+    lockstep launch waits for a publisher on each before it subscribes to
+    truth/attitude, which opens the plant's start gate, and reads each of them with
+    their publishers' history (TRANSIENT_LOCAL): none misses the start of the run.
     """
-    return PUBLISHED + (REFERENCE_TOPICS if mode == 'track' else ())
+    return (PUBLISHED + (REFERENCE_TOPICS if mode == 'track' else ())
+            + (WHEEL_TOPICS if wheels else ()))
