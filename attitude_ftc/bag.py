@@ -28,6 +28,8 @@ import os
 import struct
 import tempfile
 
+import numpy as np
+
 from .quaternion import from_mrp_t
 
 #: rosbag2 metadata version written (the one of ROS 2 Jazzy)
@@ -54,6 +56,7 @@ QUAT = 'geometry_msgs/msg/QuaternionStamped'
 VEC = 'geometry_msgs/msg/Vector3Stamped'
 F64 = 'std_msgs/msg/Float64'
 BOOL = 'std_msgs/msg/Bool'
+JOINTS = 'sensor_msgs/msg/JointState'
 
 #: Every topic the recorder knows: the loop, /clock, the controller's monitoring output,
 #: /diagnostics. A new topic is one more row.
@@ -66,6 +69,9 @@ TOPICS = (
     Topic('reference/angular_velocity', VEC, True),
     Topic('reference/angular_acceleration', VEC, True),
     Topic('cmd/torque', VEC, True),
+    # reaction wheels (attitude_ftc.nodes.wheels; none without wheel_axes)
+    Topic('wheels/state', JOINTS, True),
+    Topic('cmd/wheel_torque', JOINTS, True),
     Topic('/clock', 'rosgraph_msgs/msg/Clock', True),
     Topic('controller/status', 'std_msgs/msg/String', False),
     # the controller's plottable signals (attitude_ftc.nodes.signals)
@@ -271,7 +277,11 @@ def write_run(path, result, estimates, reference=None, namespace='/'):
     :class:`EstimateTap` samples of that run, ``reference`` a fresh reference of the
     scenario (``attitude_ftc.simulate.reference_of``) or None. Sample k is stamped
     k h (integer ns, as the plant counts): /clock, truth/*, estimate/*, reference/* and
-    cmd/torque (the torque computed from that sample, stamped with it). Returns the
+    cmd/torque (the torque computed from that sample, stamped with it); with reaction
+    wheels also wheels/state (the speeds of sample k, the motor torques applied over the
+    step that ended at it, zero at k = 0) and cmd/wheel_torque (the motor torques
+    allocated from sample k's torque and speeds: the ones the plant holds over the next
+    step, and at the last sample the ones the controller publishes there). Returns the
     :class:`BagWriter` (closed).
     """
     h_ns = int(round(result.scenario.h * NS_PER_S))
@@ -295,6 +305,11 @@ def _write_samples(bag, result, estimates, reference, namespace, h_ns):
         names += ['reference/attitude', 'reference/angular_velocity',
                   'reference/angular_acceleration']
     names.append('cmd/torque')
+    wh = result.wheels
+    if wh is not None:
+        names += ['wheels/state', 'cmd/wheel_torque']
+        joints = ts[JOINTS]
+        commands = _wheel_commands(result)
     topic = {n: absolute(n, namespace) for n in names}
     for n in names:
         bag.add_topic(topic[n], BY_NAME[n].msgtype, [loop_qos()])
@@ -327,3 +342,30 @@ def _write_samples(bag, result, estimates, reference, namespace, h_ns):
             bag.write(topic['reference/angular_acceleration'], ns,
                       vector(stamp, 'reference', wdd))
         bag.write(topic['cmd/torque'], ns, vector(stamp, 'body', result.u[k]))
+        if wh is not None:
+            applied = wh.torque[k - 1] if k > 0 else np.zeros(len(wh.names))
+            bag.write(topic['wheels/state'], ns, joints(
+                header=header(stamp=stamp, frame_id='body'), name=list(wh.names),
+                position=np.zeros(0), velocity=wh.speeds[k], effort=applied))
+            bag.write(topic['cmd/wheel_torque'], ns, joints(
+                header=header(stamp=stamp, frame_id='body'), name=list(wh.names),
+                position=np.zeros(0), velocity=np.zeros(0), effort=commands[k]))
+
+
+def _wheel_commands(result):
+    """
+    Return the motor torque commands of every sample of a wheel run (samples x wheels).
+
+    The run's own commands for the samples it stepped from; at the last sample, which
+    ends the run, the allocation of that sample's torque over its wheel speeds, as the
+    controller node computes and publishes it (:meth:`Allocator.allocate_t` is a pure
+    function of the two, apart from its counters).
+    """
+    from .allocation import Allocator
+    wh = result.wheels
+    out = np.array(wh.command, dtype=float)
+    last = len(result.t) - 1
+    out[last] = Allocator(wh.wheels).allocate_t(
+        tuple(float(x) for x in result.u[last]),
+        tuple(float(x) for x in wh.speeds[last])).u_s
+    return out

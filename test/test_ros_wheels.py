@@ -10,11 +10,12 @@ saturation counted, nothing non-finite. Malformed wheel messages and wheel param
 counted rejections and one-line errors.
 """
 import math
+import os
 from pathlib import Path
 import time
 
 from attitude_ftc import plan
-from attitude_ftc.nodes import qos
+from attitude_ftc.nodes import launch_plan, qos
 from attitude_ftc.nodes.controller import Controller
 from attitude_ftc.nodes.conversions import ns_to_stamp, stamp_ns
 from attitude_ftc.nodes.params import StartupError
@@ -22,8 +23,10 @@ from attitude_ftc.nodes.plant import Plant
 from attitude_ftc.nodes.sim import NODE_CLASSES
 from attitude_ftc.scenarios import SCENARIOS
 from attitude_ftc.simulate import simulate
+from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 import numpy as np
 import pytest
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -43,12 +46,33 @@ PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
 
 
 class WheelProbe(Node):
-    """Record every wheels/state message: stamp ns -> (names, velocity, effort)."""
+    """
+    Record every wheels/state message: stamp ns -> (names, velocity, effort).
 
-    def __init__(self, context, profile=qos.RECORD):
+    ``gate``: once its wheels/state reader has matched the plant's publisher, it also
+    reads truth/attitude and truth/angular_velocity, so that a plant with
+    ``start_subscribers`` counting it starts the run only then (the recorder's
+    ``wait_for``): it cannot miss the start, however slow discovery is.
+    """
+
+    def __init__(self, context, profile=qos.RECORD, gate=False):
         super().__init__('wheel_probe', context=context)
         self.states = {}
-        self.create_subscription(JointState, 'wheels/state', self._on_state, profile)
+        self.profile = profile
+        self.sub = self.create_subscription(JointState, 'wheels/state', self._on_state,
+                                            profile)
+        if gate:
+            self._gate = self.create_timer(0.02, self._on_gate, clock=Clock(
+                clock_type=ClockType.STEADY_TIME))
+
+    def _on_gate(self):
+        if self.sub.get_publisher_count() == 0:
+            return
+        self._gate.cancel()
+        self.create_subscription(QuaternionStamped, 'truth/attitude', lambda m: None,
+                                 self.profile)
+        self.create_subscription(Vector3Stamped, 'truth/angular_velocity', lambda m: None,
+                                 self.profile)
 
     def _on_state(self, m):
         self.states.setdefault(stamp_ns(m.header.stamp),
@@ -129,18 +153,21 @@ def test_rw_slew_in_separate_processes_equals_headless(ros, ros_processes, tmp_p
     """
     rw_slew through the installed executables, one process each, as ``ros2 run`` starts them.
 
-    A probe in this process records wheels/state (a transient-local reader: the plant's
-    publisher keeps its history, so the probe has the run from t = 0 however late it
-    matched). Bit for bit the headless run; the limits hold in every message.
+    A probe in this process records wheels/state (a transient-local reader of the
+    plant's publisher, which keeps its history) and holds the plant's start gate until
+    it has matched that publisher (``WheelProbe`` with ``gate``): it has the run from
+    t = 0 however slow discovery is. Bit for bit the headless run; the limits hold in
+    every message.
     """
     ctx = ros.context()
     ex = ros.executor(ctx)
-    probe = ros.add(ex, WheelProbe(ctx, PROBE_QOS))
+    probe = ros.add(ex, WheelProbe(ctx, PROBE_QOS, gate=True))
     record = tmp_path / 'record.npz'
     args = ['--ros-args', '--params-file', ros_processes.install.config('rw_slew')]
     started = {}
     for exe in ('reference', 'estimator', 'controller', 'plant'):
-        more = ['-p', 'record_path:=%s' % record] if exe == 'plant' else []
+        more = ['-p', 'record_path:=%s' % record, '-p', 'start_subscribers:=2'] \
+            if exe == 'plant' else []
         started[exe] = ros_processes.start(exe, *(args + more))
     n = len(headless_result().t)
     deadline = time.monotonic() + 900.0
@@ -346,6 +373,81 @@ def test_wheel_parameters_are_start_up_only(ros, param_client):
     r, = pc.set(wheel_axes=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
     assert not r.successful
     assert pc.get(['wheel_axes', 'wheel_max_torque']) == before
+
+
+def test_the_bags_of_a_wheel_run_carry_the_wheel_topics(ros, tmp_path):
+    """
+    wheels/state and cmd/wheel_torque in the recorder's bag and in ``simulate --bag``'s.
+
+    The first 2 s of rw_slew in one process with the recorder beside the nodes, gated as
+    the launch file's ``record:=`` gates it (the plant starts once the recorder reads
+    truth/attitude, which it does once it has matched the publishers of ``wait_for``, the
+    launch's list for a wheel loop), and the same 2 s headless with ``--bag``: both bags
+    carry every sample of both wheel topics at its stamp (a sample the plant published
+    again at start-up is the same message again), with the same names, speeds and
+    torques, and those are the headless run's wheel histories.
+    """
+    import subprocess
+    import sys
+    from attitude_ftc.nodes.recorder import Recorder
+    from test_ros_bag import read_bag, stamp
+    scn = RW.replace(duration=2.0)
+    res = simulate(scn, sampled=True)
+    n = len(res.t)
+    ctx = ros.context(['--ros-args', '--params-file', str(CONFIG / 'rw_slew.yaml'),
+                       '-p', 'plant:duration:=%r' % scn.duration,
+                       '-p', 'plant:start_subscribers:=%d' % launch_plan.START_SUBSCRIBERS])
+    ex = ros.executor(ctx)
+    wait_for = list(launch_plan.published_topics('track', wheels=True))
+    topics = ['truth/attitude'] + wait_for
+    rec = ros.add(ex, Recorder(context=ctx, parameter_overrides=[
+        Parameter('path', value=str(tmp_path / 'ros')), Parameter('topics', value=topics),
+        Parameter('wait_for', value=wait_for)]))
+    plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
+    ros.wait(ex, plant.done, timeout=600.0)
+    wheel_topics = ['/wheels/state', '/cmd/wheel_torque']
+    ros.spin_until(ex, lambda: all(rec.bag.counts.get(t, 0) >= n for t in wheel_topics),
+                   what='every wheel sample in the bag (%r)' % rec.bag.counts)
+    rec.close()
+    headless = subprocess.run(
+        [sys.executable, '-m', 'attitude_ftc.simulate', '--scenario', 'rw_slew',
+         '--duration', repr(scn.duration), '--bag', str(tmp_path / 'headless'),
+         '--no-plot'], cwd=str(tmp_path), capture_output=True, text=True, timeout=300,
+        env=dict(os.environ, PYTHONPATH=str(CONFIG.parent)))
+    assert headless.returncode == 0, headless.stderr
+    _, ros_bag = read_bag(tmp_path / 'ros')
+    _, head_bag = read_bag(tmp_path / 'headless')
+    w = res.wheels
+    applied = np.vstack([np.zeros((1, len(w.names))), w.torque[:-1]])
+    for bag in (ros_bag, head_bag):
+        for topic in wheel_topics:
+            entries = _one_per_stamp(bag[topic])
+            bag[topic] = entries
+            assert [t for t, _, _ in entries] == [k * H_NS for k in range(n)], topic
+            assert {s for _, s, _ in entries} == {'sensor_msgs/msg/JointState'}
+            for t, _, m in entries:
+                assert stamp(m) == t and m.header.frame_id == 'body'
+                assert list(m.name) == list(w.names)
+        state = bag['/wheels/state']
+        np.testing.assert_array_equal([m.velocity for _, _, m in state], w.speeds)
+        np.testing.assert_array_equal([m.effort for _, _, m in state], applied)
+        cmd = np.array([m.effort for _, _, m in bag['/cmd/wheel_torque']])
+        np.testing.assert_array_equal(cmd[:-1], w.command[:-1])
+    # the last command (the run ends there, no step holds it): the same on both
+    np.testing.assert_array_equal(ros_bag['/cmd/wheel_torque'][-1][2].effort,
+                                  head_bag['/cmd/wheel_torque'][-1][2].effort)
+
+
+def _one_per_stamp(entries):
+    """Return a topic's bag entries in stamp order, a repeated sample (equal) once."""
+    out = {}
+    for t, s, m in entries:
+        if t in out:
+            assert (list(m.velocity), list(m.effort)) == (
+                list(out[t][2].velocity), list(out[t][2].effort)), t
+        else:
+            out[t] = (t, s, m)
+    return [out[t] for t in sorted(out)]
 
 
 def test_without_wheel_axes_the_nodes_have_no_wheel_topics(ros, tmp_path):

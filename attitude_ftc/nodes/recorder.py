@@ -5,8 +5,9 @@
 
 writes the folder ``run1`` (metadata.yaml + run1.mcap, as ``ros2 bag record -s mcap``
 does) with every topic of :data:`attitude_ftc.bag.TOPICS` (``topics`` selects some):
-truth/*, estimate/*, reference/*, cmd/torque, /clock, controller/status and the
-controller's signal topics, /diagnostics.
+truth/*, estimate/*, reference/*, cmd/torque, wheels/state and cmd/wheel_torque (a
+reaction-wheel loop), /clock, controller/status and the controller's signal topics,
+/diagnostics.
 Relative names take the node's namespace. The CDR bytes rclpy receives go into the bag
 as they are (``raw=True`` subscriptions: no deserialise / serialise round trip); a
 topic enters the bag with its first message, with the QoS its publishers offer.
