@@ -552,11 +552,15 @@ class Controller(ManagedNode):
         self._stale = True
         self.counters['watchdog_zero'] += 1
         stamp = self._publish_zero(now)
-        # no plant listening any more (the end of a run): not a fault of the loop
-        log = (self.get_logger().warning if self._pub_u.get_subscription_count()
-               else self.get_logger().info)
-        log('STALE: no estimate for %.3g s: zero torque published; the maneuver re-arms '
-            'when estimates resume' % timeout, throttle_duration_sec=5.0)
+        text = ('STALE: no estimate for %.3g s: zero torque published; the maneuver '
+                're-arms when estimates resume' % timeout)
+        # no plant listening any more (the end of a run): not a fault of the loop. One
+        # call site per severity: rclpy refuses (ValueError) a call site whose severity
+        # changes from one call to the next.
+        if self._pub_u.get_subscription_count():
+            self.get_logger().warning(text, throttle_duration_sec=5.0)
+        else:
+            self.get_logger().info(text, throttle_duration_sec=5.0)
         if self._pub_status.get_subscription_count():
             st = self.status(ns_to_sec(stamp))
             st.update(u=[0.0, 0.0, 0.0], u_norm=0.0, saturated=False)
@@ -603,9 +607,12 @@ class Controller(ManagedNode):
                 self._idle(pending)
         elif self.context.ok():
             self._publish_zero(self.get_clock().now().nanoseconds)
-        log = self.get_logger().debug if self.shutting_down else self.get_logger().info
-        log('inactive: zero torque, no control law runs%s' % (
-            ' (every estimate is answered with zero torque)' if self._lockstep else ''))
+        text = 'inactive: zero torque, no control law runs%s' % (
+            ' (every estimate is answered with zero torque)' if self._lockstep else '')
+        if self.shutting_down:          # one call site per severity (see _watchdog)
+            self.get_logger().debug(text)
+        else:
+            self.get_logger().info(text)
 
     def _idle(self, ns):
         """
