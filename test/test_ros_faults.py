@@ -13,6 +13,7 @@ from pathlib import Path
 import time
 
 from attitude_ftc.nodes import qos
+from attitude_ftc.nodes.controller import Controller
 from attitude_ftc.nodes.conversions import ns_to_stamp, stamp_ns
 from attitude_ftc.nodes.estimator import Estimator
 from attitude_ftc.nodes.reference import Reference
@@ -26,6 +27,8 @@ from geometry_msgs.msg import QuaternionStamped, Vector3Stamped
 import numpy as np
 import pytest
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
@@ -391,6 +394,121 @@ def test_plant_enforces_its_own_torque_limit(ros):
     record('plant_limit_10', 'plant torque_limit 10 N m, controller unlimited (Fig. 1 '
            'lockstep)', 'applied |u| <= 10 N m, %d saturated steps; |sigma(30)| = %.3g' % (
                plant.counters['saturated'], fig['sigma_end']), fig)
+
+
+class WireProbe(Node):
+    """Keep every truth/angular_velocity and cmd/torque vector received, in order."""
+
+    def __init__(self, context):
+        super().__init__('wire_probe', context=context)
+        self.rates, self.torques = [], []
+        self.create_subscription(Vector3Stamped, 'truth/angular_velocity',
+                                 lambda m: self.rates.append(_xyz(m.vector)), qos.RECORD)
+        self.create_subscription(Vector3Stamped, 'cmd/torque',
+                                 lambda m: self.torques.append(_xyz(m.vector)), qos.RECORD)
+
+
+def _xyz(v):
+    return (v.x, v.y, v.z)
+
+
+#: an initial rate whose gyroscopic torque omega x J omega overflows in the first step
+OVERFLOW_OMEGA0 = 'plant:omega0:=[1e300, 1e300, 1e300]'
+
+
+def test_a_state_that_goes_non_finite_is_not_published_and_ends_the_run(ros):
+    """
+    The plant never publishes a non-finite state: a diverged step ends the run.
+
+    Fig. 1 in lockstep with omega0 = 1e300 rad/s per axis: the first step overflows (the
+    gyroscopic torque is about 1e600). The plant does not publish that state: it logs one
+    ERROR, ends the run at t = 0 with no step taken (``diverged`` counted, exit status 1
+    for its process), and its last published state is its initial one; the controller's
+    torque on the wire is finite.
+    """
+    args = ['--ros-args', '--params-file', str(CONFIG / 'fig1_regulation.yaml'), '-p',
+            OVERFLOW_OMEGA0]
+    ctx = ros.context(args)
+    ex = ros.executor(ctx)
+    probe = ros.add(ex, WireProbe(ctx))
+    plant, est, ctl, ref = [ros.add(ex, cls(context=ctx)) for cls in NODE_CLASSES]
+    ros.wait(ex, plant.done, timeout=300.0)
+    ros.spin_until(ex, lambda: probe.rates and probe.torques,
+                   what='the initial state and the torque that answered it')
+    assert plant.k == 0 and plant.counters['diverged'] == 1 and plant.exit_status == 1
+    assert plant.omega == (1e300, 1e300, 1e300) and plant.now_ns == 0
+    assert set(probe.rates) == {(1e300, 1e300, 1e300)}
+    assert all(math.isfinite(x) for u in probe.torques for x in u), probe.torques
+    traj = plant.trajectory()
+    assert len(traj['t']) == 1 and len(traj['u']) == 0
+    record('state_diverged', 'plant omega0 = 1e300 rad/s per axis (Fig. 1 lockstep, nodes '
+           'in one process): the first step overflows', 'the non-finite state not '
+           'published; one ERROR, the run ended at t = 0 (diverged counted, exit status '
+           '1); every torque on the wire finite')
+
+
+def test_sim_exits_with_status_1_when_the_state_diverges(ros_processes):
+    """
+    ``sim`` whose plant diverged exits by itself with status 1 and one ERROR line.
+
+    No traceback, no hang: the same run as above through the executable.
+    """
+    p = ros_processes.start('sim', '--ros-args', '--params-file',
+                            ros_processes.install.config('fig1_regulation'), '-p',
+                            OVERFLOW_OMEGA0)
+    log = ros_processes.wait_exit(p)
+    assert p.returncode == 1, log
+    assert 'Traceback' not in log
+    errors = [line for line in log.splitlines() if '[ERROR]' in line]
+    assert len(errors) == 1 and 'the loop diverged' in errors[0], log
+
+
+def test_the_stale_watchdog_logs_at_either_severity_without_failing(ros):
+    """
+    STALE with a plant listening (a WARNING), then with none (INFO), from one controller.
+
+    rclpy refuses (ValueError) a logging call site whose severity changes from one call to
+    the next; the watchdog logs each severity from a call site of its own. Real time, the
+    controller's callbacks called directly on its sim clock: an estimate, silence past
+    stale_timeout with cmd/torque subscribed, an estimate, silence with nobody subscribed.
+    """
+    ctx = ros.context()
+    ctl = Controller(context=ctx, parameter_overrides=[
+        Parameter('lockstep', value=False), Parameter('stale_timeout', value=0.3),
+        Parameter('use_sim_time', value=True)])
+    ros.nodes.append(ctl)               # never spun: its callbacks are called here
+    on = {s.topic_name: s.callback for s in ctl.subscriptions}
+    (watchdog,) = [t.callback for t in ctl.timers if t.timer_period_ns == 50_000_000]
+    (pub_u,) = [p for p in ctl.publishers if p.topic_name == '/cmd/torque']
+    listener = Node('torque_listener', context=ctx)
+    ex = ros.executor(ctx)
+    ros.add(ex, listener)
+    sub = listener.create_subscription(Vector3Stamped, 'cmd/torque', lambda m: None,
+                                       qos.RECORD)
+    ros.spin_until(ex, lambda: pub_u.get_subscription_count() == 1, what='a cmd/torque reader')
+    clock = ctl.get_clock()
+
+    def at(ns):
+        clock.set_ros_time_override(Time(nanoseconds=ns))
+
+    def estimate(ns):
+        at(ns)
+        att, rate = QuaternionStamped(), Vector3Stamped()
+        att.header.stamp = rate.header.stamp = ns_to_stamp(ns)
+        att.quaternion.w = 1.0
+        on['/estimate/attitude'](att)
+        on['/estimate/angular_velocity'](rate)
+
+    estimate(1_000_000_000)
+    at(1_500_000_000)
+    watchdog()                          # STALE, the plant listening: WARNING
+    assert ctl.counters['watchdog_zero'] == 1
+    listener.destroy_subscription(sub)
+    ros.spin_until(ex, lambda: pub_u.get_subscription_count() == 0, what='no reader')
+    estimate(2_000_000_000)
+    at(2_500_000_000)
+    watchdog()                          # STALE, nobody listening: INFO, same call
+    assert ctl.counters['watchdog_zero'] == 2
 
 
 def test_pd_handover_after_the_residual_set_through_the_nodes(ros):

@@ -133,6 +133,8 @@ def run(factories, args=None, prog=None, until=None):
         gc.collect()
         gc.freeze()
         spin(executor, end, period=0.25)
+        # a node that ended its run as a failure (the plant whose state diverged)
+        status = max([0] + [getattr(n, 'exit_status', 0) for n in nodes])
     except StartupError as exc:
         status = _fail(prog, 'invalid parameters', exc)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -54,7 +54,14 @@ time) keeps no trajectory history: memory stays bounded.
 The ``plant`` process exits (status 0) once the plant has reached its duration, after
 its final state has been acknowledged by the reliable subscribers (at most 1 s): a
 launch file or a recorder sees the end of the run as the plant leaving the graph.
+
+A step whose state is not finite (the loop diverged: in real time, ticks so late that
+the held torque destabilises it; or an initial rate whose gyroscopic torque overflows)
+is not taken: that state is never published, the plant logs one ERROR, counts
+``diverged`` and ends the run there as at its duration, and its process (``plant`` or
+``sim``) exits with status 1.
 """
+import math
 import os
 import signal
 import time
@@ -195,7 +202,9 @@ class Plant(Node):
         self.counters = {'steps': 0, 'torque_timeouts': 0, 'stale_torques': 0,
                          'bad_torques': 0, 'republished': 0, 'unconnected': 0,
                          'late_ticks': 0, 'saturated': 0, 'repeated_torques': 0,
-                         'startup_repeats': 0, 'ack_timeouts': 0, 'startup_waits': 0}
+                         'startup_repeats': 0, 'ack_timeouts': 0, 'startup_waits': 0,
+                         'diverged': 0}
+        self.exit_status = 0            # the process's exit status (1: the state diverged)
         self._history = []              # (ns, sigma, omega) per state; u per step
         self._u_history = []
         # A plant that runs forever (duration 0) without a record_path keeps no history:
@@ -396,20 +405,27 @@ class Plant(Node):
         v = self._params.values
         d = self._d
         if self._wheels is not None:    # u: the wheels' motor torque commands
-            self.sigma, self.omega = self._wheels.step_t(
+            sigma, omega = self._wheels.step_t(
                 self.sigma, self.omega, u, d, self._h if h is None else h, v['substeps'],
                 self._keep_history)
-            if self._keep_history:      # the body torque the wheels applied
-                self._u_history.append(self._wheels.body_torque())
+            applied = self._wheels.body_torque()    # the body torque the wheels applied
         else:
             u, saturated = saturate_t(u, v['torque_limit'])   # actuator saturation (norm)
             if saturated:
                 self.counters['saturated'] += 1
-            if self._keep_history:
-                self._u_history.append(u)
-            self.sigma, self.omega = self._body.step_t(
+            applied = u
+            sigma, omega = self._body.step_t(
                 self.sigma, self.omega, (u[0] + d[0], u[1] + d[1], u[2] + d[2]),
                 self._h if h is None else h, v['substeps'])
+        if not math.isfinite(sigma[0] + sigma[1] + sigma[2] + omega[0] + omega[1]
+                             + omega[2]):
+            if self._wheels is not None and self._keep_history:
+                self._wheels.u_history.pop()        # the step is not taken
+            self._diverged()
+            return
+        if self._keep_history:
+            self._u_history.append(applied)
+        self.sigma, self.omega = sigma, omega
         self.k += 1
         self._state_ns = self._state_ns + self._h_ns if state_ns is None else state_ns
         self.guard.note_clock(self._state_ns)   # the newest time its stamp rule compares with
@@ -508,18 +524,38 @@ class Plant(Node):
                 throttle_duration_sec=5.0)
         self._publish_state()
 
-    def _finish(self):
+    def _diverged(self):
+        """
+        End the run: the step from the current state gave a non-finite state.
+
+        The loop diverged (e.g. in real time with ticks so late that the held torque
+        destabilised it, or from an initial rate whose gyroscopic torque overflows). That
+        state is not published (nor kept): the last one published stays the plant's
+        state, the run ends as at its duration, and the process exits with status 1.
+        """
+        self.counters['diverged'] += 1
+        self.exit_status = 1
+        late = self.counters['late_ticks']
+        self.get_logger().error(
+            'the state went non-finite in the step from %s: the loop diverged%s; the '
+            'plant stops (the last state published is its last finite one)' % (
+                self._at(), '' if self._lockstep else ' (%d late ticks so far)' % late))
+        self._finish('the run ends early')
+
+    def _at(self):
+        if self._lockstep:
+            return time_text(self.now_ns, True)
+        # plant time from its t = 0, and the ROS time
+        return '%s (%s)' % (time_text(self.now_ns - self.t0_ns, True),
+                            time_text(self.now_ns, False))
+
+    def _finish(self, why='duration reached'):
         # the run is over: no torque is applied any more, and the controller sees that
         # nobody listens (its watchdog does not take the end of the run for a fault); the
         # subscription goes from a timer, not from within its own callback
         self._end_timer = self.create_timer(0.0, self._stop_listening,
                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
-        if self._lockstep:
-            at = time_text(self.now_ns, True)
-        else:                           # plant time from its t = 0, and the ROS time
-            at = '%s (%s)' % (time_text(self.now_ns - self.t0_ns, True),
-                              time_text(self.now_ns, False))
-        self.get_logger().info('duration reached at %s after %d steps' % (at, self.k))
+        self.get_logger().info('%s at %s after %d steps' % (why, self._at(), self.k))
         self._write_record()
         self.done.set_result(self.now_ns)
 
