@@ -111,13 +111,15 @@ def _build():
                      ('saturate_t', control.saturate_t)):
         globals()[name] = float_kernel(fn)
     globals()['norm'] = numba.njit(cache=True, inline='always')(_norm)
+    globals()['plant_runs'] = numba.njit(cache=True, inline='always',
+                                         error_model='numpy')(_plant_runs)
     globals()['plant'] = numba.njit(cache=True, error_model='numpy')(_plant)
     return numba.njit(cache=True, error_model='numpy')(_step)
 
 
 # the compiled kernels _step calls, set by _build (numba takes globals as constants)
 law_t = lyapunov_t = tracking_errors_t = compose_t = rotvec_t = wire_t = step_t = None
-evaluate = saturate_t = norm = plant = None
+evaluate = saturate_t = norm = plant = plant_runs = None
 
 
 def _plant(X, J, Ji, T, h, substeps):
@@ -125,33 +127,29 @@ def _plant(X, J, Ji, T, h, substeps):
     Step every run's state X (6, N) by h under its held torque T (3, N); returns the finite.
 
     ``RigidBody.step_t`` per run, in place. With one RK4 step per period (the default) the
-    loop body is straight-line code, which LLVM vectorizes over the runs (SIMD lanes: the
-    same IEEE operations per run, so the same bits as one run at a time).
+    loop body is straight-line code (the loop of :func:`_plant_runs` inlined with the
+    constant 1), which LLVM vectorizes over the runs (SIMD lanes: the same IEEE operations
+    per run, so the same bits as one run at a time).
     """
+    if substeps == 1:
+        return plant_runs(X, J, Ji, T, h, 1)
+    return plant_runs(X, J, Ji, T, h, substeps)
+
+
+def _plant_runs(X, J, Ji, T, h, substeps):
+    """Step each run: the loop of :func:`_plant` over the runs."""
     s0, s1, s2, w0, w1, w2 = X[0], X[1], X[2], X[3], X[4], X[5]
     nfin = 0
-    if substeps == 1:
-        for j in range(X.shape[1]):
-            s, w = step_t(_Body((J[0, j], J[1, j], J[2, j], J[3, j], J[4, j], J[5, j],
-                                 J[6, j], J[7, j], J[8, j]),
-                                (Ji[0, j], Ji[1, j], Ji[2, j], Ji[3, j], Ji[4, j],
-                                 Ji[5, j], Ji[6, j], Ji[7, j], Ji[8, j])),
-                          (s0[j], s1[j], s2[j]), (w0[j], w1[j], w2[j]),
-                          (T[0, j], T[1, j], T[2, j]), h, 1)
-            s0[j], s1[j], s2[j] = s
-            w0[j], w1[j], w2[j] = w
-            nfin += math.isfinite(s[0] + s[1] + s[2] + w[0] + w[1] + w[2])
-    else:
-        for j in range(X.shape[1]):
-            s, w = step_t(_Body((J[0, j], J[1, j], J[2, j], J[3, j], J[4, j], J[5, j],
-                                 J[6, j], J[7, j], J[8, j]),
-                                (Ji[0, j], Ji[1, j], Ji[2, j], Ji[3, j], Ji[4, j],
-                                 Ji[5, j], Ji[6, j], Ji[7, j], Ji[8, j])),
-                          (s0[j], s1[j], s2[j]), (w0[j], w1[j], w2[j]),
-                          (T[0, j], T[1, j], T[2, j]), h, substeps)
-            s0[j], s1[j], s2[j] = s
-            w0[j], w1[j], w2[j] = w
-            nfin += math.isfinite(s[0] + s[1] + s[2] + w[0] + w[1] + w[2])
+    for j in range(X.shape[1]):
+        s, w = step_t(_Body((J[0, j], J[1, j], J[2, j], J[3, j], J[4, j], J[5, j],
+                             J[6, j], J[7, j], J[8, j]),
+                            (Ji[0, j], Ji[1, j], Ji[2, j], Ji[3, j], Ji[4, j], Ji[5, j],
+                             Ji[6, j], Ji[7, j], Ji[8, j])),
+                      (s0[j], s1[j], s2[j]), (w0[j], w1[j], w2[j]),
+                      (T[0, j], T[1, j], T[2, j]), h, substeps)
+        s0[j], s1[j], s2[j] = s
+        w0[j], w1[j], w2[j] = w
+        nfin += math.isfinite(s[0] + s[1] + s[2] + w[0] + w[1] + w[2])
     return nfin
 
 
