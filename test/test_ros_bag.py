@@ -155,16 +155,24 @@ def test_headless_bag_is_the_lockstep_loop_on_the_wire(runs):
 
 def _by_stamp(entries):
     """
-    Return {stamp: message} and the number of repeated stamps.
+    Return {stamp: message} and the number of repeated stamps after t = 0.
 
-    A republished sample is the same message again; the bag timestamp is checked to be
-    the header stamp.
+    A republished sample is the same message again (checked); the bag timestamp is
+    checked to be the header stamp. Copies of the t = 0 sample are not counted: every
+    node repeats its first sample to each subscription matched after it went out, until
+    the loop answers it (attitude_ftc/nodes/startup.py), and a recorder reading the
+    loop's history (TRANSIENT_LOCAL) then has it from the history and from the repeat.
     """
     out = {}
+    repeats = 0
     for t, _, m in entries:
         assert stamp(m) == t            # the bag timestamp is the header stamp
-        out.setdefault(t, m)
-    return out, len(entries) - len(out)
+        if t in out:
+            assert m == out[t], (t, m, out[t])
+            repeats += t != 0
+        else:
+            out[t] = m
+    return out, repeats
 
 
 def test_ros_bag_topics_types_metadata(runs):
@@ -206,10 +214,8 @@ def test_ros_bag_is_the_whole_run(runs):
     """
     _, ros = runs['ros']
     _, headless = runs['headless']
-    # samples the plant published again: after a torque_timeout, and at start-up to
-    # subscriptions that matched late
-    republished = int(runs['plant']['republished']) + int(
-        runs['plant'].get('startup_repeats', 0))
+    # samples the plant published again after a torque_timeout (and the answers to them)
+    republished = int(runs['plant']['republished'])
     first = {}
     for topic in LOOP:
         got, repeats = _by_stamp(ros[topic])
