@@ -391,9 +391,12 @@ def test_sigkill_controller_lockstep_holds_time(ros, ros_processes, tmp_path,
     _spin(ros, ex, ros_processes, lambda: probe.newest_truth() >= end * 1e9 - 5e6,
           'the new duration reached', timeout=300.0)
     rec = _finish(ros_processes, started, record_path)
-    st = probe.last_status()
-    # lockstep: no stale period (sim time stands still while the loop waits), one arming
-    assert st['armed_at'] == pytest.approx(t_held / 1e9) and st['counters']['rearms'] == 1
+    # lockstep: no stale period (sim time stands still while the loop waits), one arming,
+    # at the held time: the new controller's own account, its log (complete once it has
+    # exited; its status topic can have run its course before this probe matched it)
+    armed = [line for line in ros_processes.log(started['controller']).splitlines()
+             if 'maneuver armed at' in line]
+    assert len(armed) == 1 and 'armed at t=%.3f s' % (t_held / 1e9) in armed[0], armed
     assert int(rec['torque_timeouts']) >= 4 and int(rec['republished']) >= 4
     t = rec['t']
     np.testing.assert_allclose(np.diff(t), 0.01, rtol=0, atol=1e-12)   # no gap, no skip
