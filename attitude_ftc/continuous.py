@@ -314,8 +314,8 @@ def simulate_continuous(scn, rtol=1e-12, atol=1e-20, method='DOP853', capped_met
             if method not in _IMPLICIT and \
                     _explicit_steps(loop.jac(a, x), b - a, method) <= EXPLICIT_STEPS:
                 m = method
-        rows, x, sw, c = seg.run(a, b, x, t_out[sel], m,
-                                 capped_atol(x, rtol, atol) if m in _IMPLICIT else None)
+        rows, x, sw, c = seg.run(a, b, x, t_out[sel], m, capped_atol(x, rtol, atol)
+                                 if m in _IMPLICIT and a >= t_cap else None)
         X[sel] = rows
         switches += [t for t, start in sw if start == 0]
         ref_switches += [t for t, start in sw if start == 6]
