@@ -18,6 +18,7 @@ ROS fixtures:
 """
 import atexit
 import fcntl
+import gc
 import os
 from pathlib import Path
 import shutil
@@ -155,13 +156,30 @@ class RosSession:
         self.contexts.remove(ctx)
 
     def close(self):
+        """
+        Tear everything down now, the DDS participants included.
+
+        rclpy destroys a node's handle (and with a context's last node its DDS
+        participant) only once nothing uses it: an executor keeps its nodes in use until
+        it is garbage. So the nodes leave their executors first and every object is
+        dropped and collected here: no participant of a finished test lives on to be
+        destroyed by the garbage collector in the middle of a later test (Fast DDS 2.14
+        can deadlock destroying a participant while its discovery listener runs, more
+        likely the more participants announce themselves meanwhile).
+        """
         import rclpy
         for ex in self.executors:
+            for node in list(ex.get_nodes()):
+                ex.remove_node(node)
             ex.shutdown()
         for node in self.nodes:
             node.destroy_node()
         for ctx in self.contexts:
             rclpy.try_shutdown(context=ctx)
+        self.executors.clear()
+        self.nodes.clear()
+        self.contexts.clear()
+        gc.collect()
 
 
 @pytest.fixture
