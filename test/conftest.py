@@ -140,46 +140,48 @@ class RosSession:
 
     def dispose(self, ctx):
         """
-        Tear down ``ctx`` with its executors and nodes now.
+        Tear down ``ctx`` with its executors and nodes now (as :meth:`close` does).
 
         E.g. a finished loop whose nodes must not answer the samples of the next loop of
         the same test.
         """
-        import rclpy
-        for ex in [e for e in self.executors if e.context is ctx]:
-            ex.shutdown()
-            self.executors.remove(ex)
-        for node in [n for n in self.nodes if n.context is ctx]:
-            node.destroy_node()
-            self.nodes.remove(node)
-        rclpy.try_shutdown(context=ctx)
+        executors = [e for e in self.executors if e.context is ctx]
+        nodes = [n for n in self.nodes if n.context is ctx]
+        self.executors = [e for e in self.executors if e not in executors]
+        self.nodes = [n for n in self.nodes if n not in nodes]
         self.contexts.remove(ctx)
+        _tear_down(executors, nodes, [ctx])
 
     def close(self):
-        """
-        Tear everything down now, the DDS participants included.
+        """Tear everything down now, the DDS participants included (:func:`_tear_down`)."""
+        executors, nodes, contexts = self.executors, self.nodes, self.contexts
+        self.executors, self.nodes, self.contexts = [], [], []
+        _tear_down(executors, nodes, contexts)
 
-        rclpy destroys a node's handle (and with a context's last node its DDS
-        participant) only once nothing uses it: an executor keeps its nodes in use until
-        it is garbage. So the nodes leave their executors first and every object is
-        dropped and collected here: no participant of a finished test lives on to be
-        destroyed by the garbage collector in the middle of a later test (Fast DDS 2.14
-        can deadlock destroying a participant while its discovery listener runs, more
-        likely the more participants announce themselves meanwhile).
-        """
-        import rclpy
-        for ex in self.executors:
-            for node in list(ex.get_nodes()):
-                ex.remove_node(node)
-            ex.shutdown()
-        for node in self.nodes:
-            node.destroy_node()
-        for ctx in self.contexts:
-            rclpy.try_shutdown(context=ctx)
-        self.executors.clear()
-        self.nodes.clear()
-        self.contexts.clear()
-        gc.collect()
+
+def _tear_down(executors, nodes, contexts):
+    """
+    Shut down ``executors``, destroy ``nodes``, shut down ``contexts``, then collect.
+
+    rclpy destroys a node's handle (and with a context's last node its DDS participant)
+    only once nothing uses it: an executor keeps its nodes in use until it is garbage.
+    So the nodes leave their executors first and every object is dropped and collected
+    here: no participant of a finished test lives on to be destroyed by the garbage
+    collector in the middle of a later test (Fast DDS 2.14 can deadlock destroying a
+    participant while its discovery listener runs, more likely the more participants
+    announce themselves meanwhile).
+    """
+    import rclpy
+    for ex in executors:
+        for node in list(ex.get_nodes()):
+            ex.remove_node(node)
+        ex.shutdown()
+    for node in nodes:
+        node.destroy_node()
+    for ctx in contexts:
+        rclpy.try_shutdown(context=ctx)
+    del executors[:], nodes[:], contexts[:]
+    gc.collect()
 
 
 @pytest.fixture
